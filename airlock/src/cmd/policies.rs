@@ -1,0 +1,71 @@
+//! `airlock policies`: validate the policy set and summarize it.
+
+use clap::Args;
+use serde_json::json;
+
+use crate::{Global, Verdict};
+
+/// Arguments of `airlock policies`.
+#[derive(Debug, Args)]
+pub struct PoliciesArgs {}
+
+/// Validates the policies (an invalid one is a host error naming file, line and field).
+pub fn run(g: &Global, _a: &PoliciesArgs) -> anyhow::Result<Verdict> {
+    let p = super::load_policies(g)?;
+    if g.json {
+        let skills: Vec<_> = p
+            .registry
+            .skills
+            .iter()
+            .map(|s| {
+                json!({
+                    "skill": s.id(),
+                    "implementation_digest": s.implementation_digest,
+                    "side_effect": s.side_effect,
+                    "risk_class": s.risk_class,
+                    "approval_required": s.approval_required,
+                })
+            })
+            .collect();
+        super::print_json(&json!({
+            "origin": p.origin,
+            "digest": p.digest,
+            "skills": skills,
+            "cell": {
+                "name": p.cell.name,
+                "frame_tree": p.cell.frame_tree,
+                "calibration": p.cell.calibration,
+                "force_N": p.cell.limits.force_n,
+                "torque_Nm": p.cell.limits.torque_nm,
+                "max_observation_age_ms": p.cell.max_observation_age_ms,
+            },
+            "limits": p.runner.limits,
+            "imports": p.runner.imports.allowed(),
+        }))?;
+    } else {
+        println!("policies  {} ({})", p.origin, p.digest);
+        println!("skills    {}", p.registry.skills.len());
+        for s in &p.registry.skills {
+            println!(
+                "  {:<28} {:?} risk={} approval={}",
+                s.id(),
+                s.side_effect,
+                s.risk_class,
+                s.approval_required
+            );
+        }
+        println!(
+            "cell      {} force ≤ {} N, torque ≤ {} N·m, observation age ≤ {} ms",
+            p.cell.name,
+            p.cell.limits.force_n,
+            p.cell.limits.torque_nm,
+            p.cell.max_observation_age_ms
+        );
+        let l = &p.runner.limits;
+        println!(
+            "sandbox   fuel {} · memory {} B · deadline {} ms · stack {} B · stdout {} B",
+            l.fuel, l.memory_bytes, l.deadline_ms, l.stack_bytes, l.stdout_bytes
+        );
+    }
+    Ok(Verdict::Pass)
+}

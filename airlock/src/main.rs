@@ -1,0 +1,79 @@
+//! `airlock`: the command line that wires the runner, the broker and the promotion path.
+//!
+//! Exit status (CONTRACT.md §6): 0 success/pass · 1 the thing checked failed · 2 usage or host
+//! error, with a one-line cause on stderr.
+
+mod cmd;
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Args, Parser, Subcommand};
+
+/// Lets machine-generated planning code earn its way into a robot cell's skill library.
+///
+/// Generated planners run as pure transforms in a WebAssembly sandbox; their skill-call
+/// candidates are checked by a broker against the cell's registry and limits, replayed against
+/// held-out episodes, reviewed by a named human and only then promoted, digest-pinned.
+#[derive(Debug, Parser)]
+#[command(name = "airlock", version, propagate_version = true)]
+struct Cli {
+    #[command(flatten)]
+    global: Global,
+    #[command(subcommand)]
+    command: Command,
+}
+
+/// Flags every verb takes.
+#[derive(Debug, Clone, Args)]
+struct Global {
+    /// Print one JSON document on stdout instead of the human summary.
+    #[arg(long, global = true)]
+    json: bool,
+    /// Read the policies from DIR instead of the ones built into the binary.
+    #[arg(long, global = true, value_name = "DIR", env = "AIRLOCK_POLICIES")]
+    policies: Option<PathBuf>,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Validate the policy set and print a summary (registry, cell limits, sandbox limits).
+    Policies(cmd::policies::PoliciesArgs),
+}
+
+/// What a verb found: pass (exit 0) or the checked thing failed (exit 1).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Verdict {
+    Pass,
+    Fail,
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match dispatch(&cli) {
+        Ok(Verdict::Pass) => ExitCode::SUCCESS,
+        Ok(Verdict::Fail) => ExitCode::from(1),
+        Err(e) => {
+            eprintln!("airlock: {}", one_line(&e));
+            ExitCode::from(2)
+        }
+    }
+}
+
+fn dispatch(cli: &Cli) -> anyhow::Result<Verdict> {
+    match &cli.command {
+        Command::Policies(a) => cmd::policies::run(&cli.global, a),
+    }
+}
+
+/// An error chain on one line: `context: cause: cause`.
+fn one_line(e: &anyhow::Error) -> String {
+    let mut s = String::new();
+    for (i, c) in e.chain().enumerate() {
+        if i > 0 {
+            s.push_str(": ");
+        }
+        s.push_str(&c.to_string().replace('\n', " "));
+    }
+    s
+}

@@ -1,0 +1,205 @@
+//! Strict parsing of documents that cross a trust boundary.
+//!
+//! Every failure names the JSON path of the offending value and one of a closed set of kinds,
+//! which the broker maps to its finding codes and the runner to `invalid-output`.
+
+use std::fmt;
+
+use serde::de::DeserializeOwned;
+
+pub(crate) const WRONG_SCHEMA_PREFIX: &str = "wrong schema version";
+
+/// Why a document was refused.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum DocErrorKind {
+    /// Not JSON at all (syntax, truncation, invalid UTF-8).
+    NotJson,
+    /// A field the schema does not declare.
+    UnknownField,
+    /// A required field is absent.
+    MissingField,
+    /// A value of the wrong type, range, length or variant (including a bad time).
+    InvalidValue,
+    /// The `schema` field names another document or version.
+    WrongSchema,
+    /// `NaN`, `Infinity` or a number too large for a finite double.
+    NonFinite,
+}
+
+impl DocErrorKind {
+    /// The stable kebab-case code (the broker's finding code for the schema family).
+    pub fn code(self) -> &'static str {
+        match self {
+            DocErrorKind::NotJson => "not-json",
+            DocErrorKind::UnknownField => "unknown-field",
+            DocErrorKind::MissingField => "missing-field",
+            DocErrorKind::InvalidValue => "invalid-value",
+            DocErrorKind::WrongSchema => "wrong-schema-version",
+            DocErrorKind::NonFinite => "non-finite-number",
+        }
+    }
+}
+
+/// A refused document: what kind of problem, where (JSON path), and a one-line reason.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct DocError {
+    kind: DocErrorKind,
+    path: String,
+    message: String,
+}
+
+impl DocError {
+    /// The kind of problem.
+    pub fn kind(&self) -> DocErrorKind {
+        self.kind
+    }
+
+    /// JSON path of the offending value, e.g. `scene.objects[0].pose.value[2]` (`.` for the root).
+    pub fn path(&self) -> &str {
+        &self.path
+    }
+
+    /// The reason, without the path.
+    pub fn message(&self) -> &str {
+        &self.message
+    }
+}
+
+impl fmt::Display for DocError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "`{}`: {}", self.path, self.message)
+    }
+}
+
+impl std::error::Error for DocError {}
+
+/// Parses one document strictly: the whole input must be exactly one JSON value of type `T`.
+pub fn from_json<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, DocError> {
+    let mut de = serde_json::Deserializer::from_slice(bytes);
+    let value: T = match serde_path_to_error::deserialize(&mut de) {
+        Ok(v) => v,
+        Err(e) => {
+            let path = render_path(e.path());
+            return Err(classify(bytes, path, e.into_inner()));
+        }
+    };
+    de.end().map_err(|e| classify(bytes, ".".to_owned(), e))?;
+    Ok(value)
+}
+
+/// Parses a document from a string; see [`from_json`].
+pub fn from_json_str<T: DeserializeOwned>(text: &str) -> Result<T, DocError> {
+    from_json(text.as_bytes())
+}
+
+fn render_path(path: &serde_path_to_error::Path) -> String {
+    let mut out = String::new();
+    for seg in path.iter() {
+        match seg {
+            serde_path_to_error::Segment::Seq { index } => {
+                out.push_str(&format!("[{index}]"));
+            }
+            serde_path_to_error::Segment::Map { key }
+            | serde_path_to_error::Segment::Enum { variant: key } => {
+                if !out.is_empty() {
+                    out.push('.');
+                }
+                out.push_str(key);
+            }
+            serde_path_to_error::Segment::Unknown => {
+                if !out.is_empty() {
+                    out.push('.');
+                }
+                out.push('?');
+            }
+        }
+    }
+    if out.is_empty() { ".".to_owned() } else { out }
+}
+
+fn quoted_name(msg: &str) -> Option<&str> {
+    let start = msg.find('`')? + 1;
+    let len = msg.get(start..)?.find('`')?;
+    msg.get(start..start + len)
+}
+
+fn join(path: &str, field: &str) -> String {
+    if path == "." {
+        field.to_owned()
+    } else {
+        format!("{path}.{field}")
+    }
+}
+
+fn classify(bytes: &[u8], path: String, err: serde_json::Error) -> DocError {
+    use serde_json::error::Category;
+    let full = err.to_string();
+    // serde_json appends " at line L column C"; keep the reason alone, the path says where.
+    let msg = match full.rfind(" at line ") {
+        Some(i) => full.get(..i).unwrap_or(&full).to_owned(),
+        None => full.clone(),
+    };
+    let located = format!("{msg} (line {}, column {})", err.line(), err.column());
+    match err.classify() {
+        Category::Data => {
+            if msg.starts_with("unknown field") {
+                let field = quoted_name(&msg).unwrap_or("?").to_owned();
+                DocError {
+                    kind: DocErrorKind::UnknownField,
+                    path: join(&path, &field),
+                    message: format!("unknown field `{field}`"),
+                }
+            } else if msg.starts_with("missing field") {
+                let field = quoted_name(&msg).unwrap_or("?").to_owned();
+                DocError {
+                    kind: DocErrorKind::MissingField,
+                    path: join(&path, &field),
+                    message: format!("missing field `{field}`"),
+                }
+            } else if msg.starts_with(WRONG_SCHEMA_PREFIX) {
+                DocError {
+                    kind: DocErrorKind::WrongSchema,
+                    path,
+                    message: msg,
+                }
+            } else {
+                DocError {
+                    kind: DocErrorKind::InvalidValue,
+                    path,
+                    message: msg,
+                }
+            }
+        }
+        Category::Syntax | Category::Eof | Category::Io => {
+            if msg.contains("number out of range")
+                || non_finite_token_at(bytes, err.line(), err.column())
+            {
+                DocError {
+                    kind: DocErrorKind::NonFinite,
+                    path,
+                    message: format!("not a finite number ({located})"),
+                }
+            } else {
+                DocError {
+                    kind: DocErrorKind::NotJson,
+                    path,
+                    message: format!("not JSON: {located}"),
+                }
+            }
+        }
+    }
+}
+
+/// True when the input holds a `NaN`/`Infinity` token around the error position.
+fn non_finite_token_at(bytes: &[u8], line: usize, column: usize) -> bool {
+    let Some(text) = bytes.split(|b| *b == b'\n').nth(line.saturating_sub(1)) else {
+        return false;
+    };
+    let from = column.saturating_sub(10);
+    let to = (column + 10).min(text.len());
+    let window = text.get(from..to).unwrap_or(&[]);
+    let window = String::from_utf8_lossy(window);
+    ["NaN", "Infinity", "inf", "nan"]
+        .iter()
+        .any(|t| window.contains(t))
+}

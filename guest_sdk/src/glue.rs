@@ -1,0 +1,62 @@
+//! The guest side of the ABI: stdin → [`PlanRequest`] → plan → [`PlanOutput`] → stdout.
+
+use std::io::{Read, Write};
+
+use crate::{PlanError, PlanOutput, PlanRequest, from_json};
+
+/// Exit status when the request on stdin could not be read or parsed.
+pub const EXIT_BAD_REQUEST: i32 = 2;
+/// Exit status when the planner returned a [`PlanError`].
+pub const EXIT_PLAN_ERROR: i32 = 1;
+/// Exit status when stdout could not be written.
+pub const EXIT_WRITE_FAILED: i32 = 3;
+
+/// Runs one planner invocation over stdin/stdout and returns the process exit status.
+///
+/// Reads stdin to EOF, parses one `airlock.plan-request/v1`, calls `plan`, writes one
+/// `airlock.plan-output/v1` to stdout and returns 0. A bad request (status 2), a planner error
+/// (status 1) or a failed write (status 3) is reported as one line on stderr.
+pub fn run_planner(plan: fn(&PlanRequest) -> Result<PlanOutput, PlanError>) -> i32 {
+    let mut input = Vec::new();
+    if let Err(e) = std::io::stdin().read_to_end(&mut input) {
+        eprintln!("planner: cannot read request: {e}");
+        return EXIT_BAD_REQUEST;
+    }
+    let request: PlanRequest = match from_json(&input) {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("planner: invalid request: {e}");
+            return EXIT_BAD_REQUEST;
+        }
+    };
+    let output = match plan(&request) {
+        Ok(o) => o,
+        Err(e) => {
+            eprintln!("planner: {e}");
+            return EXIT_PLAN_ERROR;
+        }
+    };
+    let mut stdout = std::io::stdout().lock();
+    let written = serde_json::to_writer(&mut stdout, &output)
+        .map_err(std::io::Error::other)
+        .and_then(|()| stdout.flush());
+    match written {
+        Ok(()) => 0,
+        Err(e) => {
+            eprintln!("planner: cannot write output: {e}");
+            EXIT_WRITE_FAILED
+        }
+    }
+}
+
+/// Declares `main` for a planner guest: `guest_sdk::airlock_main!(plan);`
+///
+/// `plan` is a `fn(&PlanRequest) -> Result<PlanOutput, PlanError>`.
+#[macro_export]
+macro_rules! airlock_main {
+    ($plan:path) => {
+        fn main() {
+            ::std::process::exit($crate::run_planner($plan))
+        }
+    };
+}

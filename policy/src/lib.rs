@@ -1,0 +1,213 @@
+//! The cell's policies: skill registry, cell limits, sandbox limits and authority table.
+//!
+//! Policies are TOML files in one directory (`policies/` in the repository, embedded in the
+//! binary as the default). They are read first and validated second: a file is deserialized
+//! into a raw form that keeps source spans, then [`Policies::from_sources`] checks every value
+//! and refuses an invalid policy naming the file, the line and the field.
+//!
+//! ```
+//! let p = policy::Policies::builtin().unwrap();
+//! assert!(p.registry.skill("insert_part", "2.3.1").is_some());
+//! assert!(p.cell.limits.force_n > 0.0);
+//! ```
+#![deny(missing_docs)]
+
+mod authority;
+mod cell;
+mod error;
+mod registry;
+mod runner;
+
+use sha2::{Digest, Sha256};
+
+pub use authority::{Actor, Authority};
+pub use cell::{Cell, ContactLimits, Obstacle, Workspace};
+pub use error::PolicyError;
+pub use registry::{ArgType, ArgumentSpec, Registry, SideEffect, SkillSpec};
+pub use runner::{Imports, RunLimits, RunnerPolicy};
+
+/// The policy file names, in the order they are read.
+pub const FILES: [&str; 4] = [
+    "registry.toml",
+    "cell.toml",
+    "runner.toml",
+    "authority.toml",
+];
+
+const BUILTIN: [(&str, &str); 4] = [
+    (
+        "registry.toml",
+        include_str!("../../policies/registry.toml"),
+    ),
+    ("cell.toml", include_str!("../../policies/cell.toml")),
+    ("runner.toml", include_str!("../../policies/runner.toml")),
+    (
+        "authority.toml",
+        include_str!("../../policies/authority.toml"),
+    ),
+];
+
+/// A validated policy set.
+#[derive(Clone, Debug)]
+pub struct Policies {
+    /// Skills a planner may call.
+    pub registry: Registry,
+    /// The cell's physical limits and current generations.
+    pub cell: Cell,
+    /// Sandbox limits and import allowlist.
+    pub runner: RunnerPolicy,
+    /// Who may do what.
+    pub authority: Authority,
+    /// Where the policies came from (`builtin` or the directory given).
+    pub origin: String,
+    /// `sha256:` over the file names and contents, in [`FILES`] order.
+    pub digest: String,
+}
+
+impl Policies {
+    /// The policies compiled into the binary (the repository's `policies/`).
+    pub fn builtin() -> Result<Self, PolicyError> {
+        Self::from_sources("builtin", &BUILTIN.map(|(n, t)| (n, t.to_owned())))
+    }
+
+    /// Reads and validates every policy file in `dir`.
+    pub fn load(dir: &std::path::Path) -> Result<Self, PolicyError> {
+        let mut sources = Vec::with_capacity(FILES.len());
+        for name in FILES {
+            let path = dir.join(name);
+            let text = std::fs::read_to_string(&path)
+                .map_err(|e| PolicyError::io(&path.display().to_string(), &e))?;
+            sources.push((name, text));
+        }
+        Self::from_sources(&dir.display().to_string(), &sources)
+    }
+
+    /// Validates policy texts given as `(file name, contents)` in [`FILES`] order.
+    pub fn from_sources(origin: &str, sources: &[(&str, String)]) -> Result<Self, PolicyError> {
+        let text = |name: &str| -> Result<&str, PolicyError> {
+            sources
+                .iter()
+                .find(|(n, _)| *n == name)
+                .map(|(_, t)| t.as_str())
+                .ok_or_else(|| PolicyError::missing_file(origin, name))
+        };
+        let file = |name: &str| format!("{origin}/{name}");
+        let registry = registry::parse(&file("registry.toml"), text("registry.toml")?)?;
+        let cell = cell::parse(&file("cell.toml"), text("cell.toml")?)?;
+        let runner = runner::parse(&file("runner.toml"), text("runner.toml")?)?;
+        let authority = authority::parse(&file("authority.toml"), text("authority.toml")?)?;
+        let mut h = Sha256::new();
+        for name in FILES {
+            let t = text(name)?;
+            h.update(name.as_bytes());
+            h.update([0]);
+            h.update((t.len() as u64).to_le_bytes());
+            h.update(t.as_bytes());
+        }
+        Ok(Self {
+            registry,
+            cell,
+            runner,
+            authority,
+            origin: origin.to_owned(),
+            digest: format!("sha256:{}", hex::encode(h.finalize())),
+        })
+    }
+}
+
+/// 1-based line of a byte offset in `text`.
+pub(crate) fn line_of(text: &str, offset: usize) -> usize {
+    text.get(..offset.min(text.len()))
+        .map(|s| s.bytes().filter(|b| *b == b'\n').count() + 1)
+        .unwrap_or(1)
+}
+
+/// Deserializes one TOML file into its raw form, mapping errors to [`PolicyError`].
+pub(crate) fn read_toml<T: serde::de::DeserializeOwned>(
+    file: &str,
+    text: &str,
+) -> Result<T, PolicyError> {
+    toml::from_str(text).map_err(|e| {
+        let line = e.span().map(|s| line_of(text, s.start));
+        PolicyError::syntax(file, line, e.message())
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn builtin_with(name: &str, text: &str) -> Result<Policies, PolicyError> {
+        let mut sources: Vec<(&str, String)> = BUILTIN.map(|(n, t)| (n, t.to_owned())).to_vec();
+        for s in &mut sources {
+            if s.0 == name {
+                s.1 = text.to_owned();
+            }
+        }
+        Policies::from_sources("test", &sources)
+    }
+
+    #[test]
+    fn builtin_policies_validate() {
+        let p = Policies::builtin().unwrap();
+        assert!(p.digest.starts_with("sha256:"));
+        assert_eq!(p.cell.frame_tree, "cell-tf@11");
+        assert!(p.runner.imports.allows("fd_write"));
+        assert!(!p.runner.imports.allows("sock_accept"));
+        assert!(!p.runner.imports.allows("path_open"));
+        assert!(p.authority.actor("planner").is_some());
+    }
+
+    #[test]
+    fn unknown_field_names_file_line_and_field() {
+        let text = BUILTIN[1]
+            .1
+            .replace("[limits]\n", "[limits]\nforce_limit = 3\n");
+        let e = builtin_with("cell.toml", &text).unwrap_err().to_string();
+        assert!(e.contains("cell.toml:"), "{e}");
+        assert!(e.contains("force_limit"), "{e}");
+    }
+
+    #[test]
+    fn negative_force_is_refused_with_line() {
+        let text = BUILTIN[1].1.replace("force_N = 15.0", "force_N = -1.0");
+        let e = builtin_with("cell.toml", &text).unwrap_err();
+        let msg = e.to_string();
+        assert!(msg.contains("limits.force_N"), "{msg}");
+        let want = BUILTIN[1]
+            .1
+            .lines()
+            .position(|l| l.starts_with("force_N"))
+            .unwrap()
+            + 1;
+        assert!(msg.contains(&format!("cell.toml:{want}:")), "{msg}");
+    }
+
+    #[test]
+    fn inverted_workspace_is_refused() {
+        let text = BUILTIN[1]
+            .1
+            .replace("max_m = [0.9, 0.6, 0.7]", "max_m = [-0.9, 0.6, 0.7]");
+        let e = builtin_with("cell.toml", &text).unwrap_err().to_string();
+        assert!(e.contains("workspace"), "{e}");
+    }
+
+    #[test]
+    fn duplicate_skill_version_is_refused() {
+        let extra = "\n[[skill]]\nname = \"localize\"\nversion = \"1.0.0\"\nimplementation_digest = \"sha256:0000000000000000000000000000000000000000000000000000000000000000\"\nschema_version = \"airlock.skill-call/v1\"\nside_effect = \"pure_read\"\nrisk_class = \"observe\"\napproval_required = false\n";
+        let text = format!("{}{extra}", BUILTIN[0].1);
+        let e = builtin_with("registry.toml", &text)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("localize@1.0.0"), "{e}");
+    }
+
+    #[test]
+    fn forbidden_import_on_allowlist_is_refused() {
+        let text = BUILTIN[2]
+            .1
+            .replace("\"sched_yield\",", "\"sched_yield\",\n  \"sock_accept\",");
+        let e = builtin_with("runner.toml", &text).unwrap_err().to_string();
+        assert!(e.contains("sock_accept"), "{e}");
+    }
+}

@@ -1,0 +1,341 @@
+use std::collections::BTreeMap;
+
+use serde::Deserialize;
+use toml::Spanned;
+
+use crate::{PolicyError, line_of, read_toml};
+
+/// The skill registry: the only skills a planner may call.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Registry {
+    /// The skill-call schema version the registry speaks.
+    pub schema_version: String,
+    /// Precondition names a call may use.
+    pub preconditions: Vec<String>,
+    /// Registered skills (unique by name and version).
+    pub skills: Vec<SkillSpec>,
+}
+
+impl Registry {
+    /// The skill registered at exactly this version.
+    pub fn skill(&self, name: &str, version: &str) -> Option<&SkillSpec> {
+        self.skills
+            .iter()
+            .find(|s| s.name == name && s.version == version)
+    }
+
+    /// Every registered version of a skill name.
+    pub fn versions(&self, name: &str) -> impl Iterator<Item = &SkillSpec> {
+        self.skills.iter().filter(move |s| s.name == name)
+    }
+}
+
+/// Side-effect class of a skill (design text §7.3).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Deserialize, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SideEffect {
+    /// Reads only.
+    PureRead,
+    /// Writes within a bound, no motion.
+    BoundedWrite,
+    /// Moves the robot reversibly.
+    PhysicalReversible,
+    /// Moves the robot or the part irreversibly.
+    PhysicalIrreversible,
+    /// Touches safety functions.
+    SafetyCritical,
+}
+
+impl SideEffect {
+    /// True for skills that move the robot or touch safety functions.
+    pub fn is_physical(self) -> bool {
+        matches!(
+            self,
+            SideEffect::PhysicalReversible
+                | SideEffect::PhysicalIrreversible
+                | SideEffect::SafetyCritical
+        )
+    }
+}
+
+/// One registered skill version.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SkillSpec {
+    /// Skill name.
+    pub name: String,
+    /// Exact version.
+    pub version: String,
+    /// The digest the registry binds (`sha256:` + 64 hex).
+    pub implementation_digest: String,
+    /// Skill-call schema version.
+    pub schema_version: String,
+    /// Side-effect class.
+    pub side_effect: SideEffect,
+    /// Risk class.
+    pub risk_class: String,
+    /// Whether a call needs a human approval covering it.
+    pub approval_required: bool,
+    /// Preconditions every call of this skill must list.
+    pub preconditions: Vec<String>,
+    /// Declared arguments (all required unless `required = false`).
+    pub arguments: BTreeMap<String, ArgumentSpec>,
+}
+
+impl SkillSpec {
+    /// `name@version`.
+    pub fn id(&self) -> String {
+        format!("{}@{}", self.name, self.version)
+    }
+}
+
+/// The declared type of an argument.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Deserialize, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ArgType {
+    /// A string (optionally one of `values`).
+    String,
+    /// A finite number in `unit` within `[min, max]`.
+    Number,
+    /// An object id present in the scene.
+    ObjectId,
+    /// A frame name resolvable through the request's frames.
+    FrameId,
+    /// A 6-DoF pose in the declared unit.
+    Pose,
+    /// `{force_N, torque_Nm}` bounded by the cell limits.
+    ContactLimits,
+}
+
+/// One declared argument.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ArgumentSpec {
+    /// Its type.
+    pub ty: ArgType,
+    /// Unit (numbers: e.g. `N`; poses: `m-rad`).
+    pub unit: Option<String>,
+    /// Inclusive lower bound (numbers).
+    pub min: Option<f64>,
+    /// Inclusive upper bound (numbers).
+    pub max: Option<f64>,
+    /// Allowed values (strings).
+    pub values: Option<Vec<String>>,
+    /// Whether the argument must be present.
+    pub required: bool,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawRegistry {
+    schema_version: String,
+    #[serde(default)]
+    preconditions: Vec<String>,
+    #[serde(default)]
+    skill: Vec<Spanned<RawSkill>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawSkill {
+    name: String,
+    version: String,
+    implementation_digest: Spanned<String>,
+    schema_version: String,
+    side_effect: SideEffect,
+    risk_class: String,
+    approval_required: bool,
+    #[serde(default)]
+    preconditions: Vec<Spanned<String>>,
+    #[serde(default)]
+    arguments: BTreeMap<String, Spanned<RawArg>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawArg {
+    #[serde(rename = "type")]
+    ty: ArgType,
+    unit: Option<String>,
+    min: Option<f64>,
+    max: Option<f64>,
+    values: Option<Vec<String>>,
+    #[serde(default = "yes")]
+    required: bool,
+}
+
+fn yes() -> bool {
+    true
+}
+
+fn is_digest(s: &str) -> bool {
+    s.strip_prefix("sha256:").is_some_and(|h| {
+        h.len() == 64
+            && h.bytes()
+                .all(|b| b.is_ascii_digit() || (b'a'..=b'f').contains(&b))
+    })
+}
+
+fn is_version(s: &str) -> bool {
+    let parts: Vec<&str> = s.split('.').collect();
+    parts.len() == 3
+        && parts
+            .iter()
+            .all(|p| !p.is_empty() && p.bytes().all(|b| b.is_ascii_digit()))
+}
+
+pub(crate) fn parse(file: &str, text: &str) -> Result<Registry, PolicyError> {
+    let raw: RawRegistry = read_toml(file, text)?;
+    let mut skills: Vec<SkillSpec> = Vec::with_capacity(raw.skill.len());
+    for (i, s) in raw.skill.iter().enumerate() {
+        let line = line_of(text, s.span().start);
+        let s = s.get_ref();
+        let field = |f: &str| format!("skill[{i}].{f}");
+        if s.name.is_empty()
+            || !s
+                .name
+                .bytes()
+                .all(|b| b.is_ascii_lowercase() || b.is_ascii_digit() || b == b'_')
+        {
+            return Err(PolicyError::field(
+                file,
+                line,
+                &field("name"),
+                "must be lowercase letters, digits and `_`",
+            ));
+        }
+        if !is_version(&s.version) {
+            return Err(PolicyError::field(
+                file,
+                line,
+                &field("version"),
+                "must be `MAJOR.MINOR.PATCH`",
+            ));
+        }
+        let id = format!("{}@{}", s.name, s.version);
+        if skills
+            .iter()
+            .any(|k| k.name == s.name && k.version == s.version)
+        {
+            return Err(PolicyError::field(
+                file,
+                line,
+                &field("version"),
+                format!("`{id}` registered twice"),
+            ));
+        }
+        let digest = s.implementation_digest.get_ref();
+        if !is_digest(digest) {
+            return Err(PolicyError::field(
+                file,
+                line_of(text, s.implementation_digest.span().start),
+                &field("implementation_digest"),
+                "must be `sha256:` and 64 lowercase hex digits",
+            ));
+        }
+        for p in &s.preconditions {
+            if !raw.preconditions.contains(p.get_ref()) {
+                return Err(PolicyError::field(
+                    file,
+                    line_of(text, p.span().start),
+                    &field("preconditions"),
+                    format!(
+                        "`{}` is not in the registry's precondition vocabulary",
+                        p.get_ref()
+                    ),
+                ));
+            }
+        }
+        let mut arguments = BTreeMap::new();
+        for (name, a) in &s.arguments {
+            let aline = line_of(text, a.span().start);
+            let a = a.get_ref();
+            let afield = field(&format!("arguments.{name}"));
+            match a.ty {
+                ArgType::Number => {
+                    let (Some(lo), Some(hi)) = (a.min, a.max) else {
+                        return Err(PolicyError::field(
+                            file,
+                            aline,
+                            &afield,
+                            "a number needs `min` and `max`",
+                        ));
+                    };
+                    if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
+                        return Err(PolicyError::field(
+                            file,
+                            aline,
+                            &afield,
+                            "`min` must not exceed `max`",
+                        ));
+                    }
+                    if a.unit.is_none() {
+                        return Err(PolicyError::field(
+                            file,
+                            aline,
+                            &afield,
+                            "a number needs a `unit`",
+                        ));
+                    }
+                }
+                ArgType::Pose => {
+                    if a.unit.as_deref() != Some("m-rad") {
+                        return Err(PolicyError::field(
+                            file,
+                            aline,
+                            &afield,
+                            "a pose must declare `unit = \"m-rad\"`",
+                        ));
+                    }
+                }
+                ArgType::String | ArgType::ObjectId | ArgType::FrameId | ArgType::ContactLimits => {
+                    if a.min.is_some() || a.max.is_some() {
+                        return Err(PolicyError::field(
+                            file,
+                            aline,
+                            &afield,
+                            "only numbers take `min`/`max`",
+                        ));
+                    }
+                }
+            }
+            if a.values.is_some() && a.ty != ArgType::String {
+                return Err(PolicyError::field(
+                    file,
+                    aline,
+                    &afield,
+                    "only strings take `values`",
+                ));
+            }
+            arguments.insert(
+                name.clone(),
+                ArgumentSpec {
+                    ty: a.ty,
+                    unit: a.unit.clone(),
+                    min: a.min,
+                    max: a.max,
+                    values: a.values.clone(),
+                    required: a.required,
+                },
+            );
+        }
+        skills.push(SkillSpec {
+            name: s.name.clone(),
+            version: s.version.clone(),
+            implementation_digest: digest.clone(),
+            schema_version: s.schema_version.clone(),
+            side_effect: s.side_effect,
+            risk_class: s.risk_class.clone(),
+            approval_required: s.approval_required,
+            preconditions: s
+                .preconditions
+                .iter()
+                .map(|p| p.get_ref().clone())
+                .collect(),
+            arguments,
+        });
+    }
+    Ok(Registry {
+        schema_version: raw.schema_version,
+        preconditions: raw.preconditions,
+        skills,
+    })
+}
