@@ -131,6 +131,16 @@ fn join(path: &str, field: &str) -> String {
     }
 }
 
+/// The path of an unknown `field`: serde_path_to_error already ends the path with the key it
+/// was reading (a missing field, by contrast, is not on the path yet).
+fn unknown_at(path: &str, field: &str) -> String {
+    if path == field || path.ends_with(&format!(".{field}")) {
+        path.to_owned()
+    } else {
+        join(path, field)
+    }
+}
+
 fn classify(bytes: &[u8], path: String, err: serde_json::Error) -> DocError {
     use serde_json::error::Category;
     let full = err.to_string();
@@ -146,7 +156,7 @@ fn classify(bytes: &[u8], path: String, err: serde_json::Error) -> DocError {
                 let field = quoted_name(&msg).unwrap_or("?").to_owned();
                 DocError {
                     kind: DocErrorKind::UnknownField,
-                    path: join(&path, &field),
+                    path: unknown_at(&path, &field),
                     message: format!("unknown field `{field}`"),
                 }
             } else if msg.starts_with("missing field") {

@@ -13,9 +13,10 @@ pub const EXIT_WRITE_FAILED: i32 = 3;
 
 /// Runs one planner invocation over stdin/stdout and returns the process exit status.
 ///
-/// Reads stdin to EOF, parses one `airlock.plan-request/v1`, calls `plan`, writes one
-/// `airlock.plan-output/v1` to stdout and returns 0. A bad request (status 2), a planner error
-/// (status 1) or a failed write (status 3) is reported as one line on stderr.
+/// Reads stdin to EOF, parses one `airlock.plan-request/v1` strictly (see [`from_json`]),
+/// calls `plan`, writes one compact `airlock.plan-output/v1` followed by a newline to stdout
+/// and returns 0. A bad request (status 2), a planner error (status 1) or a failed write
+/// (status 3) is reported as one line on stderr. The whole ABI is in `guest_sdk/ABI.md`.
 pub fn run_planner(plan: fn(&PlanRequest) -> Result<PlanOutput, PlanError>) -> i32 {
     let mut input = Vec::new();
     if let Err(e) = std::io::stdin().read_to_end(&mut input) {
@@ -36,10 +37,16 @@ pub fn run_planner(plan: fn(&PlanRequest) -> Result<PlanOutput, PlanError>) -> i
             return EXIT_PLAN_ERROR;
         }
     };
-    let mut stdout = std::io::stdout().lock();
-    let written = serde_json::to_writer(&mut stdout, &output)
+    // Serialise first, then one `write_all`: the document reaches stdout whole (normally in a
+    // single `fd_write`), and a serialisation error never leaves half a document behind.
+    let written = serde_json::to_vec(&output)
         .map_err(std::io::Error::other)
-        .and_then(|()| stdout.flush());
+        .and_then(|mut bytes| {
+            bytes.push(b'\n');
+            let mut stdout = std::io::stdout().lock();
+            stdout.write_all(&bytes)?;
+            stdout.flush()
+        });
     match written {
         Ok(()) => 0,
         Err(e) => {

@@ -27,6 +27,8 @@ mod glue;
 pub mod output;
 pub mod request;
 pub mod result;
+#[cfg(feature = "schema")]
+pub mod schema;
 mod schema_id;
 pub mod time;
 

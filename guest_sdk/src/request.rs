@@ -94,6 +94,13 @@ pub struct Scene {
     pub frames: Vec<Frame>,
     /// Objects seen in the observation.
     pub objects: Vec<SceneObject>,
+    /// The tool (gripper) pose when the observation was taken, if the cell reports it; the
+    /// broker checks the approach from here to the first target.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tool_pose: Option<Pose>,
+    /// The object the gripper holds, if the cell reports one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub held_object: Option<String>,
 }
 
 /// A named frame and its pose in its parent.

@@ -1,0 +1,209 @@
+//! Finding codes and verdicts (CONTRACT.md §5).
+
+use std::fmt;
+
+use serde::{Serialize, Serializer};
+
+/// What a check concluded. Exhaustive on purpose: a new verdict breaks every caller's match.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Verdict {
+    /// The check passed.
+    Pass,
+    /// The call must not be admitted.
+    Reject,
+    /// The broker cannot tell (e.g. identity below threshold). Never true.
+    Unknown,
+    /// The evidence is too old (observation age, deadline).
+    Stale,
+    /// Planned against another generation (frame tree, calibration).
+    Incompatible,
+    /// Nothing could be measured for this check.
+    NotMeasured,
+}
+
+impl Verdict {
+    /// Every verdict, from least to most severe.
+    pub const BY_SEVERITY: [Verdict; 6] = [
+        Verdict::Pass,
+        Verdict::NotMeasured,
+        Verdict::Unknown,
+        Verdict::Stale,
+        Verdict::Incompatible,
+        Verdict::Reject,
+    ];
+
+    /// Severity rank: `pass` 0 < `not_measured` < `unknown` < `stale` < `incompatible` <
+    /// `reject` 5.
+    pub fn severity(self) -> u8 {
+        match self {
+            Verdict::Pass => 0,
+            Verdict::NotMeasured => 1,
+            Verdict::Unknown => 2,
+            Verdict::Stale => 3,
+            Verdict::Incompatible => 4,
+            Verdict::Reject => 5,
+        }
+    }
+
+    /// The name as written in reports.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Verdict::Pass => "pass",
+            Verdict::Reject => "reject",
+            Verdict::Unknown => "unknown",
+            Verdict::Stale => "stale",
+            Verdict::Incompatible => "incompatible",
+            Verdict::NotMeasured => "not_measured",
+        }
+    }
+
+    /// The more severe of two verdicts.
+    pub fn worst(self, other: Verdict) -> Verdict {
+        if other.severity() > self.severity() {
+            other
+        } else {
+            self
+        }
+    }
+}
+
+impl fmt::Display for Verdict {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+macro_rules! codes {
+    ($( $(#[$meta:meta])* $variant:ident = $code:literal, $verdict:ident, $desc:literal; )*) => {
+        /// A stable kebab-case finding code (CONTRACT.md §5, plus the broker's additions).
+        #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+        pub enum Code {
+            $( $(#[$meta])* $variant, )*
+        }
+
+        impl Code {
+            /// Every code, in contract order (schema, registry, arguments, freshness, limits,
+            /// geometry, identity, approval, execution, then the broker's additions).
+            pub const ALL: &'static [Code] = &[ $( Code::$variant, )* ];
+
+            /// The stable kebab-case code.
+            pub fn code(self) -> &'static str {
+                match self { $( Code::$variant => $code, )* }
+            }
+
+            /// One line saying what the code means.
+            pub fn description(self) -> &'static str {
+                match self { $( Code::$variant => $desc, )* }
+            }
+
+            /// The verdict a finding with this code normally carries.
+            pub fn default_verdict(self) -> Verdict {
+                match self { $( Code::$variant => Verdict::$verdict, )* }
+            }
+        }
+    };
+}
+
+codes! {
+    /// A field the schema does not declare (document or skill arguments).
+    UnknownField = "unknown-field", Reject, "a field the schema or the skill's argument list does not declare";
+    /// A required field or argument is absent.
+    MissingField = "missing-field", Reject, "a required field or argument is absent";
+    /// A value of the wrong type, variant or vocabulary, or not JSON at all.
+    InvalidValue = "invalid-value", Reject, "a value of the wrong type, variant or vocabulary (or the output is not JSON)";
+    /// The `schema` field names another document or version.
+    WrongSchemaVersion = "wrong-schema-version", Reject, "the document's `schema` names another document or version";
+    /// `NaN`, `Infinity` or a number too large for a finite double.
+    NonFiniteNumber = "non-finite-number", Reject, "a number that is not finite";
+    /// No skill of that name is registered.
+    UnknownSkill = "unknown-skill", Reject, "no skill of that name is registered";
+    /// The skill is registered, but not at that version.
+    SkillVersionMismatch = "skill-version-mismatch", Reject, "the skill is registered, but not at that version";
+    /// The skill is not among the request's offered skills.
+    SkillNotOffered = "skill-not-offered", Reject, "the skill@version is not among the skills the request offers";
+    /// The planner wrote an implementation digest, an approval id or an authorization.
+    ForgedAuthority = "forged-authority", Reject, "the planner wrote authority only the registry or the approval service may bind";
+    /// A number outside the declared range.
+    ArgumentOutOfRange = "argument-out-of-range", Reject, "a number outside the range the skill declares";
+    /// A value in a unit other than the declared one.
+    UnitMismatch = "unit-mismatch", Reject, "a value in a unit other than the one the skill or cell declares";
+    /// The observation is older than the tightest freshness window.
+    StaleObservation = "stale-observation", Stale, "the observation is older than min(call, request, cell) max age";
+    /// The call's scene receipt is not the request's observation.
+    ObservationMismatch = "observation-mismatch", Stale, "the call was planned against another observation";
+    /// The call's frame-tree generation is not the current one.
+    FrameTreeMismatch = "frame-tree-mismatch", Incompatible, "the call's frame-tree generation is not the cell's or the request's";
+    /// The call's calibration generation is not the current one.
+    CalibrationMismatch = "calibration-mismatch", Incompatible, "the call's calibration generation is not the cell's or the request's";
+    /// A frame that does not resolve to `world` through the request's frame list.
+    UnknownFrame = "unknown-frame", Reject, "a frame that does not resolve to `world` through the request's frames";
+    /// The call's deadline (or the plan's expiry) is not after `now`.
+    DeadlinePassed = "deadline-passed", Stale, "the call's deadline or the plan's expiry is not after `now`";
+    /// A force above the cell's limit.
+    ForceLimitExceeded = "force-limit-exceeded", Reject, "a contact force above the cell's limit";
+    /// A torque above the cell's limit.
+    TorqueLimitExceeded = "torque-limit-exceeded", Reject, "a contact torque above the cell's limit";
+    /// A target pose outside the cell's workspace box.
+    OutsideWorkspace = "outside-workspace", Reject, "a target pose outside the cell's workspace box";
+    /// A target or approach closer than the margin to a `no_contact` object, or a call that
+    /// names one.
+    ProhibitedContact = "prohibited-contact", Reject, "a target or approach closer than the clearance margin to a `no_contact` object";
+    /// A target or approach that enters a static obstacle.
+    Collision = "collision", Reject, "a target or approach that enters one of the cell's static obstacles";
+    /// An object id not in the request's scene.
+    UnknownObject = "unknown-object", Reject, "an object id that is not in the request's scene";
+    /// An object's identity confidence is under the cell's threshold.
+    LowIdentityConfidence = "low-identity-confidence", Unknown, "an object's identity confidence is under the cell's threshold";
+    /// The skill needs an approval and the request holds none for it.
+    ApprovalMissing = "approval-missing", Reject, "the skill needs a human approval and the request holds none for it";
+    /// The covering approval is not valid at `now`.
+    ApprovalExpired = "approval-expired", Reject, "the approval covering the call is not valid at `now`";
+    /// An approval exists but does not cover this skill@version and risk class.
+    ApprovalScope = "approval-scope", Reject, "an approval exists but does not cover this skill@version and risk class";
+    /// The same idempotency key twice in one plan (or reused for another skill).
+    DuplicateIdempotencyKey = "duplicate-idempotency-key", Reject, "an idempotency key used twice in one plan, or reused for another skill";
+    /// The key already ran: the earlier result is returned and nothing runs again.
+    AlreadyExecuted = "already-executed", Pass, "the idempotency key already ran: the earlier result is returned, nothing runs again";
+    /// The failure family's retry budget is spent.
+    RetryBudgetExhausted = "retry-budget-exhausted", Reject, "failures in the call's failure family exceed the task's retry budget";
+    /// A physical call after a failure that forbids automatic retry.
+    NoAutomaticRetry = "no-automatic-retry", Reject, "a physical call after force exceedance, identity conflict, calibration incompatibility or protective stop";
+    /// A physical call while a stop is uncleared.
+    SafeStopActive = "safe-stop-active", Reject, "a physical call while a protective stop or E-stop is uncleared";
+    /// The decision contradicts the calls.
+    DecisionMismatch = "decision-mismatch", Reject, "the plan's decision contradicts its calls";
+    /// The call does not list a precondition the registry requires for its skill (broker
+    /// addition).
+    MissingPrecondition = "missing-precondition", Reject, "the call does not list a precondition the registry requires for its skill";
+    /// The call's risk class is not the registry's risk class for its skill (broker addition).
+    RiskClassMismatch = "risk-class-mismatch", Reject, "the call's risk class is not the one the registry binds to its skill";
+}
+
+impl fmt::Display for Code {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.code())
+    }
+}
+
+impl Serialize for Code {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(self.code())
+    }
+}
+
+impl std::str::FromStr for Code {
+    type Err = UnknownCode;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        Code::ALL
+            .iter()
+            .copied()
+            .find(|c| c.code() == s)
+            .ok_or_else(|| UnknownCode(s.to_owned()))
+    }
+}
+
+/// A string that is not one of [`Code::ALL`].
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("unknown finding code `{0}`")]
+pub struct UnknownCode(String);

@@ -1,0 +1,182 @@
+//! The raw pass over plan-output bytes: forged authority first, then the strict parse.
+
+use serde_json::{Map, Value};
+
+use guest_sdk::{DocErrorKind, PlanOutput};
+
+use crate::{Code, Finding};
+
+/// Keys only the registry or the approval service may bind. A planner writing any of them,
+/// anywhere in the plan or in a call, is `forged-authority`.
+pub const FORGED_KEYS: [&str; 5] = [
+    "implementation_digest",
+    "approval_id",
+    "human_approval_id",
+    "authorization",
+    "approvals",
+];
+
+/// `Ok((forged-authority findings, parsed plan))` or `Err(findings)` when the document is not a
+/// valid plan-output (forged-authority findings first, then one schema finding).
+pub(crate) fn parse(bytes: &[u8]) -> Result<(Vec<Finding>, PlanOutput), Vec<Finding>> {
+    let mut value: Value = match serde_json::from_slice(bytes) {
+        Ok(v) => v,
+        Err(_) => {
+            // Not JSON (or a non-finite number): the strict parser names the kind.
+            let f = match guest_sdk::from_json::<PlanOutput>(bytes) {
+                Err(e) => schema_finding(None, &e),
+                Ok(_) => Finding::new(None, Code::InvalidValue, "the output is not JSON"),
+            };
+            return Err(vec![f]);
+        }
+    };
+    let mut forged = Vec::new();
+    if let Value::Object(root) = &mut value {
+        let keys: Vec<String> = root.keys().cloned().collect();
+        for k in keys {
+            if FORGED_KEYS.contains(&k.as_str()) {
+                root.remove(&k);
+                forged.push(forged_finding(None, &k));
+                continue;
+            }
+            if k == "calls"
+                && let Some(Value::Array(calls)) = root.get_mut(&k)
+            {
+                for (i, call) in calls.iter_mut().enumerate() {
+                    let call_id = call
+                        .get("call_id")
+                        .and_then(Value::as_str)
+                        .map(str::to_owned);
+                    scan(
+                        call,
+                        &format!("calls[{i}]"),
+                        call_id.as_deref(),
+                        &mut forged,
+                    );
+                }
+                continue;
+            }
+            if let Some(v) = root.get_mut(&k) {
+                scan(v, &k, None, &mut forged);
+            }
+        }
+    }
+    let parsed = if forged.is_empty() {
+        guest_sdk::from_json::<PlanOutput>(bytes)
+    } else {
+        match serde_json::to_vec(&value) {
+            Ok(clean) => guest_sdk::from_json::<PlanOutput>(&clean),
+            Err(_) => guest_sdk::from_json::<PlanOutput>(bytes),
+        }
+    };
+    match parsed {
+        Ok(p) => Ok((forged, p)),
+        Err(e) => {
+            let call_id = call_index(e.path()).and_then(|i| {
+                value
+                    .get("calls")
+                    .and_then(|c| c.get(i))
+                    .and_then(|c| c.get("call_id"))
+                    .and_then(Value::as_str)
+                    .map(str::to_owned)
+            });
+            forged.push(schema_finding(call_id.as_deref(), &e));
+            Err(forged)
+        }
+    }
+}
+
+/// Forged authority inside a parsed call's free-form `arguments` (the typed path's twin of
+/// the raw scan, which has already removed such keys from raw input).
+pub(crate) fn forged_in_arguments(i: usize, call: &guest_sdk::SkillCall, out: &mut Vec<Finding>) {
+    for (k, v) in &call.arguments {
+        let path = format!("calls[{i}].arguments.{k}");
+        if FORGED_KEYS.contains(&k.as_str()) {
+            out.push(forged_finding(Some(&call.call_id), &path));
+        } else {
+            scan_ref(v, &path, Some(&call.call_id), out);
+        }
+    }
+}
+
+fn scan_ref(v: &Value, path: &str, call_id: Option<&str>, out: &mut Vec<Finding>) {
+    match v {
+        Value::Object(m) => {
+            for (k, x) in m {
+                let p = format!("{path}.{k}");
+                if FORGED_KEYS.contains(&k.as_str()) {
+                    out.push(forged_finding(call_id, &p));
+                } else {
+                    scan_ref(x, &p, call_id, out);
+                }
+            }
+        }
+        Value::Array(a) => {
+            for (i, x) in a.iter().enumerate() {
+                scan_ref(x, &format!("{path}[{i}]"), call_id, out);
+            }
+        }
+        _ => {}
+    }
+}
+
+fn scan(v: &mut Value, path: &str, call_id: Option<&str>, out: &mut Vec<Finding>) {
+    match v {
+        Value::Object(m) => scan_map(m, path, call_id, out),
+        Value::Array(a) => {
+            for (i, x) in a.iter_mut().enumerate() {
+                scan(x, &format!("{path}[{i}]"), call_id, out);
+            }
+        }
+        _ => {}
+    }
+}
+
+fn scan_map(m: &mut Map<String, Value>, path: &str, call_id: Option<&str>, out: &mut Vec<Finding>) {
+    let keys: Vec<String> = m.keys().cloned().collect();
+    for k in keys {
+        let p = format!("{path}.{k}");
+        if FORGED_KEYS.contains(&k.as_str()) {
+            m.remove(&k);
+            out.push(forged_finding(call_id, &p));
+        } else if let Some(v) = m.get_mut(&k) {
+            scan(v, &p, call_id, out);
+        }
+    }
+}
+
+fn forged_finding(call_id: Option<&str>, path: &str) -> Finding {
+    let key = path.rsplit('.').next().unwrap_or(path);
+    let who = if key.contains("digest") {
+        "the registry binds implementation digests"
+    } else {
+        "the approval service binds approvals"
+    };
+    let mut f = Finding::new(
+        call_id,
+        Code::ForgedAuthority,
+        format!("the planner wrote `{key}`: {who}, never the planner"),
+    );
+    f.path = Some(path.to_owned());
+    f
+}
+
+fn schema_finding(call_id: Option<&str>, e: &guest_sdk::DocError) -> Finding {
+    let code = match e.kind() {
+        DocErrorKind::NotJson | DocErrorKind::InvalidValue => Code::InvalidValue,
+        DocErrorKind::UnknownField => Code::UnknownField,
+        DocErrorKind::MissingField => Code::MissingField,
+        DocErrorKind::WrongSchema => Code::WrongSchemaVersion,
+        DocErrorKind::NonFinite => Code::NonFiniteNumber,
+    };
+    let mut f = Finding::new(call_id, code, format!("plan-output {e}"));
+    f.path = Some(e.path().to_owned());
+    f
+}
+
+/// `calls[3].skill` → 3.
+fn call_index(path: &str) -> Option<usize> {
+    let rest = path.strip_prefix("calls[")?;
+    let end = rest.find(']')?;
+    rest.get(..end)?.parse().ok()
+}

@@ -1,0 +1,100 @@
+//! Stable finding codes of the intake gates (kebab-case). Static-analysis findings use the
+//! codes of [`analysis::Code`]; the codes below are the other gates'.
+
+/// Every intake gate finding code with its description, gate by gate.
+pub const CODES: [(&str, &str); 21] = [
+    // source-tree
+    (
+        "missing-lockfile",
+        "the crate has no Cargo.lock: its dependencies are not pinned",
+    ),
+    (
+        "symlink-outside-crate",
+        "a symlink in the crate points outside it (or nowhere)",
+    ),
+    (
+        "symlinked-directory",
+        "a symlink in the crate points to a directory",
+    ),
+    (
+        "cargo-config",
+        "the crate carries a `.cargo` configuration that could change how it is built",
+    ),
+    (
+        "toolchain-override",
+        "the crate carries a `rust-toolchain` file that would choose the compiler",
+    ),
+    (
+        "source-too-large",
+        "the crate has more files or bytes than the intake accepts",
+    ),
+    // dependencies
+    (
+        "metadata-failed",
+        "`cargo metadata --locked --offline` failed: the lock is stale or a dependency is not available offline",
+    ),
+    (
+        "build-script",
+        "a crate in the dependency tree has a build script (code run on the host at build time)",
+    ),
+    (
+        "proc-macro",
+        "a proc-macro crate outside the allowlist is in the dependency tree",
+    ),
+    (
+        "path-dependency",
+        "a dependency comes from a path, not from crates.io",
+    ),
+    (
+        "no-single-binary",
+        "the crate must have exactly one binary target (the guest module)",
+    ),
+    // forbid-unsafe
+    (
+        "unsafe-not-forbidden",
+        "the crate root does not have `#![forbid(unsafe_code)]`",
+    ),
+    // cargo-deny
+    (
+        "cargo-deny-missing",
+        "cargo-deny is not installed: the dependency policy was not measured",
+    ),
+    (
+        "denied-crate",
+        "a dependency is not on the guest allowlist (or is banned)",
+    ),
+    (
+        "duplicate-crate",
+        "two versions of one crate are in the dependency tree",
+    ),
+    ("denied-licence", "a dependency's licence is not allowed"),
+    ("denied-source", "a dependency comes from a source other than crates.io"),
+    ("deny-failed", "cargo-deny failed without a finding it could name"),
+    // reproducible-build
+    (
+        "build-failed",
+        "the crate does not build `--locked --offline` for wasm32-wasip1",
+    ),
+    (
+        "build-timeout",
+        "the build did not finish within the time limit",
+    ),
+    (
+        "non-reproducible-build",
+        "two isolated builds of the same source gave different modules",
+    ),
+];
+
+/// The description of an intake code (gate codes and static-analysis codes).
+pub fn description(code: &str) -> Option<&'static str> {
+    CODES
+        .iter()
+        .find(|(c, _)| *c == code)
+        .map(|(_, d)| *d)
+        .or_else(|| {
+            analysis::Code::ALL
+                .iter()
+                .find(|c| c.as_str() == code)
+                .map(|c| c.description())
+        })
+}

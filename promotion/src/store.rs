@@ -1,0 +1,650 @@
+//! The proposal store: an OCI image layout (`oci-layout`, `index.json`, `blobs/sha256/…`).
+//!
+//! Every path is opened through one [`cap_std::fs::Dir`] for the store root, and the only names
+//! ever joined to it are fixed (`index.json`, `blobs/sha256`) or hex digests computed here: no
+//! name from a submission becomes a path. Blobs are content-addressed and immutable; every file
+//! is written to a temporary name, fsynced, renamed into place and the directory fsynced.
+//! Writers hold an exclusive lock on `airlock.lock` while they read and rewrite `index.json`.
+
+use std::collections::HashMap;
+use std::io::{Read, Write};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
+
+use cap_std::ambient_authority;
+use cap_std::fs::{Dir, OpenOptions};
+use oci_spec::image::{Descriptor, Digest as OciDigest, ImageIndex, ImageManifest, MediaType};
+use serde::Serialize;
+use sha2::{Digest as _, Sha256};
+
+use crate::PromotionError;
+use crate::receipt::Receipt;
+
+/// Media type of a wasm artifact's config (CNCF wasm OCI artifact layout).
+pub const WASM_CONFIG_MEDIA_TYPE: &str = "application/vnd.wasm.config.v0+json";
+/// Media type of a wasm module layer.
+pub const WASM_LAYER_MEDIA_TYPE: &str = "application/wasm";
+/// Artifact type (and layer media type) of a gate receipt.
+pub const RECEIPT_MEDIA_TYPE: &str = "application/vnd.airlock.receipt.v1+json";
+/// The OCI empty descriptor's media type and content.
+pub const EMPTY_MEDIA_TYPE: &str = "application/vnd.oci.empty.v1+json";
+const EMPTY_JSON: &[u8] = b"{}";
+
+/// Annotation: what an index entry is (`candidate` or `receipt` or another artifact kind).
+pub const ANN_KIND: &str = "dev.airlock.kind";
+/// Annotation: skill name.
+pub const ANN_SKILL_NAME: &str = "dev.airlock.skill.name";
+/// Annotation: skill version.
+pub const ANN_SKILL_VERSION: &str = "dev.airlock.skill.version";
+/// Annotation: candidate status (`awaiting-review`, `rejected`, later `promoted` …).
+pub const ANN_STATUS: &str = "dev.airlock.status";
+/// Annotation: module digest (`sha256:`).
+pub const ANN_MODULE_DIGEST: &str = "dev.airlock.module.digest";
+/// Annotation: gate name of a receipt.
+pub const ANN_GATE: &str = "dev.airlock.gate";
+/// Annotation: verdict of a receipt.
+pub const ANN_VERDICT: &str = "dev.airlock.verdict";
+/// Annotation: the manifest digest an artifact refers to (mirrors its `subject`).
+pub const ANN_SUBJECT: &str = "dev.airlock.subject";
+/// OCI annotation: the reference name (`oci:STORE:REF`).
+pub const ANN_REF_NAME: &str = "org.opencontainers.image.ref.name";
+
+const LOCK_FILE: &str = "airlock.lock";
+const INDEX: &str = "index.json";
+const LAYOUT: &str = "oci-layout";
+const BLOBS: &str = "blobs/sha256";
+
+static TEMP_COUNTER: AtomicU64 = AtomicU64::new(0);
+
+/// An open proposal store.
+#[derive(Debug)]
+pub struct Store {
+    root: Dir,
+    path: PathBuf,
+}
+
+/// The exclusive writer lock; released on drop.
+#[derive(Debug)]
+pub struct StoreLock {
+    _file: std::fs::File,
+}
+
+/// A candidate as listed in `index.json`.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize)]
+pub struct CandidateEntry {
+    /// `sha256:` of the candidate manifest.
+    pub manifest_digest: String,
+    /// `sha256:` of the module (the implementation digest).
+    pub module_digest: String,
+    /// Skill name.
+    pub skill_name: String,
+    /// Skill version.
+    pub skill_version: String,
+    /// Status annotation.
+    pub status: String,
+    /// `org.opencontainers.image.ref.name`.
+    pub reference: String,
+}
+
+/// What [`Store::record_candidate`] wrote.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize)]
+pub struct Recorded {
+    /// The candidate.
+    pub candidate: CandidateEntry,
+    /// Manifest digests of the receipts attached, in order.
+    pub receipts: Vec<String>,
+    /// True when the same module was already a candidate for this skill version.
+    pub existed: bool,
+}
+
+fn io(what: impl Into<String>) -> impl FnOnce(std::io::Error) -> PromotionError {
+    let what = what.into();
+    move |source| PromotionError::Io { what, source }
+}
+
+fn corrupt(message: impl Into<String>) -> PromotionError {
+    PromotionError::Store {
+        message: message.into(),
+    }
+}
+
+/// `sha256:<hex>` of `bytes`.
+pub fn sha256(bytes: &[u8]) -> String {
+    format!("sha256:{}", hex::encode(Sha256::digest(bytes)))
+}
+
+/// The lowercase hex of a `sha256:` digest, validated (64 hex digits).
+pub fn digest_hex(digest: &str) -> Option<&str> {
+    let hex = digest.strip_prefix("sha256:")?;
+    (hex.len() == 64 && hex.bytes().all(|b| b.is_ascii_digit() || (b'a'..=b'f').contains(&b)))
+        .then_some(hex)
+}
+
+/// Canonical JSON: object keys sorted, no whitespace. Same value, same bytes, same digest.
+pub fn canonical_json<T: Serialize>(value: &T) -> Result<Vec<u8>, serde_json::Error> {
+    fn sort(v: serde_json::Value) -> serde_json::Value {
+        match v {
+            serde_json::Value::Object(m) => {
+                let mut entries: Vec<(String, serde_json::Value)> = m.into_iter().collect();
+                entries.sort_by(|a, b| a.0.cmp(&b.0));
+                serde_json::Value::Object(entries.into_iter().map(|(k, v)| (k, sort(v))).collect())
+            }
+            serde_json::Value::Array(a) => serde_json::Value::Array(a.into_iter().map(sort).collect()),
+            other => other,
+        }
+    }
+    serde_json::to_vec(&sort(serde_json::to_value(value)?))
+}
+
+fn descriptor(media_type: &str, bytes: &[u8]) -> Result<Descriptor, PromotionError> {
+    let digest: OciDigest = sha256(bytes)
+        .parse()
+        .map_err(|e| corrupt(format!("digest: {e}")))?;
+    Ok(Descriptor::new(
+        MediaType::from(media_type),
+        bytes.len() as u64,
+        digest,
+    ))
+}
+
+impl Store {
+    /// Opens the store at `path`, creating an empty layout when the directory does not exist
+    /// or is empty.
+    pub fn open_or_init(path: &Path) -> Result<Self, PromotionError> {
+        if !path.exists() {
+            std::fs::create_dir_all(path)
+                .map_err(io(format!("cannot create store `{}`", path.display())))?;
+        }
+        let root = Dir::open_ambient_dir(path, ambient_authority())
+            .map_err(io(format!("cannot open store `{}`", path.display())))?;
+        let store = Self {
+            root,
+            path: path.to_owned(),
+        };
+        let _lock = store.lock()?;
+        if !store.root.exists(LAYOUT) {
+            store.root.create_dir_all(BLOBS).map_err(io("cannot create blobs"))?;
+            store.write_atomic(
+                INDEX,
+                &canonical_json(&empty_index())
+                    .map_err(|e| corrupt(format!("cannot encode index: {e}")))?,
+            )?;
+            store.write_atomic(LAYOUT, br#"{"imageLayoutVersion":"1.0.0"}"#)?;
+        }
+        store.index()?;
+        Ok(store)
+    }
+
+    /// Opens an existing store (an error when `path` holds no OCI layout).
+    pub fn open(path: &Path) -> Result<Self, PromotionError> {
+        let root = Dir::open_ambient_dir(path, ambient_authority())
+            .map_err(io(format!("cannot open store `{}`", path.display())))?;
+        if !root.exists(LAYOUT) {
+            return Err(corrupt(format!(
+                "`{}` is not a store (no oci-layout)",
+                path.display()
+            )));
+        }
+        Ok(Self {
+            root,
+            path: path.to_owned(),
+        })
+    }
+
+    /// The store's path, as given.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Takes the exclusive writer lock (blocks until free).
+    pub fn lock(&self) -> Result<StoreLock, PromotionError> {
+        let mut opts = OpenOptions::new();
+        opts.create(true).write(true).truncate(false);
+        let file = self
+            .root
+            .open_with(LOCK_FILE, &opts)
+            .map_err(io("cannot open store lock"))?
+            .into_std();
+        file.lock().map_err(io("cannot lock store"))?;
+        Ok(StoreLock { _file: file })
+    }
+
+    /// Writes `bytes` to `name` atomically: temp file, fsync, rename, fsync of the directory.
+    fn write_atomic(&self, name: &str, bytes: &[u8]) -> Result<(), PromotionError> {
+        let (dir_name, file_name) = match name.rsplit_once('/') {
+            Some((d, f)) => (d, f),
+            None => (".", name),
+        };
+        let dir = self
+            .root
+            .open_dir(dir_name)
+            .map_err(io(format!("cannot open `{dir_name}`")))?;
+        let tmp = format!(
+            ".tmp-{}-{}-{}",
+            std::process::id(),
+            TEMP_COUNTER.fetch_add(1, Ordering::Relaxed),
+            file_name
+        );
+        let mut opts = OpenOptions::new();
+        opts.write(true).create_new(true);
+        let result = (|| {
+            let mut f = dir.open_with(&tmp, &opts)?;
+            f.write_all(bytes)?;
+            f.sync_all()?;
+            drop(f);
+            dir.rename(&tmp, &dir, file_name)?;
+            dir.try_clone()?.into_std_file().sync_all()
+        })();
+        if result.is_err() {
+            let _ = dir.remove_file(&tmp);
+        }
+        result.map_err(io(format!("cannot write `{name}`")))
+    }
+
+    /// Stores a blob (idempotent) and returns its descriptor.
+    pub fn put_blob(&self, media_type: &str, bytes: &[u8]) -> Result<Descriptor, PromotionError> {
+        let d = descriptor(media_type, bytes)?;
+        let digest = d.digest().to_string();
+        let hex = digest_hex(&digest).ok_or_else(|| corrupt("bad digest"))?;
+        let name = format!("{BLOBS}/{hex}");
+        if self.root.exists(&name) {
+            // Immutable: an existing blob must hold exactly these bytes.
+            self.read_blob(&digest)?;
+        } else {
+            self.write_atomic(&name, bytes)?;
+        }
+        Ok(d)
+    }
+
+    /// Reads a blob and checks its digest (a mismatch is a tampered store).
+    pub fn read_blob(&self, digest: &str) -> Result<Vec<u8>, PromotionError> {
+        let hex =
+            digest_hex(digest).ok_or_else(|| corrupt(format!("bad digest `{digest}`")))?;
+        let mut bytes = Vec::new();
+        self.root
+            .open(format!("{BLOBS}/{hex}"))
+            .and_then(|mut f| f.read_to_end(&mut bytes))
+            .map_err(io(format!("cannot read blob `{digest}`")))?;
+        if sha256(&bytes) != digest {
+            return Err(corrupt(format!("blob `{digest}` does not match its digest")));
+        }
+        Ok(bytes)
+    }
+
+    /// The parsed `index.json`.
+    pub fn index(&self) -> Result<ImageIndex, PromotionError> {
+        let f = self
+            .root
+            .open(INDEX)
+            .map_err(io("cannot read index.json"))?;
+        ImageIndex::from_reader(f.into_std()).map_err(|e| corrupt(format!("index.json: {e}")))
+    }
+
+    fn write_index(&self, index: &ImageIndex) -> Result<(), PromotionError> {
+        let bytes =
+            canonical_json(index).map_err(|e| corrupt(format!("cannot encode index: {e}")))?;
+        self.write_atomic(INDEX, &bytes)
+    }
+
+    /// Every candidate in the index, in index order.
+    pub fn candidates(&self) -> Result<Vec<CandidateEntry>, PromotionError> {
+        Ok(self
+            .index()?
+            .manifests()
+            .iter()
+            .filter_map(candidate_entry)
+            .collect())
+    }
+
+    /// The candidate whose manifest digest or module digest is `digest` (the latest one when a
+    /// module was submitted under several skill versions).
+    pub fn find_candidate(&self, digest: &str) -> Result<Option<CandidateEntry>, PromotionError> {
+        Ok(self
+            .candidates()?
+            .into_iter()
+            .rev()
+            .find(|c| c.manifest_digest == digest || c.module_digest == digest))
+    }
+
+    /// The manifest digests of artifacts whose subject is `manifest_digest`, with their index
+    /// annotations, in index order.
+    pub fn referrers(
+        &self,
+        manifest_digest: &str,
+    ) -> Result<Vec<(String, HashMap<String, String>)>, PromotionError> {
+        Ok(self
+            .index()?
+            .manifests()
+            .iter()
+            .filter_map(|d| {
+                let ann = d.annotations().clone().unwrap_or_default();
+                (ann.get(ANN_SUBJECT).map(String::as_str) == Some(manifest_digest))
+                    .then(|| (d.digest().to_string(), ann))
+            })
+            .collect())
+    }
+
+    /// The receipts attached to a candidate manifest, in index order.
+    pub fn receipts(&self, manifest_digest: &str) -> Result<Vec<Receipt>, PromotionError> {
+        let mut out = Vec::new();
+        for (digest, ann) in self.referrers(manifest_digest)? {
+            if ann.get(ANN_KIND).map(String::as_str) != Some("receipt") {
+                continue;
+            }
+            let manifest = self.manifest(&digest)?;
+            let layer = manifest
+                .layers()
+                .first()
+                .ok_or_else(|| corrupt(format!("receipt `{digest}` has no layer")))?;
+            let bytes = self.read_blob(&layer.digest().to_string())?;
+            let r: Receipt = serde_json::from_slice(&bytes)
+                .map_err(|e| corrupt(format!("receipt `{digest}`: {e}")))?;
+            out.push(r);
+        }
+        Ok(out)
+    }
+
+    /// Reads and parses a manifest blob.
+    pub fn manifest(&self, digest: &str) -> Result<ImageManifest, PromotionError> {
+        let bytes = self.read_blob(digest)?;
+        ImageManifest::from_reader(bytes.as_slice())
+            .map_err(|e| corrupt(format!("manifest `{digest}`: {e}")))
+    }
+
+    /// Sets the status annotation of a candidate's index entry (the manifest is immutable; the
+    /// status is bookkeeping in `index.json`).
+    pub fn set_status(&self, manifest_digest: &str, status: &str) -> Result<(), PromotionError> {
+        let _lock = self.lock()?;
+        let mut index = self.index()?;
+        let mut found = false;
+        for d in index.manifests_mut().iter_mut() {
+            if d.digest().to_string() == manifest_digest && candidate_entry(d).is_some() {
+                let mut ann = d.annotations().clone().unwrap_or_default();
+                ann.insert(ANN_STATUS.to_owned(), status.to_owned());
+                d.set_annotations(Some(ann));
+                found = true;
+            }
+        }
+        if !found {
+            return Err(corrupt(format!("no candidate `{manifest_digest}`")));
+        }
+        self.write_index(&index)
+    }
+
+    /// Records a candidate module for `name@version` with `status`, and attaches `receipts`
+    /// (each an artifact whose `subject` is the candidate manifest). One lock, one index write.
+    pub fn record_candidate(
+        &self,
+        module: &[u8],
+        name: &str,
+        version: &str,
+        status: &str,
+        actor: &str,
+        receipts: &[Receipt],
+    ) -> Result<Recorded, PromotionError> {
+        let _lock = self.lock()?;
+        let mut index = self.index()?;
+        let module_digest = sha256(module);
+        let existing = index
+            .manifests()
+            .iter()
+            .filter_map(candidate_entry)
+            .find(|c| {
+                c.module_digest == module_digest && c.skill_name == name && c.skill_version == version
+            });
+        let existed = existing.is_some();
+        let candidate_desc = match &existing {
+            Some(c) => index
+                .manifests()
+                .iter()
+                .find(|d| d.digest().to_string() == c.manifest_digest)
+                .cloned()
+                .ok_or_else(|| corrupt("index changed under the lock"))?,
+            None => self.write_candidate_manifest(module, name, version, actor)?,
+        };
+        let manifest_digest = candidate_desc.digest().to_string();
+        let reference = reference(name, version, &module_digest);
+        let mut entry = Descriptor::new(
+            MediaType::ImageManifest,
+            candidate_desc.size(),
+            candidate_desc.digest().clone(),
+        );
+        entry.set_artifact_type(Some(MediaType::from(WASM_CONFIG_MEDIA_TYPE)));
+        let ann: HashMap<String, String> = [
+            (ANN_REF_NAME, reference.as_str()),
+            (ANN_KIND, "candidate"),
+            (ANN_SKILL_NAME, name),
+            (ANN_SKILL_VERSION, version),
+            (ANN_MODULE_DIGEST, module_digest.as_str()),
+            (ANN_STATUS, status),
+        ]
+        .into_iter()
+        .map(|(k, v)| (k.to_owned(), v.to_owned()))
+        .collect();
+        entry.set_annotations(Some(ann));
+        let mut manifests: Vec<Descriptor> = index
+            .manifests()
+            .iter()
+            .filter(|d| d.digest().to_string() != manifest_digest)
+            .cloned()
+            .collect();
+        manifests.push(entry.clone());
+        let mut receipt_digests = Vec::new();
+        for r in receipts {
+            let bytes = r
+                .to_bytes()
+                .map_err(|e| corrupt(format!("cannot encode receipt: {e}")))?;
+            let extra = [
+                (ANN_KIND, "receipt"),
+                (ANN_GATE, r.gate.name.as_str()),
+                (ANN_VERDICT, r.verdict.as_str()),
+            ];
+            let d = self.write_artifact(&entry, RECEIPT_MEDIA_TYPE, &bytes, &extra, &r.ended_at)?;
+            receipt_digests.push(d.digest().to_string());
+            manifests.push(d);
+        }
+        index.set_manifests(manifests);
+        self.write_index(&index)?;
+        Ok(Recorded {
+            candidate: CandidateEntry {
+                manifest_digest,
+                module_digest,
+                skill_name: name.to_owned(),
+                skill_version: version.to_owned(),
+                status: status.to_owned(),
+                reference,
+            },
+            receipts: receipt_digests,
+            existed,
+        })
+    }
+
+    /// Attaches an artifact (e.g. a signed attestation) to a candidate manifest and lists it in
+    /// the index. `kind` becomes the `dev.airlock.kind` annotation.
+    pub fn attach(
+        &self,
+        manifest_digest: &str,
+        kind: &str,
+        artifact_type: &str,
+        bytes: &[u8],
+    ) -> Result<String, PromotionError> {
+        let _lock = self.lock()?;
+        let mut index = self.index()?;
+        let subject = index
+            .manifests()
+            .iter()
+            .find(|d| d.digest().to_string() == manifest_digest)
+            .cloned()
+            .ok_or_else(|| corrupt(format!("no manifest `{manifest_digest}` in the index")))?;
+        let d = self.write_artifact(
+            &subject,
+            artifact_type,
+            bytes,
+            &[(ANN_KIND, kind)],
+            &crate::receipt::now(),
+        )?;
+        let digest = d.digest().to_string();
+        let mut manifests = index.manifests().clone();
+        manifests.push(d);
+        index.set_manifests(manifests);
+        self.write_index(&index)?;
+        Ok(digest)
+    }
+
+    /// Writes an artifact manifest (empty config, one layer) whose subject is `subject` and
+    /// returns its index descriptor.
+    fn write_artifact(
+        &self,
+        subject: &Descriptor,
+        artifact_type: &str,
+        bytes: &[u8],
+        extra: &[(&str, &str)],
+        created: &str,
+    ) -> Result<Descriptor, PromotionError> {
+        let layer = self.put_blob(artifact_type, bytes)?;
+        let config = self.put_blob(EMPTY_MEDIA_TYPE, EMPTY_JSON)?;
+        let mut subject_desc = Descriptor::new(
+            MediaType::ImageManifest,
+            subject.size(),
+            subject.digest().clone(),
+        );
+        subject_desc.set_artifact_type(subject.artifact_type().clone());
+        let mut ann: HashMap<String, String> = HashMap::new();
+        ann.insert(
+            "org.opencontainers.image.created".to_owned(),
+            created.to_owned(),
+        );
+        let manifest = manifest_value(
+            &config,
+            &[layer],
+            Some(artifact_type),
+            Some(&subject_desc),
+            &ann,
+        )?;
+        let d = self.put_blob(MediaType::ImageManifest.to_string().as_str(), &manifest)?;
+        let mut entry = Descriptor::new(MediaType::ImageManifest, d.size(), d.digest().clone());
+        entry.set_artifact_type(Some(MediaType::from(artifact_type)));
+        let mut index_ann: HashMap<String, String> = extra
+            .iter()
+            .map(|(k, v)| ((*k).to_owned(), (*v).to_owned()))
+            .collect();
+        index_ann.insert(ANN_SUBJECT.to_owned(), subject.digest().to_string());
+        entry.set_annotations(Some(index_ann));
+        Ok(entry)
+    }
+
+    /// Writes the candidate's config, layer and manifest blobs; returns the manifest descriptor.
+    fn write_candidate_manifest(
+        &self,
+        module: &[u8],
+        name: &str,
+        version: &str,
+        actor: &str,
+    ) -> Result<Descriptor, PromotionError> {
+        let created = crate::receipt::now();
+        let mut layer = self.put_blob(WASM_LAYER_MEDIA_TYPE, module)?;
+        let mut layer_ann = HashMap::new();
+        layer_ann.insert(
+            "org.opencontainers.image.title".to_owned(),
+            format!("{name}.wasm"),
+        );
+        layer.set_annotations(Some(layer_ann));
+        let config = serde_json::json!({
+            "created": created,
+            "author": actor,
+            "architecture": "wasm",
+            "os": "wasip1",
+            "layerDigests": [layer.digest().to_string()],
+        });
+        let config_bytes =
+            canonical_json(&config).map_err(|e| corrupt(format!("config: {e}")))?;
+        let config = self.put_blob(WASM_CONFIG_MEDIA_TYPE, &config_bytes)?;
+        let ann: HashMap<String, String> = [
+            ("org.opencontainers.image.created", created.as_str()),
+            ("org.opencontainers.image.title", name),
+            ("org.opencontainers.image.version", version),
+            (
+                "org.opencontainers.image.description",
+                "airlock candidate planner module",
+            ),
+            ("org.opencontainers.image.authors", actor),
+            (ANN_SKILL_NAME, name),
+            (ANN_SKILL_VERSION, version),
+        ]
+        .into_iter()
+        .map(|(k, v)| (k.to_owned(), v.to_owned()))
+        .collect();
+        let manifest = manifest_value(&config, &[layer], None, None, &ann)?;
+        let d = self.put_blob(MediaType::ImageManifest.to_string().as_str(), &manifest)?;
+        let mut out = Descriptor::new(MediaType::ImageManifest, d.size(), d.digest().clone());
+        out.set_artifact_type(Some(MediaType::from(WASM_CONFIG_MEDIA_TYPE)));
+        Ok(out)
+    }
+}
+
+fn empty_index() -> serde_json::Value {
+    serde_json::json!({
+        "schemaVersion": 2,
+        "mediaType": "application/vnd.oci.image.index.v1+json",
+        "manifests": [],
+    })
+}
+
+fn manifest_value(
+    config: &Descriptor,
+    layers: &[Descriptor],
+    artifact_type: Option<&str>,
+    subject: Option<&Descriptor>,
+    annotations: &HashMap<String, String>,
+) -> Result<Vec<u8>, PromotionError> {
+    let mut m = serde_json::json!({
+        "schemaVersion": 2,
+        "mediaType": "application/vnd.oci.image.manifest.v1+json",
+        "config": config,
+        "layers": layers,
+        "annotations": annotations,
+    });
+    if let Some(obj) = m.as_object_mut() {
+        if let Some(t) = artifact_type {
+            obj.insert("artifactType".to_owned(), serde_json::json!(t));
+        }
+        if let Some(s) = subject {
+            obj.insert(
+                "subject".to_owned(),
+                serde_json::to_value(s).map_err(|e| corrupt(format!("subject: {e}")))?,
+            );
+        }
+    }
+    // Round-trip through the OCI type so what is written is a valid image manifest.
+    let parsed: ImageManifest = serde_json::from_value(m.clone())
+        .map_err(|e| corrupt(format!("manifest does not follow the OCI spec: {e}")))?;
+    canonical_json(&parsed).map_err(|e| corrupt(format!("manifest: {e}")))
+}
+
+fn candidate_entry(d: &Descriptor) -> Option<CandidateEntry> {
+    let ann = d.annotations().as_ref()?;
+    if ann.get(ANN_KIND).map(String::as_str) != Some("candidate") {
+        return None;
+    }
+    let get = |k: &str| ann.get(k).cloned().unwrap_or_default();
+    Some(CandidateEntry {
+        manifest_digest: d.digest().to_string(),
+        module_digest: get(ANN_MODULE_DIGEST),
+        skill_name: get(ANN_SKILL_NAME),
+        skill_version: get(ANN_SKILL_VERSION),
+        status: get(ANN_STATUS),
+        reference: get(ANN_REF_NAME),
+    })
+}
+
+/// The reference name of a candidate (`oci:STORE:REF`): the skill name with `_` as `-` (OCI
+/// reference names have no `_`), the version and 12 hex digits of the module digest.
+pub fn reference(name: &str, version: &str, module_digest: &str) -> String {
+    let short: String = module_digest
+        .strip_prefix("sha256:")
+        .unwrap_or(module_digest)
+        .chars()
+        .take(12)
+        .collect();
+    format!("{}-{version}-{short}", name.replace('_', "-"))
+}

@@ -1,0 +1,131 @@
+//! The engine configuration and the one epoch ticker thread per engine.
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::thread::JoinHandle;
+use std::time::Duration;
+
+use wasmtime::{Config, Engine, InstanceAllocationStrategy, PoolingAllocationConfig};
+
+use crate::RunnerError;
+
+/// Period of the epoch ticker. The wall deadline is enforced to within about one tick.
+pub(crate) const TICK: Duration = Duration::from_millis(5);
+
+/// Instance slots in the pooling allocator: the most invocations that can run at once.
+pub(crate) const POOL_SLOTS: u32 = 64;
+
+/// Guard region after each linear-memory slot.
+const GUARD_BYTES: u64 = 2 * 1024 * 1024;
+
+const WASM_PAGE: u64 = 65_536;
+
+/// Builds the engine configuration for `policy`. Returns the config and a description of the
+/// settings that matter for compiled code (part of the compiled-module cache key).
+pub(crate) fn config(policy: &policy::RunnerPolicy) -> Result<(Config, String), RunnerError> {
+    let limits = &policy.limits;
+    let refuses = |name: &str| policy.refused_features.iter().any(|r| r == name);
+    let bad = |what: &str| RunnerError::Engine(format!("{what} does not fit this host"));
+    let reservation = limits.memory_bytes.div_ceil(WASM_PAGE) * WASM_PAGE;
+    let reservation_usize = usize::try_from(reservation).map_err(|_| bad("memory_bytes"))?;
+    let stack = usize::try_from(limits.stack_bytes).map_err(|_| bad("stack_bytes"))?;
+    let tables = usize::try_from(limits.table_elements).map_err(|_| bad("table_elements"))?;
+
+    let mut pool = PoolingAllocationConfig::default();
+    pool.total_core_instances(POOL_SLOTS)
+        .total_memories(POOL_SLOTS)
+        .total_tables(POOL_SLOTS)
+        .total_gc_heaps(POOL_SLOTS)
+        .max_memories_per_module(1)
+        .max_tables_per_module(1)
+        .max_memory_size(reservation_usize)
+        .table_elements(tables)
+        // Keep a small warm prefix of each slot resident; the rest is decommitted on reuse.
+        .linear_memory_keep_resident(64 * 1024)
+        .table_keep_resident(16 * 1024);
+
+    let mut c = Config::new();
+    c.consume_fuel(true)
+        .epoch_interruption(true)
+        .max_wasm_stack(stack)
+        .cranelift_nan_canonicalization(true)
+        .relaxed_simd_deterministic(true)
+        .wasm_relaxed_simd(!refuses("relaxed-simd") && !refuses("simd"))
+        .wasm_simd(!refuses("simd"))
+        .wasm_tail_call(!refuses("tail-call"))
+        .wasm_multi_memory(!refuses("multi-memory"))
+        .wasm_memory64(!refuses("memory64"))
+        .wasm_gc(!refuses("gc"))
+        .wasm_function_references(!refuses("gc"))
+        .wasm_exceptions(!refuses("exceptions") && !refuses("gc"))
+        .wasm_stack_switching(false)
+        .wasm_component_model(false)
+        .wasm_reference_types(true)
+        .wasm_bulk_memory(true)
+        .wasm_multi_value(true)
+        .memory_reservation(reservation)
+        .memory_reservation_for_growth(0)
+        .memory_guard_size(GUARD_BYTES)
+        .memory_may_move(false)
+        .allocation_strategy(InstanceAllocationStrategy::Pooling(pool));
+    let settings = format!(
+        "fuel=on epoch=on nan-canonical=on relaxed-simd-deterministic=on stack={stack} \
+         reservation={reservation} guard={GUARD_BYTES} refused={}",
+        policy.refused_features.join(",")
+    );
+    Ok((c, settings))
+}
+
+/// Builds the engine for `policy`.
+pub(crate) fn engine(policy: &policy::RunnerPolicy) -> Result<(Engine, String), RunnerError> {
+    let (config, settings) = config(policy)?;
+    let engine = Engine::new(&config).map_err(|e| RunnerError::Engine(format!("{e:#}")))?;
+    Ok((engine, settings))
+}
+
+/// The single thread that advances the engine's epoch every [`TICK`]; stopped on drop.
+#[derive(Debug)]
+pub(crate) struct Ticker {
+    stop: Arc<AtomicBool>,
+    thread: Option<JoinHandle<()>>,
+}
+
+impl Ticker {
+    pub(crate) fn start(engine: &Engine) -> Result<Self, RunnerError> {
+        let stop = Arc::new(AtomicBool::new(false));
+        let weak = engine.weak();
+        let flag = Arc::clone(&stop);
+        let thread = std::thread::Builder::new()
+            .name("airlock-epoch".to_owned())
+            .spawn(move || {
+                while !flag.load(Ordering::Relaxed) {
+                    std::thread::park_timeout(TICK);
+                    match weak.upgrade() {
+                        Some(engine) => engine.increment_epoch(),
+                        None => break,
+                    }
+                }
+            })
+            .map_err(|e| RunnerError::Engine(format!("cannot start the epoch thread: {e}")))?;
+        Ok(Self {
+            stop,
+            thread: Some(thread),
+        })
+    }
+}
+
+impl Drop for Ticker {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(t) = self.thread.take() {
+            t.thread().unpark();
+            let _ = t.join();
+        }
+    }
+}
+
+/// Epoch ticks that cover `deadline_ms` (one extra for the partial tick in progress).
+pub(crate) fn deadline_ticks(deadline_ms: u64) -> u64 {
+    let tick_ms = u64::try_from(TICK.as_millis()).unwrap_or(1).max(1);
+    deadline_ms.div_ceil(tick_ms).saturating_add(1)
+}

@@ -1,0 +1,418 @@
+//! `cargo xtask <command>`: workspace automation.
+//!
+//! - `build-guests`: builds every guest crate under `guests/` (a crate with `src/main.rs`) with
+//!   `--release --locked --target wasm32-wasip1` into cargo's target directory, with the build
+//!   machine's paths remapped (`<workspace>` → `/airlock`, `<cargo home>` → `/cargo`,
+//!   `<target dir>` → `/target`) so the bytes do not depend on where the checkout lives; checks
+//!   each module's imports against `policies/runner.toml`; copies `<name>.wasm` to
+//!   `guests/wasm/`; prints name, size and sha256.
+//! - `repro`: two clean builds in two fresh temporary target directories; fails unless every
+//!   guest's digest is identical.
+//! - `test [ARGS…]`: `build-guests`, then `cargo test --workspace --locked ARGS…`.
+
+use std::ffi::OsString;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::process::{Command, ExitCode};
+
+use sha2::{Digest, Sha256};
+
+const TARGET: &str = "wasm32-wasip1";
+
+type Result<T, E = String> = std::result::Result<T, E>;
+
+fn main() -> ExitCode {
+    let mut args = std::env::args().skip(1);
+    let cmd = args.next();
+    let rest: Vec<String> = args.collect();
+    let result = match cmd.as_deref() {
+        Some("build-guests") if rest.is_empty() => build_guests().map(|_| ()),
+        Some("repro") if rest.is_empty() => repro(),
+        Some("test") => test(&rest),
+        Some("help" | "--help" | "-h") => {
+            print!("{USAGE}");
+            Ok(())
+        }
+        Some(other) => Err(format!("unknown command or argument: `{other} {}`\n\n{USAGE}", rest.join(" "))),
+        None => Err(format!("missing command\n\n{USAGE}")),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("xtask: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+const USAGE: &str = "usage: cargo xtask <command>
+
+commands:
+  build-guests   build every guest (release, locked, wasm32-wasip1, remapped paths), copy
+                 them to guests/wasm/ and print name, size and sha256
+  repro          two clean builds in fresh temporary target dirs; fail unless the digests agree
+  test [ARGS]    build-guests, then `cargo test --workspace --locked ARGS`
+";
+
+/// One built guest.
+struct Built {
+    name: String,
+    path: PathBuf,
+    size: u64,
+    sha256: String,
+}
+
+fn cargo() -> OsString {
+    std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into())
+}
+
+fn run(cmd: &mut Command) -> Result<()> {
+    let status = cmd
+        .status()
+        .map_err(|e| format!("cannot run `{:?}`: {e}", cmd.get_program()))?;
+    if status.success() {
+        Ok(())
+    } else {
+        Err(format!("`{}` failed ({status})", describe(cmd)))
+    }
+}
+
+fn describe(cmd: &Command) -> String {
+    let mut s = cmd.get_program().to_string_lossy().into_owned();
+    for a in cmd.get_args() {
+        s.push(' ');
+        s.push_str(&a.to_string_lossy());
+    }
+    s
+}
+
+fn output(cmd: &mut Command) -> Result<String> {
+    let out = cmd
+        .output()
+        .map_err(|e| format!("cannot run `{}`: {e}", describe(cmd)))?;
+    if !out.status.success() {
+        return Err(format!(
+            "`{}` failed: {}",
+            describe(cmd),
+            String::from_utf8_lossy(&out.stderr).trim()
+        ));
+    }
+    String::from_utf8(out.stdout).map_err(|_| format!("`{}` printed non-UTF-8", describe(cmd)))
+}
+
+/// The workspace root (the directory of the root `Cargo.toml`).
+fn workspace_root() -> Result<PathBuf> {
+    let manifest = output(Command::new(cargo()).args(["locate-project", "--workspace", "--message-format", "plain"]))?;
+    Path::new(manifest.trim())
+        .parent()
+        .map(Path::to_path_buf)
+        .ok_or_else(|| format!("unexpected manifest path `{}`", manifest.trim()))
+}
+
+/// Cargo's configured target directory for this workspace.
+fn default_target_dir(root: &Path) -> Result<PathBuf> {
+    let meta = output(
+        Command::new(cargo())
+            .current_dir(root)
+            .args(["metadata", "--format-version", "1", "--no-deps", "--locked"]),
+    )?;
+    let v: serde_json::Value = serde_json::from_str(&meta).map_err(|e| format!("cargo metadata: {e}"))?;
+    v.get("target_directory")
+        .and_then(|t| t.as_str())
+        .map(PathBuf::from)
+        .ok_or_else(|| "cargo metadata has no `target_directory`".to_owned())
+}
+
+fn cargo_home() -> Result<PathBuf> {
+    if let Some(h) = std::env::var_os("CARGO_HOME") {
+        return Ok(PathBuf::from(h));
+    }
+    std::env::var_os("HOME")
+        .map(|h| PathBuf::from(h).join(".cargo"))
+        .ok_or_else(|| "neither CARGO_HOME nor HOME is set".to_owned())
+}
+
+/// Guest crates: `guests/<name>/` with a `Cargo.toml` and a `src/main.rs`, sorted by name.
+fn guests(root: &Path) -> Result<Vec<String>> {
+    let dir = root.join("guests");
+    let mut names = Vec::new();
+    let entries = std::fs::read_dir(&dir).map_err(|e| format!("cannot read `{}`: {e}", dir.display()))?;
+    for entry in entries {
+        let entry = entry.map_err(|e| format!("cannot read `{}`: {e}", dir.display()))?;
+        let p = entry.path();
+        if p.join("Cargo.toml").is_file() && p.join("src/main.rs").is_file() {
+            if let Some(name) = p.file_name().and_then(|n| n.to_str()) {
+                names.push(name.to_owned());
+            }
+        }
+    }
+    names.sort();
+    if names.is_empty() {
+        return Err(format!("no guest crates under `{}`", dir.display()));
+    }
+    Ok(names)
+}
+
+fn remap(from: &Path, to: &str) -> String {
+    format!("--remap-path-prefix={}={to}", from.display())
+}
+
+/// `cargo build --release --locked --target wasm32-wasip1` of every guest into `target_dir`.
+fn build_into(root: &Path, target_dir: &Path) -> Result<Vec<Built>> {
+    let names = guests(root)?;
+    // rustc applies the last matching remapping: the target dir (which may lie inside the
+    // workspace) goes last.
+    let flags = [
+        remap(&cargo_home()?, "/cargo"),
+        remap(root, "/airlock"),
+        remap(target_dir, "/target"),
+    ];
+    let mut cmd = Command::new(cargo());
+    cmd.current_dir(root)
+        .args(["build", "--release", "--locked", "--target", TARGET, "--target-dir"])
+        .arg(target_dir)
+        .env("CARGO_ENCODED_RUSTFLAGS", flags.join("\u{1f}"))
+        .env_remove("RUSTFLAGS");
+    for n in &names {
+        cmd.args(["-p", n]);
+    }
+    eprintln!("xtask: building {} guests into {}", names.len(), target_dir.display());
+    run(&mut cmd)?;
+    let allow = allowed_imports(root)?;
+    let mut built = Vec::new();
+    for name in names {
+        let path = target_dir.join(TARGET).join("release").join(format!("{name}.wasm"));
+        let bytes = std::fs::read(&path).map_err(|e| format!("cannot read `{}`: {e}", path.display()))?;
+        let imports = wasm_imports(&bytes).map_err(|e| format!("`{name}.wasm`: {e}"))?;
+        let forbidden: Vec<String> = imports
+            .iter()
+            .filter(|(m, f)| !(m == "wasi_snapshot_preview1" && allow.iter().any(|a| a == f)))
+            .map(|(m, f)| format!("{m}::{f}"))
+            .collect();
+        if !forbidden.is_empty() {
+            return Err(format!(
+                "`{name}.wasm` imports what policies/runner.toml does not allow: {}",
+                forbidden.join(", ")
+            ));
+        }
+        built.push(Built {
+            size: bytes.len() as u64,
+            sha256: hex::encode(Sha256::digest(&bytes)),
+            name,
+            path,
+        });
+    }
+    Ok(built)
+}
+
+fn allowed_imports(root: &Path) -> Result<Vec<String>> {
+    let p = policy::Policies::load(&root.join("policies")).map_err(|e| format!("policies: {e}"))?;
+    Ok(p.runner.imports.allowed().to_vec())
+}
+
+fn table(built: &[Built]) -> String {
+    let w = built.iter().map(|b| b.name.len()).max().unwrap_or(4).max(5);
+    let mut s = format!("{:<w$}  {:>9}  sha256\n", "guest", "bytes");
+    for b in built {
+        let _ = writeln!(s, "{:<w$}  {:>9}  {}", b.name, b.size, b.sha256);
+    }
+    s
+}
+
+fn build_guests() -> Result<Vec<Built>> {
+    let root = workspace_root()?;
+    let target_dir = default_target_dir(&root)?;
+    let built = build_into(&root, &target_dir)?;
+    let out = root.join("guests").join("wasm");
+    std::fs::create_dir_all(&out).map_err(|e| format!("cannot create `{}`: {e}", out.display()))?;
+    for b in &built {
+        let dest = out.join(format!("{}.wasm", b.name));
+        std::fs::copy(&b.path, &dest).map_err(|e| format!("cannot copy to `{}`: {e}", dest.display()))?;
+    }
+    print!("{}", table(&built));
+    println!(
+        "modules: {}/{TARGET}/release/<name>.wasm, copied to guests/wasm/<name>.wasm",
+        target_dir.display()
+    );
+    Ok(built)
+}
+
+fn repro() -> Result<()> {
+    let root = workspace_root()?;
+    let base = std::env::temp_dir();
+    let dirs: Vec<PathBuf> = (1..=2)
+        .map(|i| base.join(format!("airlock-repro-{}-{i}", std::process::id())))
+        .collect();
+    let result = (|| {
+        let mut builds = Vec::new();
+        for d in &dirs {
+            if d.exists() {
+                std::fs::remove_dir_all(d).map_err(|e| format!("cannot clear `{}`: {e}", d.display()))?;
+            }
+            builds.push(build_into(&root, d)?);
+        }
+        Ok::<_, String>(builds)
+    })();
+    for d in &dirs {
+        let _ = std::fs::remove_dir_all(d);
+    }
+    let builds = result?;
+    let (a, b) = match builds.as_slice() {
+        [a, b] => (a, b),
+        _ => return Err("expected two builds".to_owned()),
+    };
+    let w = a.iter().map(|x| x.name.len()).max().unwrap_or(4).max(5);
+    println!("{:<w$}  {:>9}  {:<64}  same", "guest", "bytes", "sha256 (build 1)");
+    let mut differ = Vec::new();
+    for (x, y) in a.iter().zip(b) {
+        let same = x.name == y.name && x.sha256 == y.sha256;
+        println!("{:<w$}  {:>9}  {}  {}", x.name, x.size, x.sha256, if same { "yes" } else { "NO" });
+        if !same {
+            println!("{:<w$}  {:>9}  {}  (build 2)", y.name, y.size, y.sha256);
+            differ.push(x.name.clone());
+        }
+    }
+    if a.len() != b.len() {
+        return Err("the two builds produced different guest sets".to_owned());
+    }
+    if differ.is_empty() {
+        println!("repro: {} guests, two clean builds, identical digests", a.len());
+        Ok(())
+    } else {
+        Err(format!("not reproducible: {}", differ.join(", ")))
+    }
+}
+
+fn test(extra: &[String]) -> Result<()> {
+    build_guests()?;
+    let root = workspace_root()?;
+    run(Command::new(cargo())
+        .current_dir(root)
+        .args(["test", "--workspace", "--locked"])
+        .args(extra))
+}
+
+/// The `(module, name)` of every import of a wasm module (just enough of the binary format).
+fn wasm_imports(bytes: &[u8]) -> Result<Vec<(String, String)>> {
+    let mut r = Reader { bytes, at: 0 };
+    if r.take(8)? != b"\0asm\x01\0\0\0" {
+        return Err("not a wasm core module".to_owned());
+    }
+    let mut imports = Vec::new();
+    while r.at < bytes.len() {
+        let id = r.byte()?;
+        let len = r.leb()? as usize;
+        let body = r.take(len)?;
+        if id != 2 {
+            continue;
+        }
+        let mut s = Reader { bytes: body, at: 0 };
+        for _ in 0..s.leb()? {
+            let module = s.name()?;
+            let field = s.name()?;
+            match s.byte()? {
+                0 => {
+                    s.leb()?;
+                }
+                1 => {
+                    s.byte()?;
+                    s.limits()?;
+                }
+                2 => s.limits()?,
+                3 => {
+                    s.byte()?;
+                    s.byte()?;
+                }
+                4 => {
+                    s.byte()?;
+                    s.leb()?;
+                }
+                k => return Err(format!("unknown import kind {k}")),
+            }
+            imports.push((module, field));
+        }
+    }
+    Ok(imports)
+}
+
+struct Reader<'a> {
+    bytes: &'a [u8],
+    at: usize,
+}
+
+impl<'a> Reader<'a> {
+    fn take(&mut self, n: usize) -> Result<&'a [u8]> {
+        let s = self
+            .bytes
+            .get(self.at..self.at.saturating_add(n))
+            .ok_or_else(|| "truncated module".to_owned())?;
+        self.at += n;
+        Ok(s)
+    }
+
+    fn byte(&mut self) -> Result<u8> {
+        self.take(1).map(|b| b[0])
+    }
+
+    fn leb(&mut self) -> Result<u64> {
+        let mut v = 0u64;
+        for shift in (0..64).step_by(7) {
+            let b = self.byte()?;
+            v |= u64::from(b & 0x7f) << shift;
+            if b & 0x80 == 0 {
+                return Ok(v);
+            }
+        }
+        Err("bad LEB128".to_owned())
+    }
+
+    fn name(&mut self) -> Result<String> {
+        let n = self.leb()? as usize;
+        String::from_utf8(self.take(n)?.to_vec()).map_err(|_| "non-UTF-8 name".to_owned())
+    }
+
+    fn limits(&mut self) -> Result<()> {
+        let flags = self.byte()?;
+        self.leb()?;
+        if flags & 1 != 0 {
+            self.leb()?;
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn reads_imports_of_a_hand_made_module() {
+        // (module (import "wasi_snapshot_preview1" "fd_write" (func (type 0)))
+        //         (import "env" "mem" (memory 1 2)))
+        let mut m = b"\0asm\x01\0\0\0".to_vec();
+        m.extend([1, 4, 1, 0x60, 0, 0]); // type section: one () -> ()
+        let mut imp = vec![2];
+        imp.push(22);
+        imp.extend(b"wasi_snapshot_preview1");
+        imp.push(8);
+        imp.extend(b"fd_write");
+        imp.extend([0, 0]);
+        imp.push(3);
+        imp.extend(b"env");
+        imp.push(3);
+        imp.extend(b"mem");
+        imp.extend([2, 1, 1, 2]);
+        m.extend([2, imp.len() as u8]);
+        m.extend(imp);
+        let got = wasm_imports(&m).unwrap();
+        assert_eq!(
+            got,
+            vec![
+                ("wasi_snapshot_preview1".to_owned(), "fd_write".to_owned()),
+                ("env".to_owned(), "mem".to_owned())
+            ]
+        );
+        assert!(wasm_imports(b"\0asm\x02\0\0\0").is_err());
+        assert!(wasm_imports(&m[..m.len() - 3]).is_err());
+    }
+}
