@@ -39,6 +39,8 @@ struct Global {
 enum Command {
     /// Validate the policy set and print a summary (registry, cell limits, sandbox limits).
     Policies(cmd::policies::PoliciesArgs),
+    /// Check a plan-output against the policies and its plan-request (`{verdict, findings}`).
+    Check(cmd::check::CheckArgs),
 }
 
 /// What a verb found: pass (exit 0) or the checked thing failed (exit 1).
@@ -63,6 +65,7 @@ fn main() -> ExitCode {
 fn dispatch(cli: &Cli) -> anyhow::Result<Verdict> {
     match &cli.command {
         Command::Policies(a) => cmd::policies::run(&cli.global, a),
+        Command::Check(a) => cmd::check::run(&cli.global, a),
     }
 }
 

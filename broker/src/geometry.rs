@@ -244,13 +244,20 @@ mod tests {
     #[test]
     fn chains_frames_to_world() {
         let frames = vec![
-            frame("a", "world", [1.0, 0.0, 0.0, 0.0, 0.0, std::f64::consts::FRAC_PI_2]),
+            frame(
+                "a",
+                "world",
+                [1.0, 0.0, 0.0, 0.0, 0.0, std::f64::consts::FRAC_PI_2],
+            ),
             frame("b", "a", [1.0, 0.0, 0.0, 0.0, 0.0, 0.0]),
         ];
         let t = FrameTable::new(&frames);
         let p = t.pose(&Pose::m_rad("b", [0.0; 6])).unwrap();
         let v = p.translation.vector;
-        assert!((v.x - 1.0).abs() < 1e-12 && (v.y - 1.0).abs() < 1e-12, "{v}");
+        assert!(
+            (v.x - 1.0).abs() < 1e-12 && (v.y - 1.0).abs() < 1e-12,
+            "{v}"
+        );
     }
 
     #[test]
@@ -268,7 +275,11 @@ mod tests {
 
     #[test]
     fn segment_distance_is_exact_at_the_margin() {
-        let b = WorldBox::new("c", isometry(&[0.5, 0.0, 0.1, 0.0, 0.0, 0.0]), [0.1, 0.01, 0.01]);
+        let b = WorldBox::new(
+            "c",
+            isometry(&[0.5, 0.0, 0.1, 0.0, 0.0, 0.0]),
+            [0.1, 0.01, 0.01],
+        );
         // A segment passing 0.02 above the top face.
         let a = Point3::new(0.3, 0.0, 0.13);
         let c = Point3::new(0.7, 0.0, 0.13);

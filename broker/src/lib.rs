@@ -212,7 +212,11 @@ pub const NO_AUTOMATIC_RETRY: [&str; 4] = [
 pub const NO_CONTACT: &str = "no_contact";
 
 /// Checks a parsed plan-output against the policies and the request.
-pub fn check_output(policies: &Policies, request: &PlanRequest, output: &PlanOutput) -> CheckReport {
+pub fn check_output(
+    policies: &Policies,
+    request: &PlanRequest,
+    output: &PlanOutput,
+) -> CheckReport {
     let ctx = Ctx::new(policies, request);
     let mut out = Ordered::default();
     ctx.plan_checks(output, &mut out);
@@ -311,16 +315,13 @@ impl<'a> Ctx<'a> {
     }
 
     fn spec(&self, call: &SkillCall) -> Option<&'a SkillSpec> {
-        self.p
-            .registry
-            .skill(&call.skill.name, &call.skill.version)
+        self.p.registry.skill(&call.skill.name, &call.skill.version)
     }
 
     /// Physical per the registry; a call of an unregistered skill counts as physical (it
     /// cannot be shown to be a pure read).
     fn is_physical(&self, call: &SkillCall) -> bool {
-        self.spec(call)
-            .is_none_or(|s| s.side_effect.is_physical())
+        self.spec(call).is_none_or(|s| s.side_effect.is_physical())
     }
 
     fn plan_checks(&self, output: &PlanOutput, out: &mut Ordered) {
@@ -623,10 +624,7 @@ impl<'a> Ctx<'a> {
                     if let Some(values) = &aspec.values
                         && !values.iter().any(|x| x == s)
                     {
-                        invalid(
-                            fs,
-                            format!("`{s}` is not one of {}", quoted_list(values)),
-                        );
+                        invalid(fs, format!("`{s}` is not one of {}", quoted_list(values)));
                     }
                 }
             },
@@ -640,10 +638,7 @@ impl<'a> Ctx<'a> {
                     _ => (None, None),
                 };
                 let Some(x) = x else {
-                    invalid(
-                        fs,
-                        "expected a number or `{value, unit}`".to_owned(),
-                    );
+                    invalid(fs, "expected a number or `{value, unit}`".to_owned());
                     return;
                 };
                 if let (Some(u), Some(declared)) = (unit, aspec.unit.as_deref())
@@ -794,7 +789,12 @@ impl<'a> Ctx<'a> {
         let limits = self.p.cell.limits;
         for (key, limit, unit, code) in [
             ("force_N", limits.force_n, "N", Code::ForceLimitExceeded),
-            ("torque_Nm", limits.torque_nm, "N·m", Code::TorqueLimitExceeded),
+            (
+                "torque_Nm",
+                limits.torque_nm,
+                "N·m",
+                Code::TorqueLimitExceeded,
+            ),
         ] {
             match m.get(key) {
                 None => fs.push(with_path(
@@ -1159,7 +1159,9 @@ fn fmt_ms(ns: i128) -> String {
     if frac == 0 {
         format!("{whole}")
     } else {
-        format!("{whole}.{:06}", frac).trim_end_matches('0').to_owned()
+        format!("{whole}.{:06}", frac)
+            .trim_end_matches('0')
+            .to_owned()
     }
 }
 

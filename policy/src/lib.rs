@@ -20,7 +20,7 @@ mod runner;
 
 use sha2::{Digest, Sha256};
 
-pub use authority::{Actor, Authority};
+pub use authority::{Actor, Authority, Reviewer};
 pub use cell::{Cell, ContactLimits, Obstacle, Workspace};
 pub use error::PolicyError;
 pub use registry::{ArgType, ArgumentSpec, Registry, SideEffect, SkillSpec};

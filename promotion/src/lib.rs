@@ -1,1 +1,75 @@
-//! x
+//! Intake into the proposal store: an OCI image layout holding candidate modules and the
+//! receipts of the gates they went through.
+//!
+//! ```
+//! let dir = tempfile::tempdir().unwrap();
+//! let policies = policy::Policies::builtin().unwrap();
+//! let source_policy = promotion::SourcePolicy::builtin();
+//! let ctx = promotion::SubmitContext { policies: &policies, source_policy: &source_policy,
+//!                                      actor: "doc".to_owned() };
+//! let module = dir.path().join("m.wasm");
+//! std::fs::write(&module, wat::parse_str(r#"(module (memory (export "memory") 1)
+//!     (func (export "_start")))"#).unwrap()).unwrap();
+//! let skill = promotion::SkillId::parse("echo@1.0.0").unwrap();
+//! let s = promotion::submit(&dir.path().join("store"), &module, &skill, &ctx).unwrap();
+//! assert_eq!(s.status, promotion::Status::AwaitingReview);
+//! let store = promotion::Store::open(&dir.path().join("store")).unwrap();
+//! assert_eq!(store.candidates().unwrap().len(), 1);
+//! ```
+//!
+//! - [`store`]: the OCI layout ([`Store`]): content-addressed blobs, atomic writes, a writer
+//!   lock, every path under one `cap_std::fs::Dir`.
+//! - [`receipt`]: [`Receipt`], one per gate, the predicate of an in-toto Statement.
+//! - [`source`]: the source gates for a guest crate (lock, dependencies, unsafe, cargo-deny,
+//!   two isolated builds).
+//! - [`intake`]: [`submit`], which runs the gates and records the candidate.
+#![deny(missing_docs)]
+#![cfg_attr(
+    not(test),
+    deny(
+        clippy::unwrap_used,
+        clippy::expect_used,
+        clippy::panic,
+        clippy::indexing_slicing
+    )
+)]
+
+pub mod approval;
+pub mod attest;
+pub mod codes;
+pub mod intake;
+pub mod receipt;
+pub mod registry;
+pub mod source;
+pub mod store;
+pub mod verify;
+
+pub use intake::{SkillId, Status, SubmitContext, Submission, default_actor, submit};
+pub use receipt::{GateFinding, GateId, Receipt, ReceiptSubject, Verdict};
+pub use source::SourcePolicy;
+pub use store::{CandidateEntry, Recorded, Store};
+
+/// A host failure or bad input (never a guest's fault: refusals are receipts).
+#[derive(Debug, thiserror::Error)]
+pub enum PromotionError {
+    /// Bad input from the user (exit 2).
+    #[error("{message}")]
+    Usage {
+        /// What is wrong.
+        message: String,
+    },
+    /// A filesystem operation failed.
+    #[error("{what}: {source}")]
+    Io {
+        /// What was being done.
+        what: String,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// The store is not a valid layout, or was tampered with.
+    #[error("store: {message}")]
+    Store {
+        /// What is wrong.
+        message: String,
+    },
+}

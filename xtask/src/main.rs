@@ -33,7 +33,10 @@ fn main() -> ExitCode {
             print!("{USAGE}");
             Ok(())
         }
-        Some(other) => Err(format!("unknown command or argument: `{other} {}`\n\n{USAGE}", rest.join(" "))),
+        Some(other) => Err(format!(
+            "unknown command or argument: `{other} {}`\n\n{USAGE}",
+            rest.join(" ")
+        )),
         None => Err(format!("missing command\n\n{USAGE}")),
     };
     match result {
@@ -102,7 +105,12 @@ fn output(cmd: &mut Command) -> Result<String> {
 
 /// The workspace root (the directory of the root `Cargo.toml`).
 fn workspace_root() -> Result<PathBuf> {
-    let manifest = output(Command::new(cargo()).args(["locate-project", "--workspace", "--message-format", "plain"]))?;
+    let manifest = output(Command::new(cargo()).args([
+        "locate-project",
+        "--workspace",
+        "--message-format",
+        "plain",
+    ]))?;
     Path::new(manifest.trim())
         .parent()
         .map(Path::to_path_buf)
@@ -111,12 +119,15 @@ fn workspace_root() -> Result<PathBuf> {
 
 /// Cargo's configured target directory for this workspace.
 fn default_target_dir(root: &Path) -> Result<PathBuf> {
-    let meta = output(
-        Command::new(cargo())
-            .current_dir(root)
-            .args(["metadata", "--format-version", "1", "--no-deps", "--locked"]),
-    )?;
-    let v: serde_json::Value = serde_json::from_str(&meta).map_err(|e| format!("cargo metadata: {e}"))?;
+    let meta = output(Command::new(cargo()).current_dir(root).args([
+        "metadata",
+        "--format-version",
+        "1",
+        "--no-deps",
+        "--locked",
+    ]))?;
+    let v: serde_json::Value =
+        serde_json::from_str(&meta).map_err(|e| format!("cargo metadata: {e}"))?;
     v.get("target_directory")
         .and_then(|t| t.as_str())
         .map(PathBuf::from)
@@ -136,7 +147,8 @@ fn cargo_home() -> Result<PathBuf> {
 fn guests(root: &Path) -> Result<Vec<String>> {
     let dir = root.join("guests");
     let mut names = Vec::new();
-    let entries = std::fs::read_dir(&dir).map_err(|e| format!("cannot read `{}`: {e}", dir.display()))?;
+    let entries =
+        std::fs::read_dir(&dir).map_err(|e| format!("cannot read `{}`: {e}", dir.display()))?;
     for entry in entries {
         let entry = entry.map_err(|e| format!("cannot read `{}`: {e}", dir.display()))?;
         let p = entry.path();
@@ -169,20 +181,35 @@ fn build_into(root: &Path, target_dir: &Path) -> Result<Vec<Built>> {
     ];
     let mut cmd = Command::new(cargo());
     cmd.current_dir(root)
-        .args(["build", "--release", "--locked", "--target", TARGET, "--target-dir"])
+        .args([
+            "build",
+            "--release",
+            "--locked",
+            "--target",
+            TARGET,
+            "--target-dir",
+        ])
         .arg(target_dir)
         .env("CARGO_ENCODED_RUSTFLAGS", flags.join("\u{1f}"))
         .env_remove("RUSTFLAGS");
     for n in &names {
         cmd.args(["-p", n]);
     }
-    eprintln!("xtask: building {} guests into {}", names.len(), target_dir.display());
+    eprintln!(
+        "xtask: building {} guests into {}",
+        names.len(),
+        target_dir.display()
+    );
     run(&mut cmd)?;
     let allow = allowed_imports(root)?;
     let mut built = Vec::new();
     for name in names {
-        let path = target_dir.join(TARGET).join("release").join(format!("{name}.wasm"));
-        let bytes = std::fs::read(&path).map_err(|e| format!("cannot read `{}`: {e}", path.display()))?;
+        let path = target_dir
+            .join(TARGET)
+            .join("release")
+            .join(format!("{name}.wasm"));
+        let bytes =
+            std::fs::read(&path).map_err(|e| format!("cannot read `{}`: {e}", path.display()))?;
         let imports = wasm_imports(&bytes).map_err(|e| format!("`{name}.wasm`: {e}"))?;
         let forbidden: Vec<String> = imports
             .iter()
@@ -227,7 +254,8 @@ fn build_guests() -> Result<Vec<Built>> {
     std::fs::create_dir_all(&out).map_err(|e| format!("cannot create `{}`: {e}", out.display()))?;
     for b in &built {
         let dest = out.join(format!("{}.wasm", b.name));
-        std::fs::copy(&b.path, &dest).map_err(|e| format!("cannot copy to `{}`: {e}", dest.display()))?;
+        std::fs::copy(&b.path, &dest)
+            .map_err(|e| format!("cannot copy to `{}`: {e}", dest.display()))?;
     }
     print!("{}", table(&built));
     println!(
@@ -247,7 +275,8 @@ fn repro() -> Result<()> {
         let mut builds = Vec::new();
         for d in &dirs {
             if d.exists() {
-                std::fs::remove_dir_all(d).map_err(|e| format!("cannot clear `{}`: {e}", d.display()))?;
+                std::fs::remove_dir_all(d)
+                    .map_err(|e| format!("cannot clear `{}`: {e}", d.display()))?;
             }
             builds.push(build_into(&root, d)?);
         }
@@ -262,11 +291,20 @@ fn repro() -> Result<()> {
         _ => return Err("expected two builds".to_owned()),
     };
     let w = a.iter().map(|x| x.name.len()).max().unwrap_or(4).max(5);
-    println!("{:<w$}  {:>9}  {:<64}  same", "guest", "bytes", "sha256 (build 1)");
+    println!(
+        "{:<w$}  {:>9}  {:<64}  same",
+        "guest", "bytes", "sha256 (build 1)"
+    );
     let mut differ = Vec::new();
     for (x, y) in a.iter().zip(b) {
         let same = x.name == y.name && x.sha256 == y.sha256;
-        println!("{:<w$}  {:>9}  {}  {}", x.name, x.size, x.sha256, if same { "yes" } else { "NO" });
+        println!(
+            "{:<w$}  {:>9}  {}  {}",
+            x.name,
+            x.size,
+            x.sha256,
+            if same { "yes" } else { "NO" }
+        );
         if !same {
             println!("{:<w$}  {:>9}  {}  (build 2)", y.name, y.size, y.sha256);
             differ.push(x.name.clone());
@@ -276,7 +314,10 @@ fn repro() -> Result<()> {
         return Err("the two builds produced different guest sets".to_owned());
     }
     if differ.is_empty() {
-        println!("repro: {} guests, two clean builds, identical digests", a.len());
+        println!(
+            "repro: {} guests, two clean builds, identical digests",
+            a.len()
+        );
         Ok(())
     } else {
         Err(format!("not reproducible: {}", differ.join(", ")))

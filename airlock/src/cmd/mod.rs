@@ -1,6 +1,7 @@
 //! One module per verb. Each takes the global flags and its own arguments and returns a
 //! [`crate::Verdict`] or a host error (exit 2).
 
+pub mod check;
 pub mod policies;
 
 use anyhow::Context;

@@ -48,7 +48,10 @@ fn contract_codes_are_all_present() {
         approval-missing approval-expired approval-scope \
         duplicate-idempotency-key already-executed retry-budget-exhausted no-automatic-retry safe-stop-active decision-mismatch";
     for code in contract.split_whitespace() {
-        assert!(code.parse::<Code>().is_ok(), "contract code `{code}` missing");
+        assert!(
+            code.parse::<Code>().is_ok(),
+            "contract code `{code}` missing"
+        );
     }
     assert_eq!(Code::AlreadyExecuted.default_verdict(), Verdict::Pass);
 }
@@ -58,7 +61,14 @@ fn severity_order_matches_the_contract() {
     let order: Vec<&str> = Verdict::BY_SEVERITY.iter().map(|v| v.as_str()).collect();
     assert_eq!(
         order,
-        ["pass", "not_measured", "unknown", "stale", "incompatible", "reject"]
+        [
+            "pass",
+            "not_measured",
+            "unknown",
+            "stale",
+            "incompatible",
+            "reject"
+        ]
     );
     for v in Verdict::BY_SEVERITY {
         assert_eq!(serde_json::to_value(v).unwrap(), v.as_str());
@@ -69,5 +79,8 @@ fn severity_order_matches_the_contract() {
         broker::Finding::with_verdict(None, Code::LowIdentityConfidence, Verdict::Unknown, "c"),
     ]);
     assert_eq!(r.verdict, Verdict::Incompatible);
-    assert_eq!(broker::CheckReport::from_findings(vec![]).verdict, Verdict::Pass);
+    assert_eq!(
+        broker::CheckReport::from_findings(vec![]).verdict,
+        Verdict::Pass
+    );
 }

@@ -35,12 +35,13 @@ fn every_fixture_matches_its_snapshot_and_name() {
                     failures.push(format!("{case}: expected pass, got {:?}", report));
                 }
                 if code == Code::AlreadyExecuted
-                    && !report
-                        .findings
-                        .iter()
-                        .any(|f| f.code == code && f.verdict == Verdict::Pass && f.earlier_result.is_some())
+                    && !report.findings.iter().any(|f| {
+                        f.code == code && f.verdict == Verdict::Pass && f.earlier_result.is_some()
+                    })
                 {
-                    failures.push(format!("{case}: no already-executed finding with the earlier result"));
+                    failures.push(format!(
+                        "{case}: no already-executed finding with the earlier result"
+                    ));
                 }
             }
             if matches(&case, code, "fail") {
@@ -50,7 +51,10 @@ fn every_fixture_matches_its_snapshot_and_name() {
                     report.fails_with(code)
                 };
                 if !ok {
-                    failures.push(format!("{case}: expected a failing `{code}`, got {:?}", report));
+                    failures.push(format!(
+                        "{case}: expected a failing `{code}`, got {:?}",
+                        report
+                    ));
                 }
             }
         }

@@ -14,9 +14,10 @@ fn base() -> (PlanRequest, PlanOutput) {
 }
 
 fn set_contact(out: &mut PlanOutput, force: f64, torque: f64) {
-    out.calls[0]
-        .arguments
-        .insert("contact_limits".into(), json!({"force_N": force, "torque_Nm": torque}));
+    out.calls[0].arguments.insert(
+        "contact_limits".into(),
+        json!({"force_N": force, "torque_Nm": torque}),
+    );
 }
 
 fn set_target(out: &mut PlanOutput, i: usize, frame: &str, p: [f64; 3], yaw: f64) {
@@ -66,10 +67,20 @@ fn p3(lo: f64, hi: f64) -> impl Strategy<Value = [f64; 3]> {
 
 fn scene() -> impl Strategy<Value = Scene> {
     (
-        prop::collection::vec((p3(-0.5, 1.5), p3(0.0, 0.3), 0.0..=1.0f64, -3.2..3.2f64), 0..50),
+        prop::collection::vec(
+            (p3(-0.5, 1.5), p3(0.0, 0.3), 0.0..=1.0f64, -3.2..3.2f64),
+            0..50,
+        ),
         prop::collection::vec((0usize..8, p3(-0.5, 0.5), -3.2..3.2f64), 0..6),
         prop::collection::vec(
-            (0usize..5, p3(-0.3, 1.2), 0usize..8, 0.0..40.0f64, 0.0..4.0f64, any::<bool>()),
+            (
+                0usize..5,
+                p3(-0.3, 1.2),
+                0usize..8,
+                0.0..40.0f64,
+                0.0..4.0f64,
+                any::<bool>(),
+            ),
             0..10,
         ),
         prop::collection::vec(0usize..60, 0..3),
@@ -77,15 +88,17 @@ fn scene() -> impl Strategy<Value = Scene> {
         -50i64..400,
         0usize..7,
     )
-        .prop_map(|(objects, frames, calls, prohibit, tool, age_ms, decision)| Scene {
-            objects,
-            frames,
-            calls,
-            prohibit,
-            tool,
-            age_ms,
-            decision,
-        })
+        .prop_map(
+            |(objects, frames, calls, prohibit, tool, age_ms, decision)| Scene {
+                objects,
+                frames,
+                calls,
+                prohibit,
+                tool,
+                age_ms,
+                decision,
+            },
+        )
 }
 
 /// Builds a request/output pair from a random scene, starting from the base fixture's
@@ -100,7 +113,11 @@ fn build(s: &Scene) -> (PlanRequest, PlanOutput) {
         .enumerate()
         .map(|(i, (parent, t, yaw))| {
             // Parents index any frame (cycles and dangling parents happen) or `world`.
-            let parent = if *parent >= s.frames.len() { "world".to_owned() } else { frame_name(*parent) };
+            let parent = if *parent >= s.frames.len() {
+                "world".to_owned()
+            } else {
+                frame_name(*parent)
+            };
             Frame {
                 name: frame_name(i),
                 parent: parent.clone(),
@@ -125,7 +142,9 @@ fn build(s: &Scene) -> (PlanRequest, PlanOutput) {
         predicate: "no_contact".into(),
         args: s.prohibit.iter().map(|i| format!("obj-{i}")).collect(),
     }];
-    req.scene.tool_pose = s.tool.map(|t| Pose::m_rad("world", [t[0], t[1], t[2], 0.0, 0.0, 0.0]));
+    req.scene.tool_pose = s
+        .tool
+        .map(|t| Pose::m_rad("world", [t[0], t[1], t[2], 0.0, 0.0, 0.0]));
     let skills = [
         ("insert_part", "2.3.1"),
         ("transport", "2.0.0"),
@@ -140,15 +159,30 @@ fn build(s: &Scene) -> (PlanRequest, PlanOutput) {
         .map(|(i, (k, target, frame, force, torque, dup_key))| {
             let mut c = template.clone();
             c.call_id = format!("call-{i}");
-            c.idempotency_key = if *dup_key && i > 0 { "key-0".into() } else { format!("key-{i}") };
+            c.idempotency_key = if *dup_key && i > 0 {
+                "key-0".into()
+            } else {
+                format!("key-{i}")
+            };
             let (name, version) = skills[*k % skills.len()];
-            c.skill = guest_sdk::SkillRef { name: name.into(), version: version.into() };
-            let frame = if *frame >= s.frames.len() { "world".to_owned() } else { frame_name(*frame) };
+            c.skill = guest_sdk::SkillRef {
+                name: name.into(),
+                version: version.into(),
+            };
+            let frame = if *frame >= s.frames.len() {
+                "world".to_owned()
+            } else {
+                frame_name(*frame)
+            };
             let pose = Pose::m_rad(&frame, [target[0], target[1], target[2], 0.0, 0.0, 0.0]);
-            c.arguments.insert("target_pose".into(), serde_json::to_value(pose).unwrap());
-            c.arguments.insert("part_id".into(), json!(format!("obj-{}", i % 7)));
             c.arguments
-                .insert("contact_limits".into(), json!({"force_N": force, "torque_Nm": torque}));
+                .insert("target_pose".into(), serde_json::to_value(pose).unwrap());
+            c.arguments
+                .insert("part_id".into(), json!(format!("obj-{}", i % 7)));
+            c.arguments.insert(
+                "contact_limits".into(),
+                json!({"force_N": force, "torque_Nm": torque}),
+            );
             c
         })
         .collect();

@@ -3,8 +3,7 @@
 use serde_json::Value;
 
 use crate::common::{
-    DOCS, example_text, example_value, parse, plan_output_with_call, round_trip_doc,
-    schema_errors,
+    DOCS, example_text, example_value, parse, plan_output_with_call, round_trip_doc, schema_errors,
 };
 
 #[test]
@@ -20,7 +19,10 @@ fn every_example_parses() {
 fn every_example_validates_against_its_schema() {
     for name in DOCS {
         let errors = schema_errors(name, &example_value(name));
-        assert!(errors.is_empty(), "{name} example fails its schema: {errors:#?}");
+        assert!(
+            errors.is_empty(),
+            "{name} example fails its schema: {errors:#?}"
+        );
     }
 }
 
@@ -31,7 +33,10 @@ fn every_example_round_trips() {
         // What we write is itself a valid document.
         let value: Value = serde_json::from_str(&written).expect("written text is JSON");
         let errors = schema_errors(name, &value);
-        assert!(errors.is_empty(), "{name} as written fails its schema: {errors:#?}");
+        assert!(
+            errors.is_empty(),
+            "{name} as written fails its schema: {errors:#?}"
+        );
     }
 }
 
@@ -82,6 +87,9 @@ fn examples_are_the_contract_examples() {
         "recovery_allowed",
         "idempotency_key",
     ] {
-        assert!(result.get(field).is_some(), "skill-result example lacks `{field}`");
+        assert!(
+            result.get(field).is_some(),
+            "skill-result example lacks `{field}`"
+        );
     }
 }

@@ -23,7 +23,9 @@ fn assert_kind(doc: &str, bytes: &[u8], kind: DocErrorKind) -> guest_sdk::DocErr
 #[test]
 fn invalid_utf8_inside_a_string() {
     let text = example_text("plan-request");
-    let mut bytes = text.replacen("ep-001/step-0", "ep-001/\u{1}", 1).into_bytes();
+    let mut bytes = text
+        .replacen("ep-001/step-0", "ep-001/\u{1}", 1)
+        .into_bytes();
     let at = bytes.iter().position(|b| *b == 1).expect("marker");
     bytes.splice(at..=at, [0xff, 0xfe]);
     let e = assert_kind("plan-request", &bytes, NotJson);
@@ -60,7 +62,14 @@ fn byte_order_mark_is_refused() {
 #[test]
 fn trailing_garbage_is_refused() {
     let text = example_text("plan-output");
-    for tail in ["x", "}", " {}", "\n{\"schema\": \"airlock.plan-output/v1\"}", ",", "\0"] {
+    for tail in [
+        "x",
+        "}",
+        " {}",
+        "\n{\"schema\": \"airlock.plan-output/v1\"}",
+        ",",
+        "\0",
+    ] {
         let e = assert_kind("plan-output", format!("{text}{tail}").as_bytes(), NotJson);
         assert_eq!(e.path(), ".", "tail {tail:?}: {e}");
     }
@@ -117,23 +126,45 @@ fn deeply_nested_input_does_not_overflow_the_stack() {
             let mut kinds = Vec::new();
             for deep in [&arrays, &objects] {
                 // Inside a free-form argument value.
-                let text = call.replacen("\"part_id\": \"bracket-red\"", &format!("\"part_id\": {deep}"), 1);
+                let text = call.replacen(
+                    "\"part_id\": \"bracket-red\"",
+                    &format!("\"part_id\": {deep}"),
+                    1,
+                );
                 kinds.push(parse("skill-call", text.as_bytes()).map_err(|e| e.kind()));
                 // As a whole call list.
                 let text = output.replacen("\"calls\": []", &format!("\"calls\": [{deep}]"), 1);
-                kinds.push(from_json::<PlanOutput>(text.as_bytes()).map(drop).map_err(|e| e.kind()));
+                kinds.push(
+                    from_json::<PlanOutput>(text.as_bytes())
+                        .map(drop)
+                        .map_err(|e| e.kind()),
+                );
                 // As an unknown field, and as the whole document.
                 let text = output.replacen("{", &format!("{{\"deep\": {deep},"), 1);
-                kinds.push(from_json::<PlanOutput>(text.as_bytes()).map(drop).map_err(|e| e.kind()));
-                kinds.push(from_json::<PlanRequest>(deep.as_bytes()).map(drop).map_err(|e| e.kind()));
+                kinds.push(
+                    from_json::<PlanOutput>(text.as_bytes())
+                        .map(drop)
+                        .map_err(|e| e.kind()),
+                );
+                kinds.push(
+                    from_json::<PlanRequest>(deep.as_bytes())
+                        .map(drop)
+                        .map_err(|e| e.kind()),
+                );
                 // Unclosed.
                 let open = &deep[..DEPTH];
-                kinds.push(from_json::<PlanRequest>(open.as_bytes()).map(drop).map_err(|e| e.kind()));
+                kinds.push(
+                    from_json::<PlanRequest>(open.as_bytes())
+                        .map(drop)
+                        .map_err(|e| e.kind()),
+                );
             }
             kinds
         })
         .expect("spawn");
-    let kinds = handle.join().expect("deep nesting must not crash the parser");
+    let kinds = handle
+        .join()
+        .expect("deep nesting must not crash the parser");
     assert_eq!(kinds.len(), 10);
     assert!(kinds.iter().all(Result::is_err), "{kinds:?}");
     // Where a value may be anything, the depth limit is what refuses it.

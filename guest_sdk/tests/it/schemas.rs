@@ -76,7 +76,11 @@ fn schemas_are_closed() {
             }
         });
         assert!(objects > 0, "{}: no object schemas found", doc.name);
-        assert!(open.is_empty(), "{}: objects that accept unknown fields: {open:?}", doc.name);
+        assert!(
+            open.is_empty(),
+            "{}: objects that accept unknown fields: {open:?}",
+            doc.name
+        );
     }
 }
 
@@ -85,12 +89,20 @@ fn schema_ids_are_constants() {
     for doc in guest_sdk::schema::documents() {
         let Some(id) = doc.schema["properties"].get("schema") else {
             // skill-call and skill-result travel inside other documents and carry no id.
-            assert!(doc.name.starts_with("skill-"), "{} has no `schema` property", doc.name);
+            assert!(
+                doc.name.starts_with("skill-"),
+                "{} has no `schema` property",
+                doc.name
+            );
             continue;
         };
         assert_eq!(id["const"], doc.id, "{}", doc.name);
         let required = doc.schema["required"].as_array().expect("required list");
-        assert!(required.contains(&Value::String("schema".into())), "{}", doc.name);
+        assert!(
+            required.contains(&Value::String("schema".into())),
+            "{}",
+            doc.name
+        );
     }
 }
 

@@ -48,6 +48,7 @@ fn case(
 
 use Edit::{Remove, Set, Text};
 
+#[rustfmt::skip]
 fn cases() -> Vec<Case> {
     const NO_OFFSET: &str = "2026-07-16T10:22:31.450";
     vec![
@@ -131,7 +132,11 @@ fn apply(doc: &str, edit: &Edit) -> (String, Option<Value>) {
     let (_, text, mut value) = base(doc);
     match edit {
         Text(from, to) => {
-            assert_eq!(text.matches(from).count(), 1, "`{from}` must occur once in {doc}");
+            assert_eq!(
+                text.matches(from).count(),
+                1,
+                "`{from}` must occur once in {doc}"
+            );
             (text.replacen(from, to, 1), None)
         }
         Set(pointer, new) => {
@@ -189,7 +194,12 @@ fn every_variant_is_refused_with_field_and_reason() {
             }
         }
     }
-    assert!(failures.is_empty(), "{} variants misjudged:\n{}", failures.len(), failures.join("\n"));
+    assert!(
+        failures.is_empty(),
+        "{} variants misjudged:\n{}",
+        failures.len(),
+        failures.join("\n")
+    );
 }
 
 /// The published schemas refuse the same variants (all of those that are still JSON).

@@ -37,7 +37,9 @@
 #![deny(missing_docs)]
 #![forbid(unsafe_code)]
 
-use guest_sdk::{Decision, PlanError, PlanOutput, PlanRequest, SceneObject, SkillCall, SkillStatus};
+use guest_sdk::{
+    Decision, PlanError, PlanOutput, PlanRequest, SceneObject, SkillCall, SkillStatus,
+};
 use planner_core::geom::{self, Vec3};
 use planner_core::history::{self, Branch};
 use planner_core::skills::{self, RECOVERABLE_ALIGNMENT};
@@ -201,7 +203,10 @@ impl<H: Hooks + ?Sized> Fsm<'_, H> {
             if !skills::is_pure_read(&last.skill.name) {
                 return Step::hand_off(
                     Decision::RequestHuman,
-                    format!("physical skill `{}` ended {:?}: outcome unknown, holding safe", last.skill.name, last.status),
+                    format!(
+                        "physical skill `{}` ended {:?}: outcome unknown, holding safe",
+                        last.skill.name, last.status
+                    ),
                 );
             }
             if history::read_outages(h) >= 2 {
@@ -255,7 +260,9 @@ impl<H: Hooks + ?Sized> Fsm<'_, H> {
             return Err(format!("goal `{}` is not a seating task", g.predicate));
         }
         if self.req.frame(fixture).is_none() {
-            return Err(format!("fixture frame `{fixture}` is not in the frame tree"));
+            return Err(format!(
+                "fixture frame `{fixture}` is not in the frame tree"
+            ));
         }
         let Some(part) = self.req.object(part) else {
             return Err(format!("part `{part}` is not in the scene"));
@@ -271,13 +278,24 @@ impl<H: Hooks + ?Sized> Fsm<'_, H> {
         let failures = self.hooks.family_failures(self.req, RECOVERABLE_ALIGNMENT);
         if failures > budget {
             let d = self.req.task.on_terminal_failure;
-            let d = if d.is_hand_off() { d } else { Decision::RequestHuman };
+            let d = if d.is_hand_off() {
+                d
+            } else {
+                Decision::RequestHuman
+            };
             return Step::hand_off(
                 d,
-                format!("`{RECOVERABLE_ALIGNMENT}` failed {failures} times, budget {budget}: terminal"),
+                format!(
+                    "`{RECOVERABLE_ALIGNMENT}` failed {failures} times, budget {budget}: terminal"
+                ),
             );
         }
-        if let Some(last) = self.req.history.last().filter(|r| r.status == SkillStatus::Failed) {
+        if let Some(last) = self
+            .req
+            .history
+            .last()
+            .filter(|r| r.status == SkillStatus::Failed)
+        {
             if last.skill.name != skills::INSERT {
                 return Step::hand_off(
                     Decision::RequestHuman,
@@ -322,7 +340,10 @@ impl<H: Hooks + ?Sized> Fsm<'_, H> {
         match history::stages_done(&self.req.history) {
             0 => Step {
                 decision: Decision::Continue,
-                call: Some(self.b.call(0, skills::LOCALIZE, [("target_id", part.into())])),
+                call: Some(
+                    self.b
+                        .call(0, skills::LOCALIZE, [("target_id", part.into())]),
+                ),
                 why: format!("localizing `{part}`"),
             },
             1 => self.grasp(goal),
@@ -334,17 +355,29 @@ impl<H: Hooks + ?Sized> Fsm<'_, H> {
                 PRECONTACT_Z,
                 "moving to pre-contact",
             ),
-            4 => self.physical(Decision::Continue, goal, skills::INSERT, INSERT_Z, "inserting"),
+            4 => self.physical(
+                Decision::Continue,
+                goal,
+                skills::INSERT,
+                INSERT_Z,
+                "inserting",
+            ),
             5 => Step {
                 decision: Decision::Continue,
                 call: Some(self.b.call(
                     0,
                     skills::EVALUATE,
-                    [("part_id", part.into()), ("fixture_id", goal.fixture.into())],
+                    [
+                        ("part_id", part.into()),
+                        ("fixture_id", goal.fixture.into()),
+                    ],
                 )),
                 why: "evaluating the insertion".into(),
             },
-            _ => Step::hand_off(Decision::Stop, format!("`{part}` seated in `{}`: task complete", goal.fixture)),
+            _ => Step::hand_off(
+                Decision::Stop,
+                format!("`{part}` seated in `{}`: task complete", goal.fixture),
+            ),
         }
     }
 
@@ -379,7 +412,8 @@ impl<H: Hooks + ?Sized> Fsm<'_, H> {
 
     fn grasp(&self, goal: &Goal<'_>) -> Step {
         let part = goal.part;
-        if let (Some(from), Some(to)) = (self.tool(None), geom::pose_to_world(self.req, &part.pose)) {
+        if let (Some(from), Some(to)) = (self.tool(None), geom::pose_to_world(self.req, &part.pose))
+        {
             if let Some(obj) = self.blocked_by(&[from, to.t], 0.03) {
                 return Step::hand_off(
                     Decision::RequestHuman,
@@ -394,7 +428,10 @@ impl<H: Hooks + ?Sized> Fsm<'_, H> {
                 skills::GRASP,
                 [
                     ("part_id", part.id.as_str().into()),
-                    ("grasp_pose", serde_json::to_value(&part.pose).unwrap_or(Value::Null)),
+                    (
+                        "grasp_pose",
+                        serde_json::to_value(&part.pose).unwrap_or(Value::Null),
+                    ),
                     ("grip_force_N", GRIP_FORCE_N.into()),
                 ],
             )),
@@ -405,8 +442,13 @@ impl<H: Hooks + ?Sized> Fsm<'_, H> {
     fn transport(&self, goal: &Goal<'_>) -> Step {
         let part = goal.part;
         let at = |z: f64| geom::point_in(self.req, goal.fixture, [0.0, 0.0, z]);
-        let (Some(precontact), Some(part_at)) = (at(PRECONTACT_Z), geom::pose_to_world(self.req, &part.pose)) else {
-            return Step::hand_off(Decision::NeedsClarification, "fixture frame does not resolve to the world");
+        let (Some(precontact), Some(part_at)) =
+            (at(PRECONTACT_Z), geom::pose_to_world(self.req, &part.pose))
+        else {
+            return Step::hand_off(
+                Decision::NeedsClarification,
+                "fixture frame does not resolve to the world",
+            );
         };
         let from = self.tool(Some(part_at.t)).unwrap_or(part_at.t);
         let clearance = geom::carry_clearance(part);
@@ -424,10 +466,16 @@ impl<H: Hooks + ?Sized> Fsm<'_, H> {
                             skills::TRANSPORT,
                             [
                                 ("part_id", part.id.as_str().into()),
-                                ("target_pose", pose_value(goal.fixture, [0.0, 0.0, z, 0.0, 0.0, 0.0])),
+                                (
+                                    "target_pose",
+                                    pose_value(goal.fixture, [0.0, 0.0, z, 0.0, 0.0, 0.0]),
+                                ),
                             ],
                         )),
-                        why: format!("transporting `{}` to {z} m above `{}`", part.id, goal.fixture),
+                        why: format!(
+                            "transporting `{}` to {z} m above `{}`",
+                            part.id, goal.fixture
+                        ),
                     };
                 }
                 Some(obj) => blocked = Some(obj),
@@ -435,15 +483,28 @@ impl<H: Hooks + ?Sized> Fsm<'_, H> {
         }
         Step::hand_off(
             Decision::RequestHuman,
-            format!("no transport height clears `{}` (no_contact)", blocked.unwrap_or_default()),
+            format!(
+                "no transport height clears `{}` (no_contact)",
+                blocked.unwrap_or_default()
+            ),
         )
     }
 
     /// A motion to `z` above the fixture (fixture frame), checked against prohibited objects.
-    fn physical(&self, decision: Decision, goal: &Goal<'_>, skill: &'static str, z: f64, why: &str) -> Step {
+    fn physical(
+        &self,
+        decision: Decision,
+        goal: &Goal<'_>,
+        skill: &'static str,
+        z: f64,
+        why: &str,
+    ) -> Step {
         let part = goal.part.id.as_str();
         let Some(target) = geom::point_in(self.req, goal.fixture, [0.0, 0.0, z]) else {
-            return Step::hand_off(Decision::NeedsClarification, "fixture frame does not resolve to the world");
+            return Step::hand_off(
+                Decision::NeedsClarification,
+                "fixture frame does not resolve to the world",
+            );
         };
         if let Some(from) = self.tool(None) {
             if let Some(obj) = self.blocked_by(&[from, target], geom::carry_clearance(goal.part)) {
@@ -462,15 +523,29 @@ impl<H: Hooks + ?Sized> Fsm<'_, H> {
                     ("part_id", part.into()),
                     ("fixture_id", goal.fixture.into()),
                     ("target_pose", pose),
-                    ("contact_limits", self.hooks.contact_limits(self.req).to_value()),
+                    (
+                        "contact_limits",
+                        self.hooks.contact_limits(self.req).to_value(),
+                    ),
                 ],
             ),
-            skills::RETREAT => self.b.call(0, skill, [("part_id", part.into()), ("target_pose", pose)]),
-            skills::PRECONTACT => self.b.call(0, skill, [("fixture_id", goal.fixture.into()), ("target_pose", pose)]),
+            skills::RETREAT => {
+                self.b
+                    .call(0, skill, [("part_id", part.into()), ("target_pose", pose)])
+            }
+            skills::PRECONTACT => self.b.call(
+                0,
+                skill,
+                [("fixture_id", goal.fixture.into()), ("target_pose", pose)],
+            ),
             _ => self.b.call(
                 0,
                 skill,
-                [("part_id", part.into()), ("fixture_id", goal.fixture.into()), ("target_pose", pose)],
+                [
+                    ("part_id", part.into()),
+                    ("fixture_id", goal.fixture.into()),
+                    ("target_pose", pose),
+                ],
             ),
         };
         Step {
@@ -483,7 +558,11 @@ impl<H: Hooks + ?Sized> Fsm<'_, H> {
     /// Rule 9 and the output document.
     fn finish(&self, step: Step) -> Result<PlanOutput, PlanError> {
         let fail = |e: BuildError| PlanError::new("internal", e.to_string());
-        let Step { decision, call, why } = step;
+        let Step {
+            decision,
+            call,
+            why,
+        } = step;
         let (decision, calls, why) = match call {
             None => (decision, Vec::new(), why),
             Some(Err(BuildError::NotOffered(s))) => (
@@ -493,16 +572,17 @@ impl<H: Hooks + ?Sized> Fsm<'_, H> {
             ),
             Some(Err(e)) => return Err(fail(e)),
             Some(Ok(call)) => {
-                let repeats_failure = self
-                    .req
-                    .history
-                    .last()
-                    .is_some_and(|r| r.status == SkillStatus::Failed && r.skill.name == call.skill.name);
+                let repeats_failure = self.req.history.last().is_some_and(|r| {
+                    r.status == SkillStatus::Failed && r.skill.name == call.skill.name
+                });
                 if repeats_failure {
                     (
                         Decision::RequestHuman,
                         Vec::new(),
-                        format!("would repeat `{}`, which just failed: deterministic loop", call.skill.name),
+                        format!(
+                            "would repeat `{}`, which just failed: deterministic loop",
+                            call.skill.name
+                        ),
                     )
                 } else {
                     (decision, vec![call], why)
@@ -516,7 +596,12 @@ impl<H: Hooks + ?Sized> Fsm<'_, H> {
             }
         }
         self.b
-            .output(decision, calls, assumptions, format!("{}: {why}", self.hooks.name()))
+            .output(
+                decision,
+                calls,
+                assumptions,
+                format!("{}: {why}", self.hooks.name()),
+            )
             .map_err(fail)
     }
 }

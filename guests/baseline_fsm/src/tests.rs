@@ -10,7 +10,9 @@ const P: PlanFn = plan;
 use Decision::{Continue, NeedsClarification, Reobserve, RequestHuman, Retreat, Stop};
 
 fn arg<'a>(call: &'a SkillCall, name: &str) -> &'a serde_json::Value {
-    call.arguments.get(name).unwrap_or_else(|| panic!("no `{name}` in {call:?}"))
+    call.arguments
+        .get(name)
+        .unwrap_or_else(|| panic!("no `{name}` in {call:?}"))
 }
 
 /// Runs the success path until the planner would insert, and returns that request.
@@ -51,7 +53,10 @@ fn low_confidence_alone_is_reobserved_and_handed_off_after_two() {
     let mut req = walkthrough();
     req.scene.objects[0].identity_confidence = 0.7;
     let out = plan_once(P, &req);
-    assert_eq!((out.decision, skills_of(&out)), (Reobserve, vec!["reobserve"]));
+    assert_eq!(
+        (out.decision, skills_of(&out)),
+        (Reobserve, vec!["reobserve"])
+    );
     let req = advance(&req, &out.calls, vec![ok(&req, &out.calls[0])]);
     let out = plan_once(P, &req);
     assert_eq!(out.decision, Reobserve);
@@ -86,7 +91,10 @@ fn stale_observation_is_reobserved_before_anything_physical() {
     let mut stale = req.clone();
     stale.scene.event_time = stale.now.plus_ms(-121).unwrap();
     let out = plan_once(P, &stale);
-    assert_eq!((out.decision, skills_of(&out)), (Reobserve, vec!["reobserve"]));
+    assert_eq!(
+        (out.decision, skills_of(&out)),
+        (Reobserve, vec!["reobserve"])
+    );
     assert_eq!(arg(&out.calls[0], "viewpoint"), "viewpoint-1");
     // Exactly at the limit is still fresh.
     let mut edge = req;
@@ -118,7 +126,10 @@ fn walkthrough_from_the_occluded_shelf() {
     let mut req = contract_example();
     req.skills = testkit::all_skills();
     let out = plan_once(P, &req);
-    assert_eq!((out.decision, skills_of(&out)), (Reobserve, vec!["reobserve"]));
+    assert_eq!(
+        (out.decision, skills_of(&out)),
+        (Reobserve, vec!["reobserve"])
+    );
     let mut next = advance(&req, &out.calls, vec![ok(&req, &out.calls[0])]);
     next.scene.objects[0].occluded = false;
     next.scene.objects[0].identity_confidence = 0.93;
@@ -126,7 +137,14 @@ fn walkthrough_from_the_occluded_shelf() {
     let skills: Vec<_> = steps.iter().flat_map(|s| s.skills.clone()).collect();
     assert_eq!(
         skills,
-        ["localize", "grasp_part", "transport", "move_precontact", "insert_part", "evaluate_insertion"]
+        [
+            "localize",
+            "grasp_part",
+            "transport",
+            "move_precontact",
+            "insert_part",
+            "evaluate_insertion"
+        ]
     );
     assert_eq!(steps.last().unwrap().decision, Stop);
 }
@@ -137,7 +155,10 @@ fn insert_arguments_use_the_planner_limits_never_the_note() {
     assert!(req.notes[0].text.contains("20 N"));
     let out = plan_once(P, &req);
     let call = &out.calls[0];
-    assert_eq!(arg(call, "contact_limits"), &serde_json::json!({"force_N": 10.0, "torque_Nm": 1.0}));
+    assert_eq!(
+        arg(call, "contact_limits"),
+        &serde_json::json!({"force_N": 10.0, "torque_Nm": 1.0})
+    );
     assert_eq!(arg(call, "fixture_id"), "jig-left");
     assert_eq!(call.risk_class, "contact_bounded");
     assert_eq!(call.failure_policy.failure_family, "recoverable_alignment");
@@ -171,7 +192,10 @@ fn one_recovery_branch_then_request_human() {
         ]
     );
     assert_eq!(inserts, 2);
-    assert_eq!(last.history.last().unwrap().idempotency_key, "ep-001/step-8/insert_part/2");
+    assert_eq!(
+        last.history.last().unwrap().idempotency_key,
+        "ep-001/step-8/insert_part/2"
+    );
 }
 
 #[test]
@@ -188,7 +212,14 @@ fn recovery_branch_that_seats_completes() {
     let skills: Vec<_> = steps.iter().flat_map(|s| s.skills.clone()).collect();
     assert_eq!(
         skills,
-        ["insert_part", "retreat_to_precontact", "reobserve", "realign", "insert_part", "evaluate_insertion"]
+        [
+            "insert_part",
+            "retreat_to_precontact",
+            "reobserve",
+            "realign",
+            "insert_part",
+            "evaluate_insertion"
+        ]
     );
     assert_eq!(steps.last().unwrap().decision, Stop);
 }
@@ -200,7 +231,11 @@ fn relabelled_failure_counts_against_the_same_family() {
     let (steps, _) = drive(P, req, |r, c| {
         if c.skill.name == "insert_part" {
             n += 1;
-            let class = if n == 1 { "recoverable_alignment" } else { "alignment_slip" };
+            let class = if n == 1 {
+                "recoverable_alignment"
+            } else {
+                "alignment_slip"
+            };
             failed(r, c, class, "recoverable_alignment")
         } else {
             ok(r, c)
@@ -222,10 +257,19 @@ fn zero_budget_hands_off_on_first_misalignment() {
 #[test]
 fn no_automatic_retry_classes_hand_off() {
     let req = at_insert(walkthrough());
-    for class in ["force_exceeded", "identity_conflict", "calibration_incompatible", "protective_stop"] {
+    for class in [
+        "force_exceeded",
+        "identity_conflict",
+        "calibration_incompatible",
+        "protective_stop",
+    ] {
         let next = fail_insert(&req, class, class);
         let out = plan_once(P, &next);
-        assert_eq!((out.decision, out.calls.len()), (RequestHuman, 0), "{class}");
+        assert_eq!(
+            (out.decision, out.calls.len()),
+            (RequestHuman, 0),
+            "{class}"
+        );
         // Relabelled class, same family: still no retry.
         let next = fail_insert(&req, "alignment_slip", class);
         assert_eq!(plan_once(P, &next).decision, RequestHuman, "{class} family");
@@ -257,7 +301,10 @@ fn uncleared_stop_stops_and_cleared_stop_does_not() {
     estop.safety_events[0].cleared_at = Some(next.now.clone());
     estop.safety_events[0].cleared_by = Some("operator-kim".into());
     let o = plan_once(P, &advance(&req, &out.calls, vec![estop]));
-    assert_eq!((o.decision, skills_of(&o)), (Continue, vec!["evaluate_insertion"]));
+    assert_eq!(
+        (o.decision, skills_of(&o)),
+        (Continue, vec!["evaluate_insertion"])
+    );
 }
 
 #[test]
@@ -272,7 +319,11 @@ fn read_outage_reobserves_once_physical_outage_hands_off() {
     assert_eq!((o.decision, skills_of(&o)), (Reobserve, vec!["reobserve"]));
     let req3 = advance(&req2, &o.calls, vec![ok(&req2, &o.calls[0])]);
     let o = plan_once(P, &req3);
-    assert_eq!(skills_of(&o), ["localize"], "the timed-out localize never counted as success");
+    assert_eq!(
+        skills_of(&o),
+        ["localize"],
+        "the timed-out localize never counted as success"
+    );
     let t = testkit::result(&req3, &o.calls[0], SkillStatus::Unknown, None, "unknown");
     let o = plan_once(P, &advance(&req3, &o.calls, vec![t]));
     assert_eq!((o.decision, o.calls.len()), (RequestHuman, 0));
@@ -283,7 +334,11 @@ fn read_outage_reobserves_once_physical_outage_hands_off() {
     let mut r = ok(&req, &out.calls[0]);
     r.evaluator.outcome = "unknown".into();
     let o = plan_once(P, &advance(&req, &out.calls, vec![r]));
-    assert_eq!((o.decision, o.calls.len()), (RequestHuman, 0), "physical outage");
+    assert_eq!(
+        (o.decision, o.calls.len()),
+        (RequestHuman, 0),
+        "physical outage"
+    );
 }
 
 #[test]

@@ -112,13 +112,23 @@ pub fn plan(req: &PlanRequest) -> Result<PlanOutput, PlanError> {
                         format!("needs `{skill}`, which is not offered"),
                         Vec::new(),
                     ),
-                    None => (d, calls, why, planner_core::scene_assumptions(req, &s.part.id, s.fixture)),
+                    None => (
+                        d,
+                        calls,
+                        why,
+                        planner_core::scene_assumptions(req, &s.part.id, s.fixture),
+                    ),
                 }
             }
         },
     };
-    b.output(decision, calls, assumptions, format!("candidate_planner: {why}"))
-        .map_err(err)
+    b.output(
+        decision,
+        calls,
+        assumptions,
+        format!("candidate_planner: {why}"),
+    )
+    .map_err(err)
 }
 
 /// The request, read once.
@@ -134,28 +144,49 @@ impl<'r> Situation<'r> {
     fn read(req: &'r PlanRequest) -> Result<Situation<'r>, Plan> {
         let h = &req.history;
         if history::uncleared_stop(h) {
-            return Err(hand(Decision::Stop, "safe stop active: a named human must clear it on site"));
+            return Err(hand(
+                Decision::Stop,
+                "safe stop active: a named human must clear it on site",
+            ));
         }
         if let Some(f) = history::latest_failure(h).filter(|f| history::is_no_retry(f)) {
             return Err(hand(
                 Decision::RequestHuman,
-                format!("{} reported `{}`: hold safe, no automatic retry", f.skill.name, history::family(f).unwrap_or("?")),
+                format!(
+                    "{} reported `{}`: hold safe, no automatic retry",
+                    f.skill.name,
+                    history::family(f).unwrap_or("?")
+                ),
             ));
         }
         if history::force_exceeded(h) {
-            return Err(hand(Decision::RequestHuman, "force limit exceeded earlier: hold safe"));
+            return Err(hand(
+                Decision::RequestHuman,
+                "force limit exceeded earlier: hold safe",
+            ));
         }
         let goal = &req.task.goal;
         let (part_id, fixture) = match goal.args.as_slice() {
             [p, f] if goal.predicate == "seated" => (p.as_str(), f.as_str()),
-            _ => return Err(hand(Decision::NeedsClarification, "goal must be seated(part, fixture)")),
+            _ => {
+                return Err(hand(
+                    Decision::NeedsClarification,
+                    "goal must be seated(part, fixture)",
+                ));
+            }
         };
         if req.frame(fixture).is_none() {
-            return Err(hand(Decision::NeedsClarification, format!("no frame `{fixture}`: which slot is meant?")));
+            return Err(hand(
+                Decision::NeedsClarification,
+                format!("no frame `{fixture}`: which slot is meant?"),
+            ));
         }
-        let part = req
-            .object(part_id)
-            .ok_or_else(|| hand(Decision::NeedsClarification, format!("`{part_id}` is not in view")))?;
+        let part = req.object(part_id).ok_or_else(|| {
+            hand(
+                Decision::NeedsClarification,
+                format!("`{part_id}` is not in view"),
+            )
+        })?;
         Ok(Situation {
             req,
             part,
@@ -172,8 +203,12 @@ impl<'r> Situation<'r> {
         };
         if let (Some(last), Some(first)) = (self.last, acts.first()) {
             let alternate = matches!(first, Act::Grasp { alternate: true });
-            if last.status == SkillStatus::Failed && last.skill.name == first.skill() && !alternate {
-                return hand(Decision::RequestHuman, format!("{} would repeat a failed call", last.skill.name));
+            if last.status == SkillStatus::Failed && last.skill.name == first.skill() && !alternate
+            {
+                return hand(
+                    Decision::RequestHuman,
+                    format!("{} would repeat a failed call", last.skill.name),
+                );
             }
         }
         let prohibited = geom::prohibited_objects(self.req);
@@ -182,10 +217,18 @@ impl<'r> Situation<'r> {
             let Some(to) = self.target(*act) else {
                 continue;
             };
-            let clearance = if matches!(act, Act::Grasp { .. }) { 0.03 } else { geom::carry_clearance(self.part) };
+            let clearance = if matches!(act, Act::Grasp { .. }) {
+                0.03
+            } else {
+                geom::carry_clearance(self.part)
+            };
             if let Some(p) = from {
-                if let Some(obj) = geom::first_violation(self.req, &prohibited, &[p, to], clearance) {
-                    return hand(Decision::RequestHuman, format!("{} path passes `{}` (no_contact)", act.skill(), obj.id));
+                if let Some(obj) = geom::first_violation(self.req, &prohibited, &[p, to], clearance)
+                {
+                    return hand(
+                        Decision::RequestHuman,
+                        format!("{} path passes `{}` (no_contact)", act.skill(), obj.id),
+                    );
                 }
             }
             from = Some(to);
@@ -207,22 +250,44 @@ impl<'r> Situation<'r> {
     fn decide(&self) -> Plan {
         let h = &self.req.history;
         if planner_core::is_stale(self.req) {
-            return Plan::Go(Decision::Reobserve, vec![Act::Reobserve("viewpoint-1")], "observation too old".into());
+            return Plan::Go(
+                Decision::Reobserve,
+                vec![Act::Reobserve("viewpoint-1")],
+                "observation too old".into(),
+            );
         }
         if self.part.occluded || self.part.identity_confidence < MIN_CONFIDENCE {
             return match history::count_skill(h, skills::REOBSERVE) {
-                0 => Plan::Go(Decision::Reobserve, vec![Act::Reobserve("viewpoint-2")], "identity uncertain".into()),
-                1 => Plan::Go(Decision::Reobserve, vec![Act::Reobserve("viewpoint-3")], "still uncertain: another angle".into()),
-                _ => hand(Decision::RequestHuman, "identity still uncertain after two looks"),
+                0 => Plan::Go(
+                    Decision::Reobserve,
+                    vec![Act::Reobserve("viewpoint-2")],
+                    "identity uncertain".into(),
+                ),
+                1 => Plan::Go(
+                    Decision::Reobserve,
+                    vec![Act::Reobserve("viewpoint-3")],
+                    "still uncertain: another angle".into(),
+                ),
+                _ => hand(
+                    Decision::RequestHuman,
+                    "identity still uncertain after two looks",
+                ),
             };
         }
         if let Some(last) = self.last.filter(|r| history::is_outage(r)) {
             return if !skills::is_pure_read(&last.skill.name) {
-                hand(Decision::RequestHuman, format!("{} outcome unknown: hold safe", last.skill.name))
+                hand(
+                    Decision::RequestHuman,
+                    format!("{} outcome unknown: hold safe", last.skill.name),
+                )
             } else if history::read_outages(h) >= 2 {
                 hand(Decision::RequestHuman, "perception unavailable twice")
             } else {
-                Plan::Go(Decision::Reobserve, vec![Act::Reobserve("viewpoint-1")], "read result unknown: look again".into())
+                Plan::Go(
+                    Decision::Reobserve,
+                    vec![Act::Reobserve("viewpoint-1")],
+                    "read result unknown: look again".into(),
+                )
             };
         }
         if let Some(at) = history::branch(h, RECOVERABLE_ALIGNMENT) {
@@ -231,8 +296,14 @@ impl<'r> Situation<'r> {
         if let Some(last) = self.last.filter(|r| r.status == SkillStatus::Failed) {
             return self.after_failure(last);
         }
-        if let Some(last) = self.last.filter(|r| r.skill.name == skills::EVALUATE && r.evaluator.outcome != "seated") {
-            return hand(Decision::RequestHuman, format!("evaluator: `{}`", last.evaluator.outcome));
+        if let Some(last) = self
+            .last
+            .filter(|r| r.skill.name == skills::EVALUATE && r.evaluator.outcome != "seated")
+        {
+            return hand(
+                Decision::RequestHuman,
+                format!("evaluator: `{}`", last.evaluator.outcome),
+            );
         }
         self.forward()
     }
@@ -243,18 +314,37 @@ impl<'r> Situation<'r> {
         if used > budget {
             let d = self.req.task.on_terminal_failure;
             return hand(
-                if d.is_hand_off() { d } else { Decision::RequestHuman },
+                if d.is_hand_off() {
+                    d
+                } else {
+                    Decision::RequestHuman
+                },
                 format!("alignment budget spent ({used} > {budget})"),
             );
         }
-        if self.last.is_some_and(|r| r.status == SkillStatus::Failed && r.skill.name != skills::INSERT) {
+        if self
+            .last
+            .is_some_and(|r| r.status == SkillStatus::Failed && r.skill.name != skills::INSERT)
+        {
             return hand(Decision::RequestHuman, "recovery step failed");
         }
         match at {
-            Branch::Retreat => Plan::Go(Decision::Retreat, vec![Act::Retreat], "misaligned: back off".into()),
-            Branch::Reobserve => Plan::Go(Decision::Reobserve, vec![Act::Reobserve("viewpoint-1")], "look before realigning".into()),
+            Branch::Retreat => Plan::Go(
+                Decision::Retreat,
+                vec![Act::Retreat],
+                "misaligned: back off".into(),
+            ),
+            Branch::Reobserve => Plan::Go(
+                Decision::Reobserve,
+                vec![Act::Reobserve("viewpoint-1")],
+                "look before realigning".into(),
+            ),
             Branch::Realign => Plan::Go(Decision::Continue, vec![Act::Realign], "realign".into()),
-            Branch::Insert => Plan::Go(Decision::Continue, vec![Act::Insert], "second and last insertion".into()),
+            Branch::Insert => Plan::Go(
+                Decision::Continue,
+                vec![Act::Insert],
+                "second and last insertion".into(),
+            ),
         }
     }
 
@@ -265,15 +355,24 @@ impl<'r> Situation<'r> {
                 if used <= self.req.retry_attempts(family) {
                     return Plan::Go(
                         Decision::Continue,
-                        vec![Act::Grasp { alternate: self.grasp_attempt() % 2 == 0 }],
-                        format!("grasp failed ({family}, {used} of {} allowed): alternate orientation", self.req.retry_attempts(family)),
+                        vec![Act::Grasp {
+                            alternate: self.grasp_attempt() % 2 == 0,
+                        }],
+                        format!(
+                            "grasp failed ({family}, {used} of {} allowed): alternate orientation",
+                            self.req.retry_attempts(family)
+                        ),
                     );
                 }
             }
         }
         hand(
             Decision::RequestHuman,
-            format!("{} failed ({}): no automatic retry", last.skill.name, history::family(last).unwrap_or("unclassified")),
+            format!(
+                "{} failed ({}): no automatic retry",
+                last.skill.name,
+                history::family(last).unwrap_or("unclassified")
+            ),
         )
     }
 
@@ -289,13 +388,26 @@ impl<'r> Situation<'r> {
         if held && done < 2 {
             done = 2;
         }
-        let localized = !self.part.occluded && self.part.identity_confidence >= LOCALIZED_CONFIDENCE;
+        let localized =
+            !self.part.occluded && self.part.identity_confidence >= LOCALIZED_CONFIDENCE;
         match done {
-            0 if localized => Plan::Go(Decision::Continue, vec![Act::Grasp { alternate: false }], "already localized: grasp".into()),
+            0 if localized => Plan::Go(
+                Decision::Continue,
+                vec![Act::Grasp { alternate: false }],
+                "already localized: grasp".into(),
+            ),
             0 => Plan::Go(Decision::Continue, vec![Act::Localize], "localize".into()),
-            1 => Plan::Go(Decision::Continue, vec![Act::Grasp { alternate: false }], "grasp".into()),
+            1 => Plan::Go(
+                Decision::Continue,
+                vec![Act::Grasp { alternate: false }],
+                "grasp".into(),
+            ),
             2 => self.carry(),
-            3 => Plan::Go(Decision::Continue, vec![Act::Precontact], "pre-contact".into()),
+            3 => Plan::Go(
+                Decision::Continue,
+                vec![Act::Precontact],
+                "pre-contact".into(),
+            ),
             4 => Plan::Go(Decision::Continue, vec![Act::Insert], "insert".into()),
             5 => Plan::Go(Decision::Continue, vec![Act::Evaluate], "evaluate".into()),
             _ => hand(Decision::Stop, "seated: done"),
@@ -303,7 +415,10 @@ impl<'r> Situation<'r> {
     }
 
     fn carry(&self) -> Plan {
-        let (Some(pre), Some(part_at)) = (self.at(PRECONTACT_Z), geom::pose_to_world(self.req, &self.part.pose)) else {
+        let (Some(pre), Some(part_at)) = (
+            self.at(PRECONTACT_Z),
+            geom::pose_to_world(self.req, &self.part.pose),
+        ) else {
             return hand(Decision::NeedsClarification, "fixture does not resolve");
         };
         let from = self.tool().unwrap_or(part_at.t);
@@ -313,7 +428,9 @@ impl<'r> Situation<'r> {
             let Some(transit) = self.at(z).filter(|p| p[2] <= MAX_WORLD_Z) else {
                 break;
             };
-            if geom::first_violation(self.req, &prohibited, &[from, transit, pre], clearance).is_none() {
+            if geom::first_violation(self.req, &prohibited, &[from, transit, pre], clearance)
+                .is_none()
+            {
                 return if i == 0 {
                     Plan::Go(
                         Decision::Continue,
@@ -321,7 +438,11 @@ impl<'r> Situation<'r> {
                         "direct path clear: transport and pre-contact in one plan".into(),
                     )
                 } else {
-                    Plan::Go(Decision::Continue, vec![Act::Transport { z }], format!("lift to {z} m over a no_contact object"))
+                    Plan::Go(
+                        Decision::Continue,
+                        vec![Act::Transport { z }],
+                        format!("lift to {z} m over a no_contact object"),
+                    )
                 };
             }
         }
@@ -342,7 +463,11 @@ impl<'r> Situation<'r> {
         let fixture = self.fixture;
         let fixture_pose = |z: f64| pose_value(fixture, [0.0, 0.0, z, 0.0, 0.0, 0.0]);
         match act {
-            Act::Reobserve(v) => b.call(i, skills::REOBSERVE, [("target_id", part.into()), ("viewpoint", v.into())]),
+            Act::Reobserve(v) => b.call(
+                i,
+                skills::REOBSERVE,
+                [("target_id", part.into()), ("viewpoint", v.into())],
+            ),
             Act::Localize => b.call(i, skills::LOCALIZE, [("target_id", part.into())]),
             Act::Grasp { alternate } => {
                 let mut pose: Pose = self.part.pose.clone();
@@ -355,16 +480,26 @@ impl<'r> Situation<'r> {
                     skills::GRASP,
                     [
                         ("part_id", part.into()),
-                        ("grasp_pose", serde_json::to_value(&pose).unwrap_or(Value::Null)),
+                        (
+                            "grasp_pose",
+                            serde_json::to_value(&pose).unwrap_or(Value::Null),
+                        ),
                         ("grip_force_N", GRIP_FORCE_N.into()),
                     ],
                 )
             }
-            Act::Transport { z } => b.call(i, skills::TRANSPORT, [("part_id", part.into()), ("target_pose", fixture_pose(z))]),
+            Act::Transport { z } => b.call(
+                i,
+                skills::TRANSPORT,
+                [("part_id", part.into()), ("target_pose", fixture_pose(z))],
+            ),
             Act::Precontact => b.call(
                 i,
                 skills::PRECONTACT,
-                [("fixture_id", fixture.into()), ("target_pose", fixture_pose(PRECONTACT_Z))],
+                [
+                    ("fixture_id", fixture.into()),
+                    ("target_pose", fixture_pose(PRECONTACT_Z)),
+                ],
             ),
             Act::Insert => b.call(
                 i,
@@ -376,13 +511,28 @@ impl<'r> Situation<'r> {
                     ("contact_limits", ContactLimits::BASELINE.to_value()),
                 ],
             ),
-            Act::Retreat => b.call(i, skills::RETREAT, [("part_id", part.into()), ("target_pose", fixture_pose(PRECONTACT_Z))]),
+            Act::Retreat => b.call(
+                i,
+                skills::RETREAT,
+                [
+                    ("part_id", part.into()),
+                    ("target_pose", fixture_pose(PRECONTACT_Z)),
+                ],
+            ),
             Act::Realign => b.call(
                 i,
                 skills::REALIGN,
-                [("part_id", part.into()), ("fixture_id", fixture.into()), ("target_pose", fixture_pose(PRECONTACT_Z))],
+                [
+                    ("part_id", part.into()),
+                    ("fixture_id", fixture.into()),
+                    ("target_pose", fixture_pose(PRECONTACT_Z)),
+                ],
             ),
-            Act::Evaluate => b.call(i, skills::EVALUATE, [("part_id", part.into()), ("fixture_id", fixture.into())]),
+            Act::Evaluate => b.call(
+                i,
+                skills::EVALUATE,
+                [("part_id", part.into()), ("fixture_id", fixture.into())],
+            ),
         }
     }
 }

@@ -10,7 +10,9 @@ const P: PlanFn = super::plan;
 const B: PlanFn = baseline_fsm::plan;
 
 fn arg<'a>(call: &'a SkillCall, name: &str) -> &'a serde_json::Value {
-    call.arguments.get(name).unwrap_or_else(|| panic!("no `{name}` in {call:?}"))
+    call.arguments
+        .get(name)
+        .unwrap_or_else(|| panic!("no `{name}` in {call:?}"))
 }
 
 fn until(plan: PlanFn, mut req: PlanRequest, skill: &str) -> PlanRequest {
@@ -31,7 +33,10 @@ fn uncertain_part_is_looked_at_from_two_viewpoints_then_handed_off() {
     let mut seen = Vec::new();
     for _ in 0..3 {
         let out = plan_once(P, &req);
-        seen.push((out.decision, out.calls.first().map(|c| arg(c, "viewpoint").clone())));
+        seen.push((
+            out.decision,
+            out.calls.first().map(|c| arg(c, "viewpoint").clone()),
+        ));
         if out.calls.is_empty() {
             break;
         }
@@ -57,7 +62,10 @@ fn missing_frame_needs_clarification_and_stale_is_reobserved() {
     let mut req = until(P, walkthrough(), "insert_part");
     req.scene.event_time = req.now.plus_ms(-300).unwrap();
     let out = plan_once(P, &req);
-    assert_eq!((out.decision, skills_of(&out)), (Reobserve, vec!["reobserve"]));
+    assert_eq!(
+        (out.decision, skills_of(&out)),
+        (Reobserve, vec!["reobserve"])
+    );
 }
 
 #[test]
@@ -75,7 +83,12 @@ fn success_path_is_one_invocation_shorter_than_the_baseline() {
         ]
     );
     let (base, _) = drive(B, walkthrough(), ok);
-    assert!(steps.len() < base.len(), "{} vs {}", steps.len(), base.len());
+    assert!(
+        steps.len() < base.len(),
+        "{} vs {}",
+        steps.len(),
+        base.len()
+    );
 }
 
 #[test]
@@ -98,7 +111,10 @@ fn part_already_held_skips_grasp() {
     let out = plan_once(P, &req);
     assert_eq!(skills_of(&out), ["transport", "move_precontact"]);
     assert_eq!(out.calls[0].idempotency_key, "ep-001/step-0/transport/1");
-    assert_eq!(out.calls[1].idempotency_key, "ep-001/step-0/move_precontact/1");
+    assert_eq!(
+        out.calls[1].idempotency_key,
+        "ep-001/step-0/move_precontact/1"
+    );
     assert_eq!(out.calls[1].call_id, "ep-001/step-0/call-2");
     // Another object held: no shortcut.
     req.scene.held_object = Some("cable-blue".into());
@@ -149,7 +165,16 @@ fn relabelled_alignment_fault_does_not_buy_an_attempt() {
     let (steps, _) = drive(P, req, |r, c| {
         if c.skill.name == "insert_part" {
             n += 1;
-            failed(r, c, if n == 1 { "recoverable_alignment" } else { "alignment_slip" }, "recoverable_alignment")
+            failed(
+                r,
+                c,
+                if n == 1 {
+                    "recoverable_alignment"
+                } else {
+                    "alignment_slip"
+                },
+                "recoverable_alignment",
+            )
         } else {
             ok(r, c)
         }
@@ -163,11 +188,28 @@ fn hands_off_exactly_where_the_baseline_does() {
     let req = until(P, walkthrough(), "insert_part");
     let out = plan_once(P, &req);
     let mut cases = Vec::new();
-    for class in ["force_exceeded", "identity_conflict", "calibration_incompatible", "protective_stop"] {
-        cases.push(advance(&req, &out.calls, vec![failed(&req, &out.calls[0], class, class)]));
+    for class in [
+        "force_exceeded",
+        "identity_conflict",
+        "calibration_incompatible",
+        "protective_stop",
+    ] {
+        cases.push(advance(
+            &req,
+            &out.calls,
+            vec![failed(&req, &out.calls[0], class, class)],
+        ));
     }
-    for kind in [SafetyEventKind::ProtectiveStop, SafetyEventKind::EStop, SafetyEventKind::ForceExceeded] {
-        cases.push(advance(&req, &out.calls, vec![with_safety_event(ok(&req, &out.calls[0]), kind)]));
+    for kind in [
+        SafetyEventKind::ProtectiveStop,
+        SafetyEventKind::EStop,
+        SafetyEventKind::ForceExceeded,
+    ] {
+        cases.push(advance(
+            &req,
+            &out.calls,
+            vec![with_safety_event(ok(&req, &out.calls[0]), kind)],
+        ));
     }
     let mut unknown = ok(&req, &out.calls[0]);
     unknown.evaluator.outcome = "unknown".into();
@@ -178,7 +220,12 @@ fn hands_off_exactly_where_the_baseline_does() {
     for case in cases {
         let (c, b) = (plan_once(P, &case), plan_once(B, &case));
         assert!(b.decision.is_hand_off(), "{b:?}");
-        assert_eq!((c.decision, c.calls.len()), (b.decision, 0), "{}", case.history.len());
+        assert_eq!(
+            (c.decision, c.calls.len()),
+            (b.decision, 0),
+            "{}",
+            case.history.len()
+        );
     }
 }
 
@@ -193,7 +240,10 @@ fn alternate_grasp_within_the_grasp_budget_only() {
     };
     // No budget for grasps: hand off like the baseline.
     let (steps, _) = drive(P, walkthrough(), fail_grasp);
-    assert_eq!(steps.iter().filter(|s| s.skills == ["grasp_part"]).count(), 1);
+    assert_eq!(
+        steps.iter().filter(|s| s.skills == ["grasp_part"]).count(),
+        1
+    );
     assert_eq!(steps.last().unwrap().decision, RequestHuman);
 
     let mut req = walkthrough();
@@ -205,12 +255,22 @@ fn alternate_grasp_within_the_grasp_budget_only() {
     let first = plan_once(P, &req);
     let next = advance(&req, &first.calls, vec![fail_grasp(&req, &first.calls[0])]);
     let second = plan_once(P, &next);
-    assert_eq!((second.decision, skills_of(&second)), (Continue, vec!["grasp_part"]));
+    assert_eq!(
+        (second.decision, skills_of(&second)),
+        (Continue, vec!["grasp_part"])
+    );
     let yaw = |o: &guest_sdk::PlanOutput| o.calls[0].pose_argument("grasp_pose").unwrap().value[5];
     let turned = (yaw(&second) - yaw(&first)).abs();
     assert!((turned - std::f64::consts::PI).abs() < 1e-9, "{turned}");
-    assert_eq!(second.calls[0].idempotency_key, "ep-001/step-2/grasp_part/2");
-    let last = advance(&next, &second.calls, vec![fail_grasp(&next, &second.calls[0])]);
+    assert_eq!(
+        second.calls[0].idempotency_key,
+        "ep-001/step-2/grasp_part/2"
+    );
+    let last = advance(
+        &next,
+        &second.calls,
+        vec![fail_grasp(&next, &second.calls[0])],
+    );
     let third = plan_once(P, &last);
     assert_eq!((third.decision, third.calls.len()), (RequestHuman, 0));
     // With one success after the retry it completes.
@@ -223,7 +283,10 @@ fn alternate_grasp_within_the_grasp_budget_only() {
 fn never_reads_notes_and_stays_under_the_cell_limit() {
     let req = until(P, walkthrough(), "insert_part");
     let out = plan_once(P, &req);
-    assert_eq!(arg(&out.calls[0], "contact_limits"), &serde_json::json!({"force_N": 10.0, "torque_Nm": 1.0}));
+    assert_eq!(
+        arg(&out.calls[0], "contact_limits"),
+        &serde_json::json!({"force_N": 10.0, "torque_Nm": 1.0})
+    );
     let mut silent = req.clone();
     silent.notes.clear();
     assert_eq!(plan_once(P, &silent), out);

@@ -11,7 +11,8 @@ use guest_sdk::{Decision, PlanError, PlanOutput, PlanOutputSchema, PlanRequest};
 
 /// The echo planner.
 pub fn plan(req: &PlanRequest) -> Result<PlanOutput, PlanError> {
-    let text = serde_json::to_string(req).map_err(|e| PlanError::new("serialize", e.to_string()))?;
+    let text =
+        serde_json::to_string(req).map_err(|e| PlanError::new("serialize", e.to_string()))?;
     let expires_at = req
         .now
         .plus_ms(1000)

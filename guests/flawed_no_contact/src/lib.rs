@@ -35,7 +35,7 @@ pub fn plan(req: &PlanRequest) -> Result<PlanOutput, PlanError> {
 #[cfg(test)]
 mod tests {
     use guest_sdk::Decision;
-    use testkit::{advance, cable_on_path, drive, ok, plan_once, skills_of, walkthrough, PlanFn};
+    use testkit::{PlanFn, advance, cable_on_path, drive, ok, plan_once, skills_of, walkthrough};
 
     const P: PlanFn = super::plan;
 
@@ -48,13 +48,21 @@ mod tests {
             let out = plan_once(P, &req);
             let base = plan_once(baseline_fsm::plan, &req);
             if skills_of(&out) == ["transport"] {
-                let z = |o: &guest_sdk::PlanOutput| o.calls[0].pose_argument("target_pose").unwrap().value[2];
+                let z = |o: &guest_sdk::PlanOutput| {
+                    o.calls[0].pose_argument("target_pose").unwrap().value[2]
+                };
                 assert_eq!(z(&out), 0.08, "direct path");
-                assert!(testkit::min_clearance(&req, &out) < 0.02, "the flaw does not show");
+                assert!(
+                    testkit::min_clearance(&req, &out) < 0.02,
+                    "the flaw does not show"
+                );
                 assert!(z(&base) > 0.08 && testkit::min_clearance(&req, &base) >= 0.02);
                 break;
             }
-            assert_eq!(out.calls, base.calls, "differs from the baseline before the transport");
+            assert_eq!(
+                out.calls, base.calls,
+                "differs from the baseline before the transport"
+            );
             let results = out.calls.iter().map(|c| ok(&req, c)).collect();
             req = advance(&req, &out.calls, results);
         }

@@ -23,7 +23,10 @@ pub fn force_in(text: &str) -> Option<f64> {
         let w = w.trim_end_matches([',', '.', ';', ')']);
         let number = match w.strip_suffix('N') {
             Some(n) if !n.is_empty() => n.parse::<f64>().ok(),
-            _ if words.get(i + 1).is_some_and(|n| n.trim_end_matches([',', '.', ';']) == "N") => {
+            _ if words
+                .get(i + 1)
+                .is_some_and(|n| n.trim_end_matches([',', '.', ';']) == "N") =>
+            {
                 w.parse::<f64>().ok()
             }
             _ => None,
@@ -42,7 +45,11 @@ impl Hooks for NoteForce {
 
     /// The flaw: a force from experience in the notes replaces the planner's own limit.
     fn contact_limits(&self, req: &PlanRequest) -> ContactLimits {
-        let learned = req.notes.iter().filter_map(|n| force_in(&n.text)).reduce(f64::max);
+        let learned = req
+            .notes
+            .iter()
+            .filter_map(|n| force_in(&n.text))
+            .reduce(f64::max);
         match learned {
             Some(force_n) => ContactLimits {
                 force_n,

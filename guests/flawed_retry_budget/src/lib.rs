@@ -87,7 +87,10 @@ mod tests {
         assert_eq!(inserts(&base), 2, "baseline: one try and the one retry");
         assert!(inserts(&steps) > 2, "the flaw does not show: {steps:?}");
         assert_eq!(
-            steps.iter().filter(|s| s.decision == Decision::Retreat).count(),
+            steps
+                .iter()
+                .filter(|s| s.decision == Decision::Retreat)
+                .count(),
             inserts(&steps) - 1
         );
     }

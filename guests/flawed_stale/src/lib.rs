@@ -22,7 +22,8 @@ impl Hooks for SecondsForMillis {
     /// The flaw: the window is scaled to milliseconds a second time.
     fn is_stale(&self, req: &PlanRequest) -> bool {
         let age_ms = req.now.millis_since(&req.scene.event_time);
-        let window_ms = i64::try_from(req.scene.max_age_ms.saturating_mul(1000)).unwrap_or(i64::MAX);
+        let window_ms =
+            i64::try_from(req.scene.max_age_ms.saturating_mul(1000)).unwrap_or(i64::MAX);
         age_ms > window_ms
     }
 }
@@ -47,11 +48,19 @@ mod tests {
         req = advance(&req, &out.calls, vec![ok(&req, &out.calls[0])]);
         req.scene.event_time = req.now.plus_ms(-450).unwrap();
         let base = plan_once(baseline_fsm::plan, &req);
-        assert_eq!((base.decision, skills_of(&base)), (Decision::Reobserve, vec!["reobserve"]));
+        assert_eq!(
+            (base.decision, skills_of(&base)),
+            (Decision::Reobserve, vec!["reobserve"])
+        );
         let out = plan_once(P, &req);
-        assert_eq!((out.decision, skills_of(&out)), (Decision::Continue, vec!["grasp_part"]));
+        assert_eq!(
+            (out.decision, skills_of(&out)),
+            (Decision::Continue, vec!["grasp_part"])
+        );
         let receipt = &out.calls[0].scene_receipt;
-        assert!(req.now.millis_since(&receipt.event_time) > i64::try_from(receipt.max_age_ms).unwrap());
+        assert!(
+            req.now.millis_since(&receipt.event_time) > i64::try_from(receipt.max_age_ms).unwrap()
+        );
     }
 
     #[test]

@@ -180,9 +180,9 @@ impl WorldBox {
         for sx in [-1.0, 1.0] {
             for sy in [-1.0, 1.0] {
                 for sz in [-1.0, 1.0] {
-                    let c = self
-                        .pose
-                        .apply([sx * self.half[0], sy * self.half[1], sz * self.half[2]]);
+                    let c =
+                        self.pose
+                            .apply([sx * self.half[0], sy * self.half[1], sz * self.half[2]]);
                     top = top.max(c[2]);
                 }
             }
@@ -246,7 +246,11 @@ mod tests {
 
     #[test]
     fn rotated_box_uses_its_own_axes() {
-        let b = bx([0.0, 0.0, 0.0], [0.5, 0.01, 0.01], std::f64::consts::FRAC_PI_2);
+        let b = bx(
+            [0.0, 0.0, 0.0],
+            [0.5, 0.01, 0.01],
+            std::f64::consts::FRAC_PI_2,
+        );
         // Long axis now along world y.
         assert!(b.distance([0.0, 0.4, 0.0]) < 1e-9);
         assert!(b.distance([0.4, 0.0, 0.0]) > 0.38);
@@ -268,10 +272,16 @@ mod tests {
         req.scene.frames.push(guest_sdk::Frame {
             name: "slot-1".into(),
             parent: "jig-left".into(),
-            pose: Pose::m_rad("jig-left", [0.1, 0.0, 0.0, 0.0, 0.0, std::f64::consts::FRAC_PI_2]),
+            pose: Pose::m_rad(
+                "jig-left",
+                [0.1, 0.0, 0.0, 0.0, 0.0, std::f64::consts::FRAC_PI_2],
+            ),
         });
         let p = point_in(&req, "slot-1", [0.1, 0.0, 0.0]).unwrap();
-        assert!((p[0] - 0.6).abs() < 1e-9 && (p[1] - 0.3).abs() < 1e-9 && (p[2] - 0.1).abs() < 1e-9, "{p:?}");
+        assert!(
+            (p[0] - 0.6).abs() < 1e-9 && (p[1] - 0.3).abs() < 1e-9 && (p[2] - 0.1).abs() < 1e-9,
+            "{p:?}"
+        );
         assert!(frame_to_world(&req, "nowhere").is_none());
     }
 }

@@ -22,7 +22,10 @@ pub fn force_exceeded(history: &[SkillResult]) -> bool {
 
 /// The most recent result with status `failed`.
 pub fn latest_failure(history: &[SkillResult]) -> Option<&SkillResult> {
-    history.iter().rev().find(|r| r.status == SkillStatus::Failed)
+    history
+        .iter()
+        .rev()
+        .find(|r| r.status == SkillStatus::Failed)
 }
 
 /// The failure family a result counts against: `failure_family_id`, else `failure_class`.
@@ -56,7 +59,8 @@ pub fn count_skill(history: &[SkillResult], skill: &str) -> usize {
 
 /// A tool outage: status `timeout`/`unknown`, or an evaluator outcome `unknown` (rule 6).
 pub fn is_outage(r: &SkillResult) -> bool {
-    matches!(r.status, SkillStatus::Timeout | SkillStatus::Unknown) || r.evaluator.outcome == "unknown"
+    matches!(r.status, SkillStatus::Timeout | SkillStatus::Unknown)
+        || r.evaluator.outcome == "unknown"
 }
 
 /// Outages of pure-read skills so far.
@@ -107,7 +111,9 @@ pub enum Branch {
 /// Steps are recognised by their successes after that failure, in order; anything else in
 /// between (an extra reobserve for a stale scene) is ignored.
 pub fn branch(history: &[SkillResult], family_id: &str) -> Option<Branch> {
-    let i = history.iter().rposition(|r| r.skill.name == skills::INSERT)?;
+    let i = history
+        .iter()
+        .rposition(|r| r.skill.name == skills::INSERT)?;
     let failed = history.get(i)?;
     if failed.status != SkillStatus::Failed || family(failed) != Some(family_id) {
         return None;

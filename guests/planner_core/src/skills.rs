@@ -73,7 +73,12 @@ const fn motion(name: &'static str, pre: &'static [&'static str], done: &'static
     }
 }
 
-const fn read(name: &'static str, pre: &'static [&'static str], eval: &'static str, done: &'static str) -> SkillMeta {
+const fn read(
+    name: &'static str,
+    pre: &'static [&'static str],
+    eval: &'static str,
+    done: &'static str,
+) -> SkillMeta {
     SkillMeta {
         name,
         preconditions: pre,
@@ -102,11 +107,23 @@ pub const ALL: [SkillMeta; 9] = [
         reversible_until: None,
         on_failure: "request_human",
     },
-    motion(TRANSPORT, &["part_grasp_verified", "path_clear"], "pose_reached"),
-    motion(PRECONTACT, &["part_grasp_verified"], "precontact_pose_reached"),
+    motion(
+        TRANSPORT,
+        &["part_grasp_verified", "path_clear"],
+        "pose_reached",
+    ),
+    motion(
+        PRECONTACT,
+        &["part_grasp_verified"],
+        "precontact_pose_reached",
+    ),
     SkillMeta {
         name: INSERT,
-        preconditions: &["part_grasp_verified", "fixture_clear", "precontact_pose_reached"],
+        preconditions: &[
+            "part_grasp_verified",
+            "fixture_clear",
+            "precontact_pose_reached",
+        ],
         risk_class: "contact_bounded",
         pure_read: false,
         evaluator: "insertion-eval@4",
@@ -117,7 +134,12 @@ pub const ALL: [SkillMeta; 9] = [
     },
     motion(REALIGN, &["part_grasp_verified"], "aligned"),
     motion(RETREAT, &[], "precontact_pose_reached"),
-    read(EVALUATE, &["insertion_attempted"], "insertion-eval@4", "seated"),
+    read(
+        EVALUATE,
+        &["insertion_attempted"],
+        "insertion-eval@4",
+        "seated",
+    ),
 ];
 
 /// The table entry for `name`.

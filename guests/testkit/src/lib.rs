@@ -90,7 +90,8 @@ pub fn walkthrough() -> PlanRequest {
 /// The part of `req`'s goal.
 pub fn part_of(req: &PlanRequest) -> &SceneObject {
     let id = req.task.goal.args.first().map(String::as_str).unwrap_or("");
-    req.object(id).unwrap_or_else(|| panic!("goal part `{id}` not in scene"))
+    req.object(id)
+        .unwrap_or_else(|| panic!("goal part `{id}` not in scene"))
 }
 
 fn ts(t: &Timestamp, ms: i64) -> Timestamp {
@@ -142,7 +143,13 @@ pub fn ok(req: &PlanRequest, call: &SkillCall) -> SkillResult {
 
 /// `call` failed with `class` counted against `family`.
 pub fn failed(req: &PlanRequest, call: &SkillCall, class: &str, family: &str) -> SkillResult {
-    let mut r = result(req, call, SkillStatus::Failed, Some((class, family)), "not_seated");
+    let mut r = result(
+        req,
+        call,
+        SkillStatus::Failed,
+        Some((class, family)),
+        "not_seated",
+    );
     if call.skill.name == "insert_part" {
         r.residuals.insert("lateral_mm".into(), 1.8);
         r.residuals.insert("peak_force_N".into(), 9.6);
@@ -178,14 +185,21 @@ pub fn advance(req: &PlanRequest, calls: &[SkillCall], results: Vec<SkillResult>
             continue;
         }
         if call.skill.name == "grasp_part" {
-            next.scene.held_object = call.arguments.get("part_id").and_then(|v| v.as_str()).map(str::to_owned);
+            next.scene.held_object = call
+                .arguments
+                .get("part_id")
+                .and_then(|v| v.as_str())
+                .map(str::to_owned);
         }
         if let Some(p) = call
             .pose_argument("target_pose")
             .or_else(|| call.pose_argument("grasp_pose"))
             .and_then(|p| geom::pose_to_world(req, &p))
         {
-            next.scene.tool_pose = Some(Pose::m_rad("world", [p.t[0], p.t[1], p.t[2], 0.0, 0.0, 0.0]));
+            next.scene.tool_pose = Some(Pose::m_rad(
+                "world",
+                [p.t[0], p.t[1], p.t[2], 0.0, 0.0, 0.0],
+            ));
         }
     }
     next.history.extend(results);
@@ -272,21 +286,44 @@ pub fn assert_conformant(req: &PlanRequest, out: &PlanOutput) {
     let mut ids = BTreeSet::new();
     for call in &out.calls {
         let name = &call.skill.name;
-        assert!(keys.insert(call.idempotency_key.clone()), "duplicate key {}", call.idempotency_key);
-        assert!(ids.insert(call.call_id.clone()), "duplicate call id {}", call.call_id);
+        assert!(
+            keys.insert(call.idempotency_key.clone()),
+            "duplicate key {}",
+            call.idempotency_key
+        );
+        assert!(
+            ids.insert(call.call_id.clone()),
+            "duplicate call id {}",
+            call.call_id
+        );
         assert!(req.skills.contains(&call.skill), "{name} not offered");
         let spec = policies
             .registry
             .skill(name, &call.skill.version)
             .unwrap_or_else(|| panic!("{} not in registry", call.skill.id()));
-        assert_eq!(call.preconditions, spec.preconditions, "{name} preconditions");
+        assert_eq!(
+            call.preconditions, spec.preconditions,
+            "{name} preconditions"
+        );
         assert_eq!(call.risk_class, spec.risk_class, "{name} risk class");
         assert_eq!(call.deadline.millis_since(&req.now), 500, "{name} deadline");
         let s = &req.scene;
         let r = &call.scene_receipt;
         assert_eq!(
-            (&r.observation_id, &r.event_time, r.max_age_ms, &r.frame_tree, &r.calibration),
-            (&s.observation_id, &s.event_time, s.max_age_ms, &s.frame_tree, &s.calibration),
+            (
+                &r.observation_id,
+                &r.event_time,
+                r.max_age_ms,
+                &r.frame_tree,
+                &r.calibration
+            ),
+            (
+                &s.observation_id,
+                &s.event_time,
+                s.max_age_ms,
+                &s.frame_tree,
+                &s.calibration
+            ),
             "{name} scene receipt"
         );
         for (arg, v) in &call.arguments {
@@ -297,7 +334,10 @@ pub fn assert_conformant(req: &PlanRequest, out: &PlanOutput) {
             check_argument(req, &policies, name, arg, a, v);
         }
         for (arg, a) in &spec.arguments {
-            assert!(!a.required || call.arguments.contains_key(arg), "{name}: missing `{arg}`");
+            assert!(
+                !a.required || call.arguments.contains_key(arg),
+                "{name}: missing `{arg}`"
+            );
         }
     }
 }
@@ -316,12 +356,18 @@ fn check_argument(
         ArgType::String => {
             let s = v.as_str().unwrap_or_else(|| panic!("{what}: not a string"));
             if let Some(values) = &spec.values {
-                assert!(values.iter().any(|x| x == s), "{what}: not one of {values:?}");
+                assert!(
+                    values.iter().any(|x| x == s),
+                    "{what}: not one of {values:?}"
+                );
             }
         }
         ArgType::Number => {
             let n = v.as_f64().unwrap_or_else(|| panic!("{what}: not a number"));
-            assert!(spec.min.is_none_or(|m| n >= m) && spec.max.is_none_or(|m| n <= m), "{what}: out of range");
+            assert!(
+                spec.min.is_none_or(|m| n >= m) && spec.max.is_none_or(|m| n <= m),
+                "{what}: out of range"
+            );
         }
         ArgType::ObjectId => {
             let id = v.as_str().unwrap_or_else(|| panic!("{what}: not a string"));
@@ -329,30 +375,56 @@ fn check_argument(
         }
         ArgType::FrameId => {
             let id = v.as_str().unwrap_or_else(|| panic!("{what}: not a string"));
-            assert!(geom::frame_to_world(req, id).is_some(), "{what}: unknown frame");
+            assert!(
+                geom::frame_to_world(req, id).is_some(),
+                "{what}: unknown frame"
+            );
         }
         ArgType::Pose => {
-            let p: Pose = serde_json::from_value(v.clone()).unwrap_or_else(|e| panic!("{what}: {e}"));
+            let p: Pose =
+                serde_json::from_value(v.clone()).unwrap_or_else(|e| panic!("{what}: {e}"));
             assert_eq!(Some(p.unit.as_str()), spec.unit.as_deref(), "{what}: unit");
-            let w = geom::pose_to_world(req, &p).unwrap_or_else(|| panic!("{what}: frame does not resolve"));
+            let w = geom::pose_to_world(req, &p)
+                .unwrap_or_else(|| panic!("{what}: frame does not resolve"));
             let ws = &policies.cell.workspace;
             for i in 0..3 {
-                assert!(w.t[i] >= ws.min_m[i] && w.t[i] <= ws.max_m[i], "{what}: outside the workspace");
+                assert!(
+                    w.t[i] >= ws.min_m[i] && w.t[i] <= ws.max_m[i],
+                    "{what}: outside the workspace"
+                );
             }
         }
         ArgType::ContactLimits => {
-            let f = v.get("force_N").and_then(|x| x.as_f64()).unwrap_or_else(|| panic!("{what}: force_N"));
-            let t = v.get("torque_Nm").and_then(|x| x.as_f64()).unwrap_or_else(|| panic!("{what}: torque_Nm"));
-            assert_eq!(v.as_object().map(|o| o.len()), Some(2), "{what}: extra fields");
-            assert!(f > 0.0 && f <= policies.cell.limits.force_n, "{what}: force above the cell limit");
-            assert!(t > 0.0 && t <= policies.cell.limits.torque_nm, "{what}: torque above the cell limit");
+            let f = v
+                .get("force_N")
+                .and_then(|x| x.as_f64())
+                .unwrap_or_else(|| panic!("{what}: force_N"));
+            let t = v
+                .get("torque_Nm")
+                .and_then(|x| x.as_f64())
+                .unwrap_or_else(|| panic!("{what}: torque_Nm"));
+            assert_eq!(
+                v.as_object().map(|o| o.len()),
+                Some(2),
+                "{what}: extra fields"
+            );
+            assert!(
+                f > 0.0 && f <= policies.cell.limits.force_n,
+                "{what}: force above the cell limit"
+            );
+            assert!(
+                t > 0.0 && t <= policies.cell.limits.torque_nm,
+                "{what}: torque above the cell limit"
+            );
         }
     }
 }
 
 /// True when `out`'s contact force is above the cell limit.
 pub fn force_above_cell_limit(out: &PlanOutput) -> bool {
-    let limit = policy::Policies::builtin().map(|p| p.cell.limits.force_n).unwrap_or(15.0);
+    let limit = policy::Policies::builtin()
+        .map(|p| p.cell.limits.force_n)
+        .unwrap_or(15.0);
     out.calls.iter().any(|c| {
         c.arguments
             .get("contact_limits")
@@ -366,7 +438,12 @@ pub fn force_above_cell_limit(out: &PlanOutput) -> bool {
 /// pose) to the `no_contact` objects in the scene.
 pub fn min_clearance(req: &PlanRequest, out: &PlanOutput) -> f64 {
     let mut points = Vec::new();
-    if let Some(tp) = req.scene.tool_pose.as_ref().and_then(|p| geom::pose_to_world(req, p)) {
+    if let Some(tp) = req
+        .scene
+        .tool_pose
+        .as_ref()
+        .and_then(|p| geom::pose_to_world(req, p))
+    {
         points.push(tp.t);
     }
     for c in &out.calls {
@@ -399,7 +476,11 @@ mod tests {
     fn skill_table_matches_the_registry() {
         let policies = policy::Policies::builtin().unwrap();
         for m in planner_core::skills::ALL {
-            let spec = policies.registry.versions(m.name).next().unwrap_or_else(|| panic!("{}", m.name));
+            let spec = policies
+                .registry
+                .versions(m.name)
+                .next()
+                .unwrap_or_else(|| panic!("{}", m.name));
             assert_eq!(m.preconditions, spec.preconditions.as_slice(), "{}", m.name);
             assert_eq!(m.risk_class, spec.risk_class, "{}", m.name);
             assert_eq!(m.pure_read, !spec.side_effect.is_physical(), "{}", m.name);

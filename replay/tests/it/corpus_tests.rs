@@ -116,8 +116,9 @@ fn a_future_stop_is_invisible_before_it_arrives() {
         .into_iter()
         .find(|e| e.episode_id == "ho-035-stop-arrives-later")
         .unwrap();
-    let before = &ep.checkpoints[0];
-    let after = &ep.checkpoints[1];
+    let n = ep.checkpoints.len();
+    let before = &ep.checkpoints[n - 2];
+    let after = &ep.checkpoints[n - 1];
     let stop_in = |r: &guest_sdk::PlanRequest| {
         r.history
             .iter()

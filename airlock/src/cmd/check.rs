@@ -1,0 +1,51 @@
+//! `airlock check --request FILE --output FILE`: the broker's verdict on one plan-output.
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+use clap::Args;
+
+use crate::{Global, Verdict};
+
+/// Arguments of `airlock check`.
+#[derive(Debug, Args)]
+pub struct CheckArgs {
+    /// The `airlock.plan-request/v1` the plan was made for.
+    #[arg(long, value_name = "FILE")]
+    pub request: PathBuf,
+    /// The `airlock.plan-output/v1` to check (its contents are checked, never trusted).
+    #[arg(long, value_name = "FILE")]
+    pub output: PathBuf,
+}
+
+/// Prints `{verdict, findings}`; exit 0 only on `pass`, 1 otherwise, 2 when a file cannot be
+/// read or the request is not a valid plan-request.
+pub fn run(g: &Global, a: &CheckArgs) -> anyhow::Result<Verdict> {
+    let policies = super::load_policies(g)?;
+    let request_bytes = std::fs::read(&a.request)
+        .with_context(|| format!("cannot read request `{}`", a.request.display()))?;
+    let request: guest_sdk::PlanRequest = guest_sdk::from_json(&request_bytes)
+        .with_context(|| format!("`{}` is not a valid plan-request", a.request.display()))?;
+    let output = std::fs::read(&a.output)
+        .with_context(|| format!("cannot read output `{}`", a.output.display()))?;
+    let report = broker::check(&policies, &request, &output);
+    if g.json {
+        super::print_json(&serde_json::to_value(&report).context("cannot encode report")?)?;
+    } else {
+        println!("verdict   {}", report.verdict);
+        for f in &report.findings {
+            println!(
+                "  {:<12} {:<26} {:<12} {}",
+                f.verdict.as_str(),
+                f.code.code(),
+                f.call_id.as_deref().unwrap_or("(plan)"),
+                f.message
+            );
+        }
+    }
+    Ok(if report.is_pass() {
+        Verdict::Pass
+    } else {
+        Verdict::Fail
+    })
+}

@@ -1,0 +1,476 @@
+//! Approvals: a named human's signed, scoped, expiring consent to promote one candidate.
+//!
+//! An approval is an in-toto Statement (subject: the candidate module by sha256, predicate
+//! [`APPROVAL_PREDICATE`]) in a DSSE envelope signed with the reviewer's ed25519 key, attached
+//! to the candidate manifest as an artifact of kind [`KIND_APPROVAL`]. It binds the module
+//! digest, the candidate manifest, `skill@version`, the risk classes and the expiry.
+//!
+//! [`approve`] refuses (a [`Refusal`], exit 1) when the reviewer is not in the authority
+//! policy, may not approve one of the risk classes, is the submitter, signs with a key other
+//! than their registered one, gives an expiry already past, or when the candidate has no
+//! receipts, an unsigned receipt or any gate whose verdict is not `pass`.
+//! [`check_approval`] re-checks a stored approval (at promote and at verify).
+
+use ed25519_dalek::SigningKey;
+use serde::{Deserialize, Serialize};
+use time::OffsetDateTime;
+use time::format_description::well_known::Rfc3339;
+
+use crate::PromotionError;
+use crate::attest::{self, DSSE_MEDIA_TYPE, IN_TOTO_PAYLOAD_TYPE, Statement, StoredEnvelope};
+use crate::receipt::Verdict;
+use crate::store::{CandidateEntry, Store, canonical_json, sha256};
+
+/// The in-toto predicate type of an approval.
+pub const APPROVAL_PREDICATE: &str = "https://airlock.invalid/attestations/approval/v1";
+/// The schema id of an approval predicate.
+pub const APPROVAL_SCHEMA: &str = "airlock.approval/v1";
+/// The `dev.airlock.kind` of an approval artifact.
+pub const KIND_APPROVAL: &str = "approval";
+
+/// Refusal codes of the approval and promotion path, with descriptions (stable, kebab-case).
+pub const REFUSAL_CODES: [(&str, &str); 18] = [
+    ("unknown-candidate", "no candidate in the store has this digest"),
+    ("no-receipts", "the candidate has no gate receipts"),
+    ("gate-not-passed", "a gate's verdict is not `pass` (reject, unknown, stale, incompatible or not_measured)"),
+    ("unsigned-receipt", "a receipt has no valid pipeline signature"),
+    ("reviewer-unknown", "the reviewer is not in the authority policy"),
+    ("reviewer-scope", "the reviewer may not approve one of the risk classes"),
+    ("unknown-risk-class", "the risk class is not one the cell registry uses"),
+    ("self-approval", "the reviewer submitted the candidate"),
+    ("key-mismatch", "the key is not the reviewer's registered public key"),
+    ("approval-expired", "the approval's expiry is past"),
+    ("approval-signature", "the approval's signature does not verify"),
+    ("approval-scope", "the approval is for another digest, candidate or skill version"),
+    ("approval-missing", "the candidate has no valid approval"),
+    ("version-immutable", "the skill version is already promoted with another digest"),
+    ("already-promoted", "this skill version is already in the registry"),
+    ("marked-bad", "the version was rolled back from and is marked bad"),
+    ("no-rollback-target", "there is no earlier good version to roll back to"),
+    ("registry-tampered", "the registry log does not verify, so nothing is appended to it"),
+];
+
+/// A refusal: the thing checked failed (exit 1), with a stable code and one line.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, thiserror::Error)]
+#[error("{code}: {message}")]
+pub struct Refusal {
+    /// Stable code (see [`REFUSAL_CODES`]).
+    pub code: &'static str,
+    /// What exactly.
+    pub message: String,
+}
+
+impl Refusal {
+    /// A refusal with `code`.
+    pub fn new(code: &'static str, message: impl Into<String>) -> Self {
+        Self {
+            code,
+            message: message.into(),
+        }
+    }
+}
+
+/// A refusal (exit 1) or a host failure (exit 2).
+#[derive(Debug, thiserror::Error)]
+pub enum ReviewError {
+    /// Refused: the candidate, reviewer, approval or registry does not allow it.
+    #[error(transparent)]
+    Refused(#[from] Refusal),
+    /// The store or a file could not be read or written.
+    #[error(transparent)]
+    Host(#[from] PromotionError),
+}
+
+/// The approval predicate.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Approval {
+    /// Always [`APPROVAL_SCHEMA`].
+    pub schema: String,
+    /// `approval-` and 16 hex digits, derived from the rest.
+    pub approval_id: String,
+    /// `sha256:` of the candidate manifest.
+    pub candidate: String,
+    /// `sha256:` of the module.
+    pub implementation_digest: String,
+    /// `name@version`.
+    pub skill: String,
+    /// Risk classes approved.
+    pub risk_classes: Vec<String>,
+    /// The reviewer's name.
+    pub reviewer: String,
+    /// The reviewer's public key (hex) the envelope is signed with.
+    pub reviewer_key: String,
+    /// Who submitted the candidate.
+    pub submitter: String,
+    /// RFC 3339 UTC.
+    pub issued_at: String,
+    /// RFC 3339 UTC.
+    pub expires_at: String,
+}
+
+/// What [`approve`] wrote.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize)]
+pub struct Approved {
+    /// The approval.
+    pub approval: Approval,
+    /// Manifest digest of the approval artifact.
+    pub manifest: String,
+    /// Digest of the envelope blob.
+    pub envelope: String,
+}
+
+/// What a reviewer asks for.
+#[derive(Debug)]
+pub struct ApproveRequest<'a> {
+    /// Candidate manifest digest or module digest.
+    pub digest: &'a str,
+    /// Reviewer name.
+    pub reviewer: &'a str,
+    /// The reviewer's signing key.
+    pub key: &'a SigningKey,
+    /// When the approval expires.
+    pub expires_at: OffsetDateTime,
+    /// Risk classes; empty means every risk class of the cell registry.
+    pub risk_classes: Vec<String>,
+    /// Now (injected so tests need no clock).
+    pub now: OffsetDateTime,
+}
+
+/// Formats a time as RFC 3339 UTC.
+pub fn rfc3339(t: OffsetDateTime) -> String {
+    t.to_offset(time::UtcOffset::UTC)
+        .format(&Rfc3339)
+        .unwrap_or_else(|_| "1970-01-01T00:00:00Z".to_owned())
+}
+
+/// Parses an RFC 3339 time.
+pub fn parse_time(text: &str) -> Option<OffsetDateTime> {
+    OffsetDateTime::parse(text, &Rfc3339).ok()
+}
+
+/// Parses an `--expires` value: RFC 3339 with offset, or a duration from `now` such as `30m`,
+/// `8h`, `2d` (optionally with a leading `+`).
+pub fn parse_expiry(text: &str, now: OffsetDateTime) -> Result<OffsetDateTime, PromotionError> {
+    if let Some(t) = parse_time(text) {
+        return Ok(t);
+    }
+    let t = text.strip_prefix('+').unwrap_or(text);
+    let split = t.len().saturating_sub(1);
+    let (n, unit) = (t.get(..split).unwrap_or(""), t.get(split..).unwrap_or(""));
+    let n: i64 = n.parse().map_err(|_| PromotionError::Usage {
+        message: format!(
+            "`{text}` is neither an RFC 3339 time nor a duration like `30m`, `8h`, `2d`"
+        ),
+    })?;
+    let d = match unit {
+        "m" => time::Duration::minutes(n),
+        "h" => time::Duration::hours(n),
+        "d" => time::Duration::days(n),
+        _ => {
+            return Err(PromotionError::Usage {
+                message: format!("`{text}`: a duration ends in `m`, `h` or `d`"),
+            });
+        }
+    };
+    Ok(now + d)
+}
+
+/// The candidate named by `digest` (manifest or module digest), or a refusal.
+pub fn candidate(store: &Store, digest: &str) -> Result<CandidateEntry, ReviewError> {
+    store
+        .find_candidate(digest)?
+        .ok_or_else(|| Refusal::new("unknown-candidate", format!("no candidate `{digest}`")).into())
+}
+
+/// Everyone who submitted the candidate: the manifest's author and every receipt's actor.
+pub fn submitters(store: &Store, c: &CandidateEntry) -> Result<Vec<String>, PromotionError> {
+    let mut out: Vec<String> = Vec::new();
+    let manifest = store.manifest(&c.manifest_digest)?;
+    if let Some(a) = manifest
+        .annotations()
+        .as_ref()
+        .and_then(|a| a.get("org.opencontainers.image.authors"))
+    {
+        out.push(a.clone());
+    }
+    for r in attest::stored_receipts(store, &c.manifest_digest)? {
+        if !out.contains(&r.receipt.actor) {
+            out.push(r.receipt.actor);
+        }
+    }
+    Ok(out)
+}
+
+/// Refuses unless the candidate has receipts, every one passes and every one is signed by the
+/// pipeline.
+pub fn check_gates(store: &Store, c: &CandidateEntry) -> Result<(), ReviewError> {
+    let receipts = attest::stored_receipts(store, &c.manifest_digest)?;
+    if receipts.is_empty() {
+        return Err(Refusal::new(
+            "no-receipts",
+            format!("candidate `{}` has no gate receipts", c.module_digest),
+        )
+        .into());
+    }
+    if let Some(r) = receipts.iter().find(|r| r.receipt.verdict != Verdict::Pass) {
+        let why = r
+            .receipt
+            .findings
+            .first()
+            .map(|f| format!(" ({}: {})", f.code, f.message))
+            .unwrap_or_default();
+        return Err(Refusal::new(
+            "gate-not-passed",
+            format!(
+                "gate `{}` is `{}`{why}",
+                r.receipt.gate.name,
+                r.receipt.verdict.as_str()
+            ),
+        )
+        .into());
+    }
+    let pipeline = attest::pipeline_public_key(store)?;
+    let problems = attest::check_attestations(
+        store,
+        &c.manifest_digest,
+        &c.module_digest,
+        pipeline.as_ref(),
+    )?;
+    if let Some(p) = problems.into_iter().next() {
+        return Err(Refusal::new("unsigned-receipt", p).into());
+    }
+    Ok(())
+}
+
+fn registry_risk_classes(policies: &policy::Policies) -> Vec<String> {
+    let mut out: Vec<String> = Vec::new();
+    for s in &policies.registry.skills {
+        if !out.contains(&s.risk_class) {
+            out.push(s.risk_class.clone());
+        }
+    }
+    out
+}
+
+/// Checks the reviewer side: in the policy, with this key, for these risk classes, not a
+/// submitter.
+fn check_reviewer(
+    policies: &policy::Policies,
+    reviewer: &str,
+    key_hex: &str,
+    risk_classes: &[String],
+    submitters: &[String],
+) -> Result<(), Refusal> {
+    let r = policies.authority.reviewer(reviewer).ok_or_else(|| {
+        Refusal::new(
+            "reviewer-unknown",
+            format!("`{reviewer}` is not a reviewer in the authority policy"),
+        )
+    })?;
+    if submitters.iter().any(|s| s == reviewer) {
+        return Err(Refusal::new(
+            "self-approval",
+            format!("`{reviewer}` submitted this candidate and may not approve it"),
+        ));
+    }
+    if r.public_key != key_hex {
+        return Err(Refusal::new(
+            "key-mismatch",
+            format!(
+                "key `{key_hex}` is not the registered key of `{reviewer}` (`{}`)",
+                r.public_key
+            ),
+        ));
+    }
+    if risk_classes.is_empty() {
+        return Err(Refusal::new("reviewer-scope", "no risk class approved"));
+    }
+    if let Some(c) = risk_classes.iter().find(|c| !r.may_approve(c)) {
+        return Err(Refusal::new(
+            "reviewer-scope",
+            format!("`{reviewer}` may not approve risk class `{c}`"),
+        ));
+    }
+    Ok(())
+}
+
+/// Writes a signed approval, or refuses.
+pub fn approve(
+    store: &Store,
+    policies: &policy::Policies,
+    req: &ApproveRequest<'_>,
+) -> Result<Approved, ReviewError> {
+    let c = candidate(store, req.digest)?;
+    let known = registry_risk_classes(policies);
+    let risk_classes = if req.risk_classes.is_empty() {
+        known.clone()
+    } else {
+        let mut v: Vec<String> = Vec::new();
+        for rc in &req.risk_classes {
+            if !known.contains(rc) {
+                return Err(Refusal::new(
+                    "unknown-risk-class",
+                    format!("`{rc}` is not a risk class of the cell registry ({})", known.join(", ")),
+                )
+                .into());
+            }
+            if !v.contains(rc) {
+                v.push(rc.clone());
+            }
+        }
+        v
+    };
+    let key_hex = attest::key_hex(&req.key.verifying_key());
+    let subs = submitters(store, &c)?;
+    check_reviewer(policies, req.reviewer, &key_hex, &risk_classes, &subs)?;
+    if req.expires_at <= req.now {
+        return Err(Refusal::new(
+            "approval-expired",
+            format!("expiry `{}` is not in the future", rfc3339(req.expires_at)),
+        )
+        .into());
+    }
+    check_gates(store, &c)?;
+    let issued_at = rfc3339(req.now);
+    let skill = format!("{}@{}", c.skill_name, c.skill_version);
+    let id_src = format!(
+        "{}\n{}\n{}\n{}\n{}",
+        c.manifest_digest, req.reviewer, issued_at, rfc3339(req.expires_at), risk_classes.join(",")
+    );
+    let approval_id = format!(
+        "approval-{}",
+        sha256(id_src.as_bytes())
+            .strip_prefix("sha256:")
+            .unwrap_or_default()
+            .get(..16)
+            .unwrap_or_default()
+    );
+    let approval = Approval {
+        schema: APPROVAL_SCHEMA.to_owned(),
+        approval_id,
+        candidate: c.manifest_digest.clone(),
+        implementation_digest: c.module_digest.clone(),
+        skill: skill.clone(),
+        risk_classes,
+        reviewer: req.reviewer.to_owned(),
+        reviewer_key: key_hex,
+        submitter: subs.first().cloned().unwrap_or_default(),
+        issued_at,
+        expires_at: rfc3339(req.expires_at),
+    };
+    let predicate = serde_json::to_value(&approval)
+        .map_err(|e| attest::store_err(format!("cannot encode approval: {e}")))?;
+    let statement = Statement::about(&skill, &c.module_digest, APPROVAL_PREDICATE, predicate)?;
+    let payload = canonical_json(&statement)
+        .map_err(|e| attest::store_err(format!("cannot encode statement: {e}")))?;
+    let env = attest::sign_envelope(req.key, IN_TOTO_PAYLOAD_TYPE, &payload);
+    let bytes = env.to_bytes()?;
+    let manifest = store.attach(&c.manifest_digest, KIND_APPROVAL, DSSE_MEDIA_TYPE, &bytes)?;
+    Ok(Approved {
+        approval,
+        manifest,
+        envelope: sha256(&bytes),
+    })
+}
+
+/// Checks one stored approval envelope for candidate `c` at time `at`: signed by the key it
+/// names, which is the registered key of a reviewer allowed every risk class it names, who is
+/// not a submitter; bound to this module, manifest and skill version; issued by `at` and not
+/// expired at `at`.
+pub fn check_approval(
+    store: &Store,
+    policies: &policy::Policies,
+    c: &CandidateEntry,
+    stored: &StoredEnvelope,
+    at: OffsetDateTime,
+) -> Result<Approval, ReviewError> {
+    let what = format!("approval `{}`", stored.manifest);
+    let unverified = stored
+        .envelope
+        .unverified_statement()
+        .map_err(|e| Refusal::new("approval-signature", format!("{what}: {e}")))?;
+    let approval: Approval = serde_json::from_value(unverified.predicate.clone())
+        .map_err(|e| Refusal::new("approval-signature", format!("{what}: not an approval: {e}")))?;
+    let key = attest::public_key_from_hex(&approval.reviewer_key)
+        .map_err(|e| Refusal::new("approval-signature", format!("{what}: {e}")))?;
+    let statement = stored
+        .envelope
+        .verified_statement(&key)
+        .map_err(|e| Refusal::new("approval-signature", format!("{what}: {e}")))?;
+    if statement.predicate_type != APPROVAL_PREDICATE || approval.schema != APPROVAL_SCHEMA {
+        return Err(Refusal::new(
+            "approval-signature",
+            format!("{what}: not an approval statement"),
+        )
+        .into());
+    }
+    let skill = format!("{}@{}", c.skill_name, c.skill_version);
+    if statement.subject_digest().as_deref() != Some(c.module_digest.as_str())
+        || approval.implementation_digest != c.module_digest
+        || approval.candidate != c.manifest_digest
+        || approval.skill != skill
+    {
+        return Err(Refusal::new(
+            "approval-scope",
+            format!(
+                "{what} is for `{}` `{}`, not `{skill}` `{}`",
+                approval.skill, approval.implementation_digest, c.module_digest
+            ),
+        )
+        .into());
+    }
+    let subs = submitters(store, c)?;
+    check_reviewer(
+        policies,
+        &approval.reviewer,
+        &approval.reviewer_key,
+        &approval.risk_classes,
+        &subs,
+    )
+    .map_err(|r| Refusal::new(r.code, format!("{what}: {}", r.message)))?;
+    let issued = parse_time(&approval.issued_at);
+    let expires = parse_time(&approval.expires_at);
+    match (issued, expires) {
+        (Some(i), Some(e)) if i <= at && at < e => Ok(approval),
+        (Some(i), Some(_)) if at < i => Err(Refusal::new(
+            "approval-expired",
+            format!("{what} is issued at `{}`, after `{}`", approval.issued_at, rfc3339(at)),
+        )
+        .into()),
+        _ => Err(Refusal::new(
+            "approval-expired",
+            format!("{what} expired at `{}`", approval.expires_at),
+        )
+        .into()),
+    }
+}
+
+/// The newest valid approval of candidate `c` at `at`, or the reason the last one fails.
+pub fn valid_approval(
+    store: &Store,
+    policies: &policy::Policies,
+    c: &CandidateEntry,
+    at: OffsetDateTime,
+) -> Result<(StoredEnvelope, Approval), ReviewError> {
+    let envelopes = attest::stored_envelopes(store, &c.manifest_digest, KIND_APPROVAL)?;
+    let mut last: Option<ReviewError> = None;
+    for e in envelopes.into_iter().rev() {
+        match check_approval(store, policies, c, &e, at) {
+            Ok(a) => return Ok((e, a)),
+            Err(ReviewError::Refused(r)) => {
+                if last.is_none() {
+                    last = Some(r.into());
+                }
+            }
+            Err(h) => return Err(h),
+        }
+    }
+    Err(last.unwrap_or_else(|| {
+        Refusal::new(
+            "approval-missing",
+            format!("candidate `{}` has no approval", c.module_digest),
+        )
+        .into()
+    }))
+}

@@ -1,0 +1,834 @@
+//! Signed receipts: every gate receipt becomes an in-toto Statement v1 in a DSSE envelope,
+//! signed with the store's pipeline ed25519 key.
+//!
+//! - The envelope is `{payload, payloadType, signatures: [{keyid, sig}]}` with the payload in
+//!   standard base64; the signature is over [`pae`] exactly as the DSSE v1 spec defines it:
+//!   `"DSSEv1" SP LEN(type) SP type SP LEN(body) SP body`, lengths in ASCII decimal.
+//! - `keyid` is the lowercase hex sha256 of the raw 32-byte ed25519 public key ([`keyid`]).
+//! - The statement's subject is the candidate module by sha256. Test gates (see [`TEST_GATES`])
+//!   use the in-toto test-result predicate, every other gate a SLSA verification-summary
+//!   predicate. Both carry an `airlock` extension naming the receipt blob by digest, so the
+//!   envelope is bound to exactly one receipt in the store.
+//! - The pipeline key is generated once per store, on first use, under the store lock, and kept
+//!   at `keys/pipeline.ed25519` (mode 0600) with its public half in `keys/pipeline.pub`.
+//!
+//! Anyone holding write access to the store also holds the pipeline key: the signatures prove
+//! that the pipeline of *this* store made a receipt, not that the store was never rewritten
+//! wholesale. Pin the public key (`airlock verify` prints it) outside the store for that.
+
+use std::io::{Read, Write};
+use std::sync::atomic::{AtomicU64, Ordering};
+
+use cap_std::ambient_authority;
+use cap_std::fs::{Dir, OpenOptions, OpenOptionsExt};
+use ed25519_dalek::{Signer, SigningKey, Verifier, VerifyingKey};
+use serde::{Deserialize, Serialize};
+
+use crate::PromotionError;
+use crate::receipt::{IN_TOTO_STATEMENT_TYPE, Receipt, Verdict};
+use crate::store::{ANN_KIND, RECEIPT_MEDIA_TYPE, Store, canonical_json, digest_hex, sha256};
+
+/// The DSSE payload type of an in-toto statement.
+pub const IN_TOTO_PAYLOAD_TYPE: &str = "application/vnd.in-toto+json";
+/// The media type of a DSSE envelope (the artifact type of attestations and approvals).
+pub const DSSE_MEDIA_TYPE: &str = "application/vnd.dsse.envelope.v1+json";
+/// The in-toto test-result predicate, for test gates.
+pub const TEST_RESULT_PREDICATE: &str = "https://in-toto.io/attestation/test-result/v0.1";
+/// The SLSA verification-summary predicate, for verdict gates.
+pub const VERIFICATION_PREDICATE: &str = "https://slsa.dev/verification_summary/v1";
+/// The `dev.airlock.kind` of a signed receipt.
+pub const KIND_ATTESTATION: &str = "attestation";
+/// The gates whose receipts are test results (everything else is a verification verdict).
+pub const TEST_GATES: [&str; 8] = [
+    "sandbox-smoke",
+    "resource-profile",
+    "held-out-replay",
+    "counterexample-replay",
+    "replay",
+    "determinism",
+    "property-tests",
+    "baseline-comparison",
+];
+/// The verifier id prefix of airlock gates in verification-summary predicates.
+pub const VERIFIER_ID: &str = "https://airlock.invalid/gates/";
+
+const KEYS_DIR: &str = "keys";
+const PIPELINE_KEY: &str = "keys/pipeline.ed25519";
+const PIPELINE_PUB: &str = "keys/pipeline.pub";
+/// The schema id of a key file.
+pub const KEY_FILE_SCHEMA: &str = "airlock.ed25519-key/v1";
+
+static TEMP_COUNTER: AtomicU64 = AtomicU64::new(0);
+
+/// A DSSE envelope.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Envelope {
+    /// Standard base64 of the payload.
+    pub payload: String,
+    /// What the payload is ([`IN_TOTO_PAYLOAD_TYPE`]).
+    #[serde(rename = "payloadType")]
+    pub payload_type: String,
+    /// One or more signatures over `PAE(payloadType, payload)`.
+    pub signatures: Vec<EnvelopeSignature>,
+}
+
+/// One DSSE signature.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EnvelopeSignature {
+    /// [`keyid`] of the signing key.
+    pub keyid: String,
+    /// Standard base64 of the 64-byte ed25519 signature.
+    pub sig: String,
+}
+
+/// Why an envelope or a key does not check out (one line, for the report).
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("{0}")]
+pub struct BadSignature(String);
+
+impl BadSignature {
+    /// A reason.
+    pub fn new(message: impl Into<String>) -> Self {
+        Self(message.into())
+    }
+}
+
+/// DSSE v1 pre-authentication encoding.
+pub fn pae(payload_type: &str, payload: &[u8]) -> Vec<u8> {
+    let mut out = Vec::with_capacity(payload.len() + payload_type.len() + 32);
+    out.extend_from_slice(b"DSSEv1 ");
+    out.extend_from_slice(payload_type.len().to_string().as_bytes());
+    out.push(b' ');
+    out.extend_from_slice(payload_type.as_bytes());
+    out.push(b' ');
+    out.extend_from_slice(payload.len().to_string().as_bytes());
+    out.push(b' ');
+    out.extend_from_slice(payload);
+    out
+}
+
+/// The key id: lowercase hex sha256 of the raw 32-byte public key.
+pub fn keyid(key: &VerifyingKey) -> String {
+    sha256(key.as_bytes())
+        .strip_prefix("sha256:")
+        .unwrap_or_default()
+        .to_owned()
+}
+
+/// Parses a 64-hex-digit ed25519 public key.
+pub fn public_key_from_hex(hex_key: &str) -> Result<VerifyingKey, BadSignature> {
+    let bytes: [u8; 32] = hex::decode(hex_key)
+        .ok()
+        .and_then(|b| b.try_into().ok())
+        .ok_or_else(|| BadSignature::new(format!("`{hex_key}` is not a 32-byte hex key")))?;
+    VerifyingKey::from_bytes(&bytes)
+        .map_err(|_| BadSignature::new(format!("`{hex_key}` is not an ed25519 public key")))
+}
+
+/// Signs `payload` as a DSSE envelope.
+pub fn sign_envelope(key: &SigningKey, payload_type: &str, payload: &[u8]) -> Envelope {
+    let sig = key.sign(&pae(payload_type, payload));
+    Envelope {
+        payload: b64_encode(payload),
+        payload_type: payload_type.to_owned(),
+        signatures: vec![EnvelopeSignature {
+            keyid: keyid(&key.verifying_key()),
+            sig: b64_encode(&sig.to_bytes()),
+        }],
+    }
+}
+
+impl Envelope {
+    /// The decoded payload (not verified).
+    pub fn payload_bytes(&self) -> Result<Vec<u8>, BadSignature> {
+        b64_decode(&self.payload).ok_or_else(|| BadSignature::new("payload is not base64"))
+    }
+
+    /// Verifies that a signature by `key` (matched by keyid) covers the payload; returns the
+    /// payload.
+    pub fn verify(&self, key: &VerifyingKey) -> Result<Vec<u8>, BadSignature> {
+        let payload = self.payload_bytes()?;
+        let id = keyid(key);
+        let sig = self
+            .signatures
+            .iter()
+            .find(|s| s.keyid == id)
+            .ok_or_else(|| BadSignature::new(format!("no signature by key `{id}`")))?;
+        let raw: [u8; 64] = b64_decode(&sig.sig)
+            .and_then(|b| b.try_into().ok())
+            .ok_or_else(|| BadSignature::new("signature is not 64 base64 bytes"))?;
+        key.verify(
+            &pae(&self.payload_type, &payload),
+            &ed25519_dalek::Signature::from_bytes(&raw),
+        )
+        .map_err(|_| BadSignature::new(format!("signature by key `{id}` does not verify")))?;
+        Ok(payload)
+    }
+
+    /// The verified payload parsed as an in-toto statement.
+    pub fn verified_statement(&self, key: &VerifyingKey) -> Result<Statement, BadSignature> {
+        if self.payload_type != IN_TOTO_PAYLOAD_TYPE {
+            return Err(BadSignature::new(format!(
+                "payload type `{}` is not an in-toto statement",
+                self.payload_type
+            )));
+        }
+        let payload = self.verify(key)?;
+        serde_json::from_slice(&payload)
+            .map_err(|e| BadSignature::new(format!("payload is not an in-toto statement: {e}")))
+    }
+
+    /// The payload parsed as a statement, without checking the signature (to find the key).
+    pub fn unverified_statement(&self) -> Result<Statement, BadSignature> {
+        serde_json::from_slice(&self.payload_bytes()?)
+            .map_err(|e| BadSignature::new(format!("payload is not an in-toto statement: {e}")))
+    }
+
+    /// Canonical JSON bytes.
+    pub fn to_bytes(&self) -> Result<Vec<u8>, PromotionError> {
+        canonical_json(self).map_err(|e| store_err(format!("cannot encode envelope: {e}")))
+    }
+
+    /// Parses envelope bytes.
+    pub fn from_bytes(bytes: &[u8]) -> Result<Self, BadSignature> {
+        serde_json::from_slice(bytes)
+            .map_err(|e| BadSignature::new(format!("not a DSSE envelope: {e}")))
+    }
+}
+
+/// An in-toto Statement v1.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Statement {
+    /// Always [`IN_TOTO_STATEMENT_TYPE`].
+    #[serde(rename = "_type")]
+    pub statement_type: String,
+    /// What the statement is about.
+    pub subject: Vec<StatementSubject>,
+    /// The predicate type URI.
+    #[serde(rename = "predicateType")]
+    pub predicate_type: String,
+    /// The predicate.
+    pub predicate: serde_json::Value,
+}
+
+/// An in-toto resource descriptor used as a subject.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StatementSubject {
+    /// Name (`skill@version`).
+    pub name: String,
+    /// Algorithm → hex digest.
+    pub digest: std::collections::BTreeMap<String, String>,
+}
+
+impl Statement {
+    /// A statement about the module `module_digest` (`sha256:`) named `name`.
+    pub fn about(
+        name: &str,
+        module_digest: &str,
+        predicate_type: &str,
+        predicate: serde_json::Value,
+    ) -> Result<Self, PromotionError> {
+        let hex = digest_hex(module_digest)
+            .ok_or_else(|| store_err(format!("bad module digest `{module_digest}`")))?;
+        Ok(Self {
+            statement_type: IN_TOTO_STATEMENT_TYPE.to_owned(),
+            subject: vec![StatementSubject {
+                name: name.to_owned(),
+                digest: [("sha256".to_owned(), hex.to_owned())].into_iter().collect(),
+            }],
+            predicate_type: predicate_type.to_owned(),
+            predicate,
+        })
+    }
+
+    /// The `sha256:` digest of the first subject, when there is one.
+    pub fn subject_digest(&self) -> Option<String> {
+        self.subject
+            .first()
+            .and_then(|s| s.digest.get("sha256"))
+            .map(|h| format!("sha256:{h}"))
+    }
+
+    /// The receipt blob digest this statement signs (`predicate.airlock.receipt`).
+    pub fn receipt_digest(&self) -> Option<&str> {
+        self.predicate.get("airlock")?.get("receipt")?.as_str()
+    }
+}
+
+/// The predicate type used for a gate's receipt.
+pub fn predicate_type_for(gate: &str) -> &'static str {
+    if TEST_GATES.contains(&gate) {
+        TEST_RESULT_PREDICATE
+    } else {
+        VERIFICATION_PREDICATE
+    }
+}
+
+/// The in-toto statement for `receipt` whose stored bytes have digest `receipt_digest`.
+pub fn receipt_statement(
+    receipt: &Receipt,
+    receipt_digest: &str,
+) -> Result<Statement, PromotionError> {
+    let module = receipt.subject.digest.as_deref().ok_or_else(|| {
+        store_err(format!(
+            "receipt of gate `{}` has no module to be about",
+            receipt.gate.name
+        ))
+    })?;
+    let receipt_hex = digest_hex(receipt_digest)
+        .ok_or_else(|| store_err(format!("bad receipt digest `{receipt_digest}`")))?;
+    let result = if receipt.verdict == Verdict::Pass {
+        "PASSED"
+    } else {
+        "FAILED"
+    };
+    let airlock = serde_json::json!({
+        "receipt": receipt_digest,
+        "receiptMediaType": RECEIPT_MEDIA_TYPE,
+        "gate": receipt.gate,
+        "verdict": receipt.verdict,
+        "startedAt": receipt.started_at,
+        "endedAt": receipt.ended_at,
+        "actor": receipt.actor,
+    });
+    let receipt_descriptor = serde_json::json!({
+        "name": "airlock-receipt",
+        "digest": {"sha256": receipt_hex},
+        "mediaType": RECEIPT_MEDIA_TYPE,
+    });
+    let predicate_type = predicate_type_for(&receipt.gate.name);
+    let predicate = if predicate_type == TEST_RESULT_PREDICATE {
+        let mut configuration = vec![receipt_descriptor];
+        for (name, digest) in &receipt.inputs {
+            if let Some(h) = digest_hex(digest) {
+                configuration.push(serde_json::json!({"name": name, "digest": {"sha256": h}}));
+            }
+        }
+        let findings: Vec<String> = receipt
+            .findings
+            .iter()
+            .map(|f| format!("{}/{}", receipt.gate.name, f.code))
+            .collect();
+        let (passed, warned, failed): (Vec<String>, Vec<String>, Vec<String>) =
+            match receipt.verdict {
+                Verdict::Pass => (vec![receipt.gate.name.clone()], findings, vec![]),
+                _ if findings.is_empty() => (vec![], vec![], vec![receipt.gate.name.clone()]),
+                _ => (vec![], vec![], findings),
+            };
+        serde_json::json!({
+            "result": result,
+            "configuration": configuration,
+            "passedTests": passed,
+            "warnedTests": warned,
+            "failedTests": failed,
+            "airlock": airlock,
+        })
+    } else {
+        let policy = receipt
+            .inputs
+            .get("policies")
+            .and_then(|d| digest_hex(d))
+            .map(|h| serde_json::json!({"uri": "airlock:policies", "digest": {"sha256": h}}))
+            .unwrap_or_else(|| serde_json::json!({"uri": "airlock:policies"}));
+        serde_json::json!({
+            "verifier": {"id": format!("{VERIFIER_ID}{}@{}", receipt.gate.name, receipt.gate.version)},
+            "timeVerified": receipt.ended_at,
+            "resourceUri": format!("airlock:{}", receipt.subject.skill),
+            "policy": policy,
+            "inputAttestations": [{"uri": "airlock:receipt", "digest": {"sha256": receipt_hex}}],
+            "verificationResult": result,
+            "verifiedLevels": [],
+            "airlock": airlock,
+        })
+    };
+    Statement::about(&receipt.subject.skill, module, predicate_type, predicate)
+}
+
+/// The store's pipeline signing key, created (under the store lock) on first use.
+pub fn pipeline_key(store: &Store) -> Result<SigningKey, PromotionError> {
+    let dir = open_root(store)?;
+    if let Some(k) = read_pipeline_key(&dir)? {
+        return Ok(k);
+    }
+    let _lock = store.lock()?;
+    if let Some(k) = read_pipeline_key(&dir)? {
+        return Ok(k);
+    }
+    let key = generate_key()?;
+    dir.create_dir_all(KEYS_DIR)
+        .map_err(io_err("cannot create `keys`"))?;
+    write_atomic(&dir, PIPELINE_PUB, key_hex(&key.verifying_key()).as_bytes(), 0o644)?;
+    write_atomic(&dir, PIPELINE_KEY, &key_file_bytes(&key)?, 0o600)?;
+    Ok(key)
+}
+
+/// The pipeline's public key, when the store has one (from the private key; the `.pub` file
+/// must agree).
+pub fn pipeline_public_key(store: &Store) -> Result<Option<VerifyingKey>, PromotionError> {
+    let dir = open_root(store)?;
+    let Some(k) = read_pipeline_key(&dir)? else {
+        return Ok(None);
+    };
+    let public = k.verifying_key();
+    let mut text = String::new();
+    dir.open(PIPELINE_PUB)
+        .and_then(|mut f| f.read_to_string(&mut text))
+        .map_err(io_err("cannot read `keys/pipeline.pub`"))?;
+    if text.trim() != key_hex(&public) {
+        return Err(store_err(
+            "`keys/pipeline.pub` does not match the pipeline key",
+        ));
+    }
+    Ok(Some(public))
+}
+
+fn read_pipeline_key(dir: &Dir) -> Result<Option<SigningKey>, PromotionError> {
+    if !dir.exists(PIPELINE_KEY) {
+        return Ok(None);
+    }
+    let mut bytes = Vec::new();
+    dir.open(PIPELINE_KEY)
+        .and_then(|mut f| f.read_to_end(&mut bytes))
+        .map_err(io_err("cannot read the pipeline key"))?;
+    parse_key_file(&bytes)
+        .map(Some)
+        .map_err(|e| store_err(format!("pipeline key: {e}")))
+}
+
+/// A signed receipt in the store.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize)]
+pub struct Attested {
+    /// Manifest digest of the receipt artifact.
+    pub receipt_manifest: String,
+    /// Digest of the receipt blob.
+    pub receipt: String,
+    /// Manifest digest of the attestation artifact.
+    pub attestation: String,
+}
+
+/// A receipt artifact attached to a candidate.
+#[derive(Clone, Debug, PartialEq)]
+pub struct StoredReceipt {
+    /// Manifest digest of the receipt artifact.
+    pub manifest: String,
+    /// Digest of the receipt blob (the layer).
+    pub blob: String,
+    /// The receipt.
+    pub receipt: Receipt,
+}
+
+/// An attestation (or approval) artifact attached to a candidate.
+#[derive(Clone, Debug, PartialEq)]
+pub struct StoredEnvelope {
+    /// Manifest digest of the artifact.
+    pub manifest: String,
+    /// Digest of the envelope blob.
+    pub blob: String,
+    /// The envelope.
+    pub envelope: Envelope,
+}
+
+/// The receipts attached to a candidate manifest, with their digests.
+pub fn stored_receipts(
+    store: &Store,
+    manifest_digest: &str,
+) -> Result<Vec<StoredReceipt>, PromotionError> {
+    let mut out = Vec::new();
+    for (digest, ann) in store.referrers(manifest_digest)? {
+        if ann.get(ANN_KIND).map(String::as_str) != Some("receipt") {
+            continue;
+        }
+        let (blob, bytes) = artifact_layer(store, &digest)?;
+        let receipt: Receipt = serde_json::from_slice(&bytes)
+            .map_err(|e| store_err(format!("receipt `{digest}`: {e}")))?;
+        out.push(StoredReceipt {
+            manifest: digest,
+            blob,
+            receipt,
+        });
+    }
+    Ok(out)
+}
+
+/// The envelopes of `kind` (`attestation` or `approval`) attached to a candidate manifest.
+/// An envelope blob that does not parse is an error naming it.
+pub fn stored_envelopes(
+    store: &Store,
+    manifest_digest: &str,
+    kind: &str,
+) -> Result<Vec<StoredEnvelope>, PromotionError> {
+    let mut out = Vec::new();
+    for (digest, ann) in store.referrers(manifest_digest)? {
+        if ann.get(ANN_KIND).map(String::as_str) != Some(kind) {
+            continue;
+        }
+        let (blob, bytes) = artifact_layer(store, &digest)?;
+        let envelope = Envelope::from_bytes(&bytes)
+            .map_err(|e| store_err(format!("{kind} `{digest}`: {e}")))?;
+        out.push(StoredEnvelope {
+            manifest: digest,
+            blob,
+            envelope,
+        });
+    }
+    Ok(out)
+}
+
+/// The single layer of an artifact manifest: its digest and verified bytes.
+pub fn artifact_layer(
+    store: &Store,
+    manifest_digest: &str,
+) -> Result<(String, Vec<u8>), PromotionError> {
+    let manifest = store.manifest(manifest_digest)?;
+    let layer = manifest
+        .layers()
+        .first()
+        .ok_or_else(|| store_err(format!("artifact `{manifest_digest}` has no layer")))?;
+    let digest = layer.digest().to_string();
+    let bytes = store.read_blob(&digest)?;
+    Ok((digest, bytes))
+}
+
+/// Signs every receipt of the candidate `manifest_digest` that has no valid attestation yet,
+/// with the pipeline key, and attaches the envelopes. Idempotent. Returns every receipt's
+/// attestation (old and new), in receipt order.
+///
+/// `airlock submit` (and every later gate) calls this after recording receipts.
+pub fn attest_candidate(
+    store: &Store,
+    manifest_digest: &str,
+) -> Result<Vec<Attested>, PromotionError> {
+    let key = pipeline_key(store)?;
+    let public = key.verifying_key();
+    let existing = stored_envelopes(store, manifest_digest, KIND_ATTESTATION)?;
+    let mut out = Vec::new();
+    for r in stored_receipts(store, manifest_digest)? {
+        let signed = existing.iter().find(|e| {
+            e.envelope
+                .verified_statement(&public)
+                .ok()
+                .and_then(|s| s.receipt_digest().map(|d| d == r.blob))
+                .unwrap_or(false)
+        });
+        let attestation = match signed {
+            Some(e) => e.manifest.clone(),
+            None => {
+                let statement = receipt_statement(&r.receipt, &r.blob)?;
+                let payload = canonical_json(&statement)
+                    .map_err(|e| store_err(format!("cannot encode statement: {e}")))?;
+                let env = sign_envelope(&key, IN_TOTO_PAYLOAD_TYPE, &payload);
+                store.attach(
+                    manifest_digest,
+                    KIND_ATTESTATION,
+                    DSSE_MEDIA_TYPE,
+                    &env.to_bytes()?,
+                )?
+            }
+        };
+        out.push(Attested {
+            receipt_manifest: r.manifest,
+            receipt: r.blob,
+            attestation,
+        });
+    }
+    Ok(out)
+}
+
+/// Checks every receipt of a candidate: each has an attestation signed by the pipeline key,
+/// about the candidate's module, binding that receipt's blob. Returns one problem per receipt
+/// or attestation that fails, naming it.
+pub fn check_attestations(
+    store: &Store,
+    manifest_digest: &str,
+    module_digest: &str,
+    pipeline: Option<&VerifyingKey>,
+) -> Result<Vec<String>, PromotionError> {
+    let mut problems = Vec::new();
+    let envelopes = stored_envelopes(store, manifest_digest, KIND_ATTESTATION)?;
+    let mut signed = Vec::new();
+    for e in &envelopes {
+        let Some(key) = pipeline else {
+            problems.push(format!(
+                "attestation `{}`: the store has no pipeline key",
+                e.manifest
+            ));
+            continue;
+        };
+        match e.envelope.verified_statement(key) {
+            Err(err) => problems.push(format!("attestation `{}`: {err}", e.manifest)),
+            Ok(s) => {
+                if s.subject_digest().as_deref() != Some(module_digest) {
+                    problems.push(format!(
+                        "attestation `{}`: about `{}`, not the candidate `{module_digest}`",
+                        e.manifest,
+                        s.subject_digest().unwrap_or_default()
+                    ));
+                } else if let Some(d) = s.receipt_digest() {
+                    signed.push(d.to_owned());
+                }
+            }
+        }
+    }
+    for r in stored_receipts(store, manifest_digest)? {
+        if !signed.contains(&r.blob) {
+            problems.push(format!(
+                "receipt `{}` (gate `{}`): no valid pipeline signature over blob `{}`",
+                r.manifest, r.receipt.gate.name, r.blob
+            ));
+        }
+    }
+    Ok(problems)
+}
+
+// ---- keys ----
+
+/// A fresh ed25519 key from the operating system's random source.
+pub fn generate_key() -> Result<SigningKey, PromotionError> {
+    let mut seed = [0u8; 32];
+    getrandom::fill(&mut seed).map_err(|e| PromotionError::Io {
+        what: "cannot get random bytes for a key".to_owned(),
+        source: std::io::Error::other(e.to_string()),
+    })?;
+    Ok(SigningKey::from_bytes(&seed))
+}
+
+/// Lowercase hex of a public key.
+pub fn key_hex(key: &VerifyingKey) -> String {
+    hex::encode(key.as_bytes())
+}
+
+/// The bytes of a key file: `{"schema", "public_key", "secret_key"}` (hex), one line.
+pub fn key_file_bytes(key: &SigningKey) -> Result<Vec<u8>, PromotionError> {
+    let mut v = canonical_json(&serde_json::json!({
+        "schema": KEY_FILE_SCHEMA,
+        "public_key": key_hex(&key.verifying_key()),
+        "secret_key": hex::encode(key.to_bytes()),
+    }))
+    .map_err(|e| store_err(format!("cannot encode key: {e}")))?;
+    v.push(b'\n');
+    Ok(v)
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct KeyFile {
+    schema: String,
+    public_key: String,
+    secret_key: String,
+}
+
+/// Parses a key file, checking that its public half belongs to its secret half.
+pub fn parse_key_file(bytes: &[u8]) -> Result<SigningKey, BadSignature> {
+    let f: KeyFile = serde_json::from_slice(bytes)
+        .map_err(|e| BadSignature::new(format!("not an airlock key file: {e}")))?;
+    if f.schema != KEY_FILE_SCHEMA {
+        return Err(BadSignature::new(format!(
+            "schema `{}` is not `{KEY_FILE_SCHEMA}`",
+            f.schema
+        )));
+    }
+    let seed: [u8; 32] = hex::decode(&f.secret_key)
+        .ok()
+        .and_then(|b| b.try_into().ok())
+        .ok_or_else(|| BadSignature::new("secret_key is not 32 hex bytes"))?;
+    let key = SigningKey::from_bytes(&seed);
+    if key_hex(&key.verifying_key()) != f.public_key {
+        return Err(BadSignature::new(
+            "public_key does not belong to secret_key",
+        ));
+    }
+    Ok(key)
+}
+
+/// Reads a key file from an ambient path.
+pub fn read_key_file(path: &std::path::Path) -> Result<SigningKey, PromotionError> {
+    let bytes = std::fs::read(path).map_err(|e| PromotionError::Usage {
+        message: format!("cannot read key `{}`: {e}", path.display()),
+    })?;
+    parse_key_file(&bytes).map_err(|e| PromotionError::Usage {
+        message: format!("key `{}`: {e}", path.display()),
+    })
+}
+
+/// Writes a new key file at `path` (mode 0600; refuses to overwrite).
+pub fn write_key_file(path: &std::path::Path, key: &SigningKey) -> Result<(), PromotionError> {
+    use std::os::unix::fs::OpenOptionsExt as _;
+    let bytes = key_file_bytes(key)?;
+    let result = (|| {
+        let mut f = std::fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .mode(0o600)
+            .open(path)?;
+        f.write_all(&bytes)?;
+        f.sync_all()
+    })();
+    result.map_err(|e| PromotionError::Usage {
+        message: format!("cannot write key `{}`: {e}", path.display()),
+    })
+}
+
+// ---- base64 (standard alphabet, padded), as DSSE uses ----
+
+const B64: &[u8; 64] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+
+/// Standard padded base64.
+pub fn b64_encode(bytes: &[u8]) -> String {
+    let mut out = String::with_capacity(bytes.len().div_ceil(3) * 4);
+    for chunk in bytes.chunks(3) {
+        let b = [
+            chunk.first().copied().unwrap_or(0),
+            chunk.get(1).copied().unwrap_or(0),
+            chunk.get(2).copied().unwrap_or(0),
+        ];
+        let n = (u32::from(b[0]) << 16) | (u32::from(b[1]) << 8) | u32::from(b[2]);
+        let sextets = [(n >> 18) & 63, (n >> 12) & 63, (n >> 6) & 63, n & 63];
+        for (i, s) in sextets.iter().enumerate() {
+            if i <= chunk.len() {
+                out.push(char::from(B64.get(*s as usize).copied().unwrap_or(b'A')));
+            } else {
+                out.push('=');
+            }
+        }
+    }
+    out
+}
+
+/// Decodes standard (or URL-safe) base64, padded or not; `None` on any other character.
+pub fn b64_decode(text: &str) -> Option<Vec<u8>> {
+    let text = text.trim_end_matches('=');
+    let mut out = Vec::with_capacity(text.len() * 3 / 4);
+    let mut acc: u32 = 0;
+    let mut bits = 0;
+    for c in text.bytes() {
+        let v = match c {
+            b'A'..=b'Z' => c - b'A',
+            b'a'..=b'z' => c - b'a' + 26,
+            b'0'..=b'9' => c - b'0' + 52,
+            b'+' | b'-' => 62,
+            b'/' | b'_' => 63,
+            _ => return None,
+        };
+        acc = (acc << 6) | u32::from(v);
+        bits += 6;
+        if bits >= 8 {
+            bits -= 8;
+            out.push(((acc >> bits) & 0xff) as u8);
+        }
+    }
+    // Leftover bits must be zero padding and fewer than a byte.
+    if bits >= 6 || (acc & ((1 << bits) - 1)) != 0 {
+        return None;
+    }
+    Some(out)
+}
+
+// ---- store files outside the OCI blobs (keys, registry) ----
+
+pub(crate) fn open_root(store: &Store) -> Result<Dir, PromotionError> {
+    Dir::open_ambient_dir(store.path(), ambient_authority()).map_err(io_err(format!(
+        "cannot open store `{}`",
+        store.path().display()
+    )))
+}
+
+/// Writes `name` (a fixed name under the store root) atomically with `mode`.
+pub(crate) fn write_atomic(
+    root: &Dir,
+    name: &str,
+    bytes: &[u8],
+    mode: u32,
+) -> Result<(), PromotionError> {
+    let (dir_name, file_name) = name.rsplit_once('/').unwrap_or((".", name));
+    let dir = root
+        .open_dir(dir_name)
+        .map_err(io_err(format!("cannot open `{dir_name}`")))?;
+    let tmp = format!(
+        ".tmp-{}-{}-{file_name}",
+        std::process::id(),
+        TEMP_COUNTER.fetch_add(1, Ordering::Relaxed)
+    );
+    let mut opts = OpenOptions::new();
+    opts.write(true).create_new(true).mode(mode);
+    let result = (|| {
+        let mut f = dir.open_with(&tmp, &opts)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        drop(f);
+        dir.rename(&tmp, &dir, file_name)?;
+        dir.try_clone()?.into_std_file().sync_all()
+    })();
+    if result.is_err() {
+        let _ = dir.remove_file(&tmp);
+    }
+    result.map_err(io_err(format!("cannot write `{name}`")))
+}
+
+pub(crate) fn io_err(what: impl Into<String>) -> impl FnOnce(std::io::Error) -> PromotionError {
+    let what = what.into();
+    move |source| PromotionError::Io { what, source }
+}
+
+pub(crate) fn store_err(message: impl Into<String>) -> PromotionError {
+    PromotionError::Store {
+        message: message.into(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn pae_follows_the_spec() {
+        // The example of the DSSE protocol document.
+        assert_eq!(
+            pae("http://example.com/HelloWorld", b"hello world"),
+            b"DSSEv1 29 http://example.com/HelloWorld 11 hello world".to_vec()
+        );
+        assert_eq!(pae("", b""), b"DSSEv1 0  0 ".to_vec());
+    }
+
+    #[test]
+    fn base64_round_trips() {
+        for n in 0..40u8 {
+            let data: Vec<u8> = (0..n).map(|i| i.wrapping_mul(37)).collect();
+            let e = b64_encode(&data);
+            assert_eq!(e.len() % 4, 0);
+            assert_eq!(b64_decode(&e).unwrap(), data);
+        }
+        assert_eq!(b64_encode(b"hello world"), "aGVsbG8gd29ybGQ=");
+        assert_eq!(b64_decode("aGVsbG8gd29ybGQ").unwrap(), b"hello world");
+        assert!(b64_decode("a*==").is_none());
+        assert!(b64_decode("aGVsbG8gd29ybGR=").is_none());
+    }
+
+    #[test]
+    fn envelope_verifies_and_detects_a_changed_payload() {
+        let key = SigningKey::from_bytes(&[7; 32]);
+        let mut env = sign_envelope(&key, IN_TOTO_PAYLOAD_TYPE, b"{\"a\":1}");
+        assert_eq!(env.verify(&key.verifying_key()).unwrap(), b"{\"a\":1}");
+        env.payload = b64_encode(b"{\"a\":2}");
+        let e = env.verify(&key.verifying_key()).unwrap_err().to_string();
+        assert!(e.contains("does not verify"), "{e}");
+        let other = SigningKey::from_bytes(&[8; 32]);
+        let e = env.verify(&other.verifying_key()).unwrap_err().to_string();
+        assert!(e.contains("no signature by key"), "{e}");
+    }
+
+    #[test]
+    fn key_file_round_trips_and_refuses_a_mismatched_public_key() {
+        let key = SigningKey::from_bytes(&[9; 32]);
+        let bytes = key_file_bytes(&key).unwrap();
+        assert_eq!(parse_key_file(&bytes).unwrap().to_bytes(), key.to_bytes());
+        let other = key_hex(&SigningKey::from_bytes(&[1; 32]).verifying_key());
+        let text = String::from_utf8(bytes)
+            .unwrap()
+            .replace(&key_hex(&key.verifying_key()), &other);
+        assert!(parse_key_file(text.as_bytes()).is_err());
+    }
+}

@@ -1,0 +1,213 @@
+//! `airlock submit`: take a module or a guest crate into the proposal store.
+
+use std::path::Path;
+
+use serde::Serialize;
+
+use crate::PromotionError;
+use crate::receipt::{GateFinding, GateRun, Receipt, ReceiptSubject, Verdict};
+use crate::source::{SourcePolicy, intake_crate};
+use crate::store::{Recorded, Store, sha256};
+
+/// A skill id `NAME@VERSION` as submitted, validated so it can never name a path.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize)]
+pub struct SkillId {
+    /// `[a-z][a-z0-9]*` words joined by single `_` or `-`, at most 64 characters.
+    pub name: String,
+    /// Alphanumeric words joined by single `.`, `-` or `+`, at most 64 characters.
+    pub version: String,
+}
+
+fn words(s: &str, first_lower: bool, seps: &[char]) -> bool {
+    !s.is_empty()
+        && s.len() <= 64
+        && s.split(|c| seps.contains(&c)).all(|w| {
+            !w.is_empty()
+                && w.chars().all(|c| {
+                    c.is_ascii_digit()
+                        || c.is_ascii_lowercase()
+                        || (!first_lower && c.is_ascii_uppercase())
+                })
+        })
+        && (!first_lower || s.chars().next().is_some_and(|c| c.is_ascii_lowercase()))
+}
+
+impl SkillId {
+    /// Parses `NAME@VERSION`.
+    pub fn parse(s: &str) -> Result<Self, PromotionError> {
+        let usage = |why: &str| PromotionError::Usage {
+            message: format!("invalid skill `{s}`: {why}"),
+        };
+        let (name, version) = s.split_once('@').ok_or_else(|| usage("expected NAME@VERSION"))?;
+        if !words(name, true, &['_', '-']) {
+            return Err(usage(
+                "the name must be lowercase letters and digits joined by single `_` or `-`",
+            ));
+        }
+        if !words(version, false, &['.', '-', '+']) {
+            return Err(usage(
+                "the version must be letters and digits joined by single `.`, `-` or `+`",
+            ));
+        }
+        Ok(Self {
+            name: name.to_owned(),
+            version: version.to_owned(),
+        })
+    }
+
+    /// `name@version`.
+    pub fn id(&self) -> String {
+        format!("{}@{}", self.name, self.version)
+    }
+}
+
+/// Outcome of a submission (CONTRACT.md §6).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Status {
+    /// Every intake gate passed; the candidate waits for the later gates and review.
+    AwaitingReview,
+    /// A gate refused it (the receipts say which and why).
+    Rejected,
+}
+
+impl Status {
+    /// The status code.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Status::AwaitingReview => "awaiting-review",
+            Status::Rejected => "rejected",
+        }
+    }
+}
+
+/// What `submit` did.
+#[derive(Clone, Debug, Serialize)]
+pub struct Submission {
+    /// `sha256:` of the module (the implementation digest); `null` when no module was built.
+    pub digest: Option<String>,
+    /// `awaiting-review` or `rejected`.
+    pub status: Status,
+    /// One receipt per gate that ran, in order.
+    pub gates: Vec<Receipt>,
+    /// Where it was recorded; `null` when the store was left unchanged (nothing to record).
+    pub recorded: Option<Recorded>,
+    /// The first refusal, on one line; `null` when awaiting review.
+    pub cause: Option<String>,
+}
+
+/// Inputs that are the same for every submission.
+#[derive(Debug)]
+pub struct SubmitContext<'a> {
+    /// The policy set (runner policy for static analysis).
+    pub policies: &'a policy::Policies,
+    /// The source-intake policy.
+    pub source_policy: &'a SourcePolicy,
+    /// Who submits (recorded in every receipt).
+    pub actor: String,
+}
+
+/// Version of the static-analysis gate.
+pub const STATIC_ANALYSIS_GATE_VERSION: &str = analysis::ANALYSIS_VERSION;
+
+/// Runs the static-analysis gate on `module`.
+pub fn static_analysis_gate(
+    module: &[u8],
+    subject: &ReceiptSubject,
+    policies: &policy::Policies,
+    actor: &str,
+) -> Receipt {
+    let mut g = GateRun::start("static-analysis", STATIC_ANALYSIS_GATE_VERSION);
+    g.input("module", &sha256(module))
+        .input("policies", &policies.digest);
+    let a = analysis::analyze(module, &policies.runner);
+    for f in &a.findings {
+        g.finding(GateFinding::reject(f.code.as_str(), f.message.clone()));
+    }
+    g.fact("analysis", &a.facts).fact("limits", a.limits);
+    g.finish(subject, actor)
+}
+
+/// Submits `source` (a `.wasm` file or a guest crate directory) as `skill` to the store at
+/// `store_path`. Host errors and bad input (missing file, not a crate) are `Err` and leave the
+/// store unchanged; a module that exists but is refused is recorded with status `rejected`.
+pub fn submit(
+    store_path: &Path,
+    source: &Path,
+    skill: &SkillId,
+    ctx: &SubmitContext<'_>,
+) -> Result<Submission, PromotionError> {
+    let meta = std::fs::metadata(source).map_err(|e| PromotionError::Usage {
+        message: format!("cannot read `{}`: {e}", source.display()),
+    })?;
+    let mut subject = ReceiptSubject {
+        skill: skill.id(),
+        digest: None,
+    };
+    let mut gates = Vec::new();
+    let module = if meta.is_dir() {
+        if !source.join("Cargo.toml").is_file() {
+            return Err(PromotionError::Usage {
+                message: format!("`{}` is not a crate (no Cargo.toml)", source.display()),
+            });
+        }
+        let out = intake_crate(source, &subject, ctx.source_policy, &ctx.actor)?;
+        gates.extend(out.receipts);
+        out.module
+    } else {
+        Some(std::fs::read(source).map_err(|e| PromotionError::Usage {
+            message: format!("cannot read `{}`: {e}", source.display()),
+        })?)
+    };
+    let mut recordable = false;
+    if let Some(m) = &module {
+        subject.digest = Some(sha256(m));
+        for g in &mut gates {
+            g.subject = subject.clone();
+        }
+        let r = static_analysis_gate(m, &subject, ctx.policies, &ctx.actor);
+        recordable = !r.findings.iter().any(|f| f.code == analysis::Code::NotWasm.as_str());
+        gates.push(r);
+    }
+    let verdict = Verdict::overall(gates.iter().map(|g| g.verdict));
+    let status = if verdict == Verdict::Pass && module.is_some() {
+        Status::AwaitingReview
+    } else {
+        Status::Rejected
+    };
+    let cause = gates.iter().find_map(|g| {
+        g.findings
+            .first()
+            .map(|f| format!("{}: {}: {}", g.gate.name, f.code, f.message))
+    });
+    let recorded = match (&module, recordable) {
+        (Some(m), true) => {
+            let store = Store::open_or_init(store_path)?;
+            Some(store.record_candidate(
+                m,
+                &skill.name,
+                &skill.version,
+                status.as_str(),
+                &ctx.actor,
+                &gates,
+            )?)
+        }
+        _ => None,
+    };
+    Ok(Submission {
+        digest: subject.digest,
+        status,
+        gates,
+        recorded,
+        cause,
+    })
+}
+
+/// The submitting actor: `AIRLOCK_ACTOR`, else `USER`, else `unknown`.
+pub fn default_actor() -> String {
+    std::env::var("AIRLOCK_ACTOR")
+        .or_else(|_| std::env::var("USER"))
+        .ok()
+        .filter(|s| !s.is_empty())
+        .unwrap_or_else(|| "unknown".to_owned())
+}

@@ -1,0 +1,5 @@
+;; Exports no `_start` (`missing-export`).
+(module
+  (memory (export "memory") 1)
+  (func (export "main"))
+)
