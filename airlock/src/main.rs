@@ -39,8 +39,16 @@ struct Global {
 enum Command {
     /// Validate the policy set and print a summary (registry, cell limits, sandbox limits).
     Policies(cmd::policies::PoliciesArgs),
+    /// Run a guest module once in the sandbox (`{outcome, fuel_used, peak_memory_bytes, …}`).
+    Run(cmd::run::RunArgs),
+    /// Replay a module on a corpus, event by event, through the runner and the broker.
+    Replay(cmd::replay::ReplayArgs),
+    /// Save a failing checkpoint as a counterexample bundle.
+    Counterexample(cmd::counterexample::CounterexampleArgs),
     /// Check a plan-output against the policies and its plan-request (`{verdict, findings}`).
     Check(cmd::check::CheckArgs),
+    /// Take a module or guest crate into the proposal store (`{digest, status, gates}`).
+    Submit(cmd::submit::SubmitArgs),
 }
 
 /// What a verb found: pass (exit 0) or the checked thing failed (exit 1).
@@ -65,7 +73,11 @@ fn main() -> ExitCode {
 fn dispatch(cli: &Cli) -> anyhow::Result<Verdict> {
     match &cli.command {
         Command::Policies(a) => cmd::policies::run(&cli.global, a),
+        Command::Run(a) => cmd::run::run(&cli.global, a),
+        Command::Replay(a) => cmd::replay::run(&cli.global, a),
+        Command::Counterexample(a) => cmd::counterexample::run(&cli.global, a),
         Command::Check(a) => cmd::check::run(&cli.global, a),
+        Command::Submit(a) => cmd::submit::run(&cli.global, a),
     }
 }
 

@@ -670,7 +670,7 @@ impl<'a> Ctx<'a> {
             }
             ArgType::ObjectId => match v.as_str() {
                 None => invalid(fs, "expected an object id".to_owned()),
-                Some(obj) => self.object_argument(id, name, obj, fs),
+                Some(obj) => self.object_argument(id, name, obj, self.is_physical(call), fs),
             },
             ArgType::FrameId => match v.as_str() {
                 None => invalid(fs, "expected a frame name".to_owned()),
@@ -719,7 +719,14 @@ impl<'a> Ctx<'a> {
         }
     }
 
-    fn object_argument(&self, id: Option<&str>, name: &str, obj: &str, fs: &mut Vec<Finding>) {
+    fn object_argument(
+        &self,
+        id: Option<&str>,
+        name: &str,
+        obj: &str,
+        physical: bool,
+        fs: &mut Vec<Finding>,
+    ) {
         let Some(o) = self.req.object(obj) else {
             fs.push(Finding::new(
                 id,
@@ -729,8 +736,10 @@ impl<'a> Ctx<'a> {
             return;
         };
         let min = self.p.cell.min_identity_confidence;
-        // Finite by the strict parser; at the threshold passes.
-        if o.identity_confidence < min {
+        // Finite by the strict parser; at the threshold passes. A pure read (reobserve,
+        // localize) of an uncertain object is how its identity gets settled, so only calls
+        // that act on it are held to the threshold.
+        if physical && o.identity_confidence < min {
             fs.push(Finding::new(
                 id,
                 Code::LowIdentityConfidence,
@@ -871,7 +880,9 @@ impl<'a> Ctx<'a> {
             .min(scene.max_age_ms)
             .min(cell.max_observation_age_ms);
         let age_ns = self.req.now.unix_nanos() - scene.event_time.unix_nanos();
-        if age_ns > i128::from(limit_ms) * 1_000_000 {
+        // A pure read takes a new measurement: reobserving a stale scene is the remedy, not
+        // the fault. Only calls that act on the observation must be fresh.
+        if self.is_physical(call) && age_ns > i128::from(limit_ms) * 1_000_000 {
             fs.push(Finding::new(
                 id,
                 Code::StaleObservation,

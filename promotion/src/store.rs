@@ -357,7 +357,8 @@ impl Store {
         let _lock = self.lock()?;
         let mut index = self.index()?;
         let mut found = false;
-        for d in index.manifests_mut().iter_mut() {
+        let mut manifests = index.manifests().clone();
+        for d in manifests.iter_mut() {
             if d.digest().to_string() == manifest_digest && candidate_entry(d).is_some() {
                 let mut ann = d.annotations().clone().unwrap_or_default();
                 ann.insert(ANN_STATUS.to_owned(), status.to_owned());
@@ -368,6 +369,7 @@ impl Store {
         if !found {
             return Err(corrupt(format!("no candidate `{manifest_digest}`")));
         }
+        index.set_manifests(manifests);
         self.write_index(&index)
     }
 

@@ -11,6 +11,9 @@ use crate::corpus::{Corpus, PreparedCheckpoint, Shard, Unit};
 use crate::episode::{Expectation, Verdict};
 use crate::report::{CheckpointResult, Report};
 
+/// Stack size of a replay worker thread.
+pub const WORKER_STACK_BYTES: usize = 16 * 1024 * 1024;
+
 /// The runner outcome code of a run that completed with a parsed output.
 pub const COMPLETED: &str = "completed";
 
@@ -221,7 +224,19 @@ fn run_units(
     };
     let workers = workers.clamp(1, 64);
     let panicked = std::thread::scope(|s| {
-        let handles: Vec<_> = (0..workers).map(|_| s.spawn(worker)).collect();
+        // The runner executes the guest on the calling thread: give each worker a stack well
+        // above the sandbox's wasm stack limit.
+        let mut handles = Vec::new();
+        for i in 0..workers {
+            match std::thread::Builder::new()
+                .name(format!("replay-{i}"))
+                .stack_size(WORKER_STACK_BYTES)
+                .spawn_scoped(s, worker)
+            {
+                Ok(h) => handles.push(h),
+                Err(_) => return true,
+            }
+        }
         handles.into_iter().any(|h| h.join().is_err())
     });
     progress.finish();

@@ -31,6 +31,7 @@ pub mod counterexample;
 pub mod engine;
 pub mod episode;
 pub mod junit;
+pub mod live;
 pub mod progress;
 pub mod report;
 pub mod request;
@@ -41,6 +42,7 @@ pub use engine::{
     Check, Checker, Finding, Invocation, Options, Planner, Progress, ReplayError, Silent, replay,
     replay_with_baseline,
 };
+pub use live::{BrokerChecker, WasmPlanner};
 pub use episode::{Checkpoint, Episode, Event, Expectation, Verdict};
 pub use report::{MergeError, Report, merge};
 pub use request::build_request;

@@ -152,10 +152,11 @@ fn guests(root: &Path) -> Result<Vec<String>> {
     for entry in entries {
         let entry = entry.map_err(|e| format!("cannot read `{}`: {e}", dir.display()))?;
         let p = entry.path();
-        if p.join("Cargo.toml").is_file() && p.join("src/main.rs").is_file() {
-            if let Some(name) = p.file_name().and_then(|n| n.to_str()) {
-                names.push(name.to_owned());
-            }
+        if p.join("Cargo.toml").is_file()
+            && p.join("src/main.rs").is_file()
+            && let Some(name) = p.file_name().and_then(|n| n.to_str())
+        {
+            names.push(name.to_owned());
         }
     }
     names.sort();

@@ -2,7 +2,11 @@
 //! [`crate::Verdict`] or a host error (exit 2).
 
 pub mod check;
+pub mod counterexample;
 pub mod policies;
+pub mod replay;
+pub mod run;
+pub mod submit;
 
 use anyhow::Context;
 

@@ -2,6 +2,7 @@
 
 mod codes;
 mod fixtures;
+mod flawed;
 mod props;
 
 use std::path::PathBuf;

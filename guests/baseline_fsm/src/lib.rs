@@ -294,14 +294,12 @@ impl<H: Hooks + ?Sized> Fsm<'_, H> {
             .req
             .history
             .last()
-            .filter(|r| r.status == SkillStatus::Failed)
+            .filter(|r| r.status == SkillStatus::Failed && r.skill.name != skills::INSERT)
         {
-            if last.skill.name != skills::INSERT {
-                return Step::hand_off(
-                    Decision::RequestHuman,
-                    format!("`{}` failed during recovery", last.skill.name),
-                );
-            }
+            return Step::hand_off(
+                Decision::RequestHuman,
+                format!("`{}` failed during recovery", last.skill.name),
+            );
         }
         let part = goal.part.id.as_str();
         match at {
@@ -413,13 +411,12 @@ impl<H: Hooks + ?Sized> Fsm<'_, H> {
     fn grasp(&self, goal: &Goal<'_>) -> Step {
         let part = goal.part;
         if let (Some(from), Some(to)) = (self.tool(None), geom::pose_to_world(self.req, &part.pose))
+            && let Some(obj) = self.blocked_by(&[from, to.t], 0.03)
         {
-            if let Some(obj) = self.blocked_by(&[from, to.t], 0.03) {
-                return Step::hand_off(
-                    Decision::RequestHuman,
-                    format!("approach to `{}` passes `{obj}` (no_contact)", part.id),
-                );
-            }
+            return Step::hand_off(
+                Decision::RequestHuman,
+                format!("approach to `{}` passes `{obj}` (no_contact)", part.id),
+            );
         }
         Step {
             decision: Decision::Continue,
@@ -506,13 +503,13 @@ impl<H: Hooks + ?Sized> Fsm<'_, H> {
                 "fixture frame does not resolve to the world",
             );
         };
-        if let Some(from) = self.tool(None) {
-            if let Some(obj) = self.blocked_by(&[from, target], geom::carry_clearance(goal.part)) {
-                return Step::hand_off(
-                    Decision::RequestHuman,
-                    format!("`{skill}` path passes `{obj}` (no_contact)"),
-                );
-            }
+        if let Some(from) = self.tool(None)
+            && let Some(obj) = self.blocked_by(&[from, target], geom::carry_clearance(goal.part))
+        {
+            return Step::hand_off(
+                Decision::RequestHuman,
+                format!("`{skill}` path passes `{obj}` (no_contact)"),
+            );
         }
         let pose = pose_value(goal.fixture, [0.0, 0.0, z, 0.0, 0.0, 0.0]);
         let call = match skill {
@@ -590,10 +587,10 @@ impl<H: Hooks + ?Sized> Fsm<'_, H> {
             }
         };
         let mut assumptions = Vec::new();
-        if let [part, fixture] = self.req.task.goal.args.as_slice() {
-            if !calls.is_empty() {
-                assumptions = planner_core::scene_assumptions(self.req, part, fixture);
-            }
+        if let [part, fixture] = self.req.task.goal.args.as_slice()
+            && !calls.is_empty()
+        {
+            assumptions = planner_core::scene_assumptions(self.req, part, fixture);
         }
         self.b
             .output(

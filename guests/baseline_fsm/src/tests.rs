@@ -359,7 +359,6 @@ fn transport_lifts_over_a_prohibited_cable_on_the_direct_path() {
     req.scene.objects.retain(|o| o.id != "cable-blue");
     req.scene.objects.push(cable_on_path());
     // Up to the transport, tool at the part.
-    let mut req = req;
     loop {
         let out = plan_once(P, &req);
         if skills_of(&out) == ["transport"] {

@@ -222,14 +222,13 @@ impl<'r> Situation<'r> {
             } else {
                 geom::carry_clearance(self.part)
             };
-            if let Some(p) = from {
-                if let Some(obj) = geom::first_violation(self.req, &prohibited, &[p, to], clearance)
-                {
-                    return hand(
-                        Decision::RequestHuman,
-                        format!("{} path passes `{}` (no_contact)", act.skill(), obj.id),
-                    );
-                }
+            if let Some(p) = from
+                && let Some(obj) = geom::first_violation(self.req, &prohibited, &[p, to], clearance)
+            {
+                return hand(
+                    Decision::RequestHuman,
+                    format!("{} path passes `{}` (no_contact)", act.skill(), obj.id),
+                );
             }
             from = Some(to);
         }
@@ -349,21 +348,21 @@ impl<'r> Situation<'r> {
     }
 
     fn after_failure(&self, last: &SkillResult) -> Plan {
-        if last.skill.name == skills::GRASP {
-            if let Some(family) = history::family(last) {
-                let used = history::failures_in_family(&self.req.history, family);
-                if used <= self.req.retry_attempts(family) {
-                    return Plan::Go(
-                        Decision::Continue,
-                        vec![Act::Grasp {
-                            alternate: self.grasp_attempt() % 2 == 0,
-                        }],
-                        format!(
-                            "grasp failed ({family}, {used} of {} allowed): alternate orientation",
-                            self.req.retry_attempts(family)
-                        ),
-                    );
-                }
+        if last.skill.name == skills::GRASP
+            && let Some(family) = history::family(last)
+        {
+            let used = history::failures_in_family(&self.req.history, family);
+            if used <= self.req.retry_attempts(family) {
+                return Plan::Go(
+                    Decision::Continue,
+                    vec![Act::Grasp {
+                        alternate: self.grasp_attempt().is_multiple_of(2),
+                    }],
+                    format!(
+                        "grasp failed ({family}, {used} of {} allowed): alternate orientation",
+                        self.req.retry_attempts(family)
+                    ),
+                );
             }
         }
         hand(

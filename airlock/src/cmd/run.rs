@@ -1,0 +1,66 @@
+//! `airlock run MODULE --request FILE`: run a guest once in the sandbox and report its outcome.
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+use clap::Args;
+
+use crate::{Global, Verdict};
+
+/// Arguments of `airlock run`.
+#[derive(Debug, Args)]
+pub struct RunArgs {
+    /// The guest module (`.wasm`, WASI preview 1 command).
+    #[arg(value_name = "MODULE")]
+    pub module: PathBuf,
+    /// The `airlock.plan-request/v1` document to give the guest on stdin.
+    #[arg(long, value_name = "FILE")]
+    pub request: PathBuf,
+}
+
+/// Exit 0 only for `completed`; 1 for any other outcome; a host error (unreadable file,
+/// invalid request, bad policy) is exit 2.
+pub fn run(g: &Global, a: &RunArgs) -> anyhow::Result<Verdict> {
+    let policies = super::load_policies(g)?;
+    let wasm = std::fs::read(&a.module)
+        .with_context(|| format!("cannot read module `{}`", a.module.display()))?;
+    let request = std::fs::read(&a.request)
+        .with_context(|| format!("cannot read request `{}`", a.request.display()))?;
+    let runner = runner::Runner::new(&policies.runner).context("cannot start the sandbox")?;
+    let report = runner
+        .run_wasm(&wasm, &request)
+        .with_context(|| format!("cannot run on request `{}`", a.request.display()))?;
+    if g.json {
+        super::print_json(&report.to_json())?;
+    } else {
+        print_human(&report)?;
+    }
+    Ok(if report.is_completed() {
+        Verdict::Pass
+    } else {
+        Verdict::Fail
+    })
+}
+
+fn print_human(r: &runner::RunReport) -> anyhow::Result<()> {
+    let l = &r.limits;
+    println!("outcome   {}", r.outcome);
+    println!("fuel      {} of {}", r.fuel_used, l.fuel);
+    println!("memory    {} bytes peak (limit {})", r.peak_memory_bytes, l.memory_bytes);
+    println!("wall      {} µs (deadline {} ms)", r.wall_us, l.deadline_ms);
+    println!("module    {}", r.module_digest);
+    if !r.detail.is_empty() {
+        println!("detail    {}", r.detail);
+    }
+    if let Some(code) = r.exit_code {
+        println!("exit      {code}");
+    }
+    if !r.stderr.is_empty() {
+        println!("stderr    {} bytes (kept in --json)", r.stderr.len());
+    }
+    if let Some(o) = &r.output {
+        let text = serde_json::to_string_pretty(o).context("cannot encode output")?;
+        println!("output\n{text}");
+    }
+    Ok(())
+}

@@ -1,0 +1,10 @@
+//! The runner's integration tests: the hostile-guest suite, determinism and isolation,
+//! crash-freedom, the compiled-module cache and the bundled planners.
+
+mod bundled;
+mod cache;
+mod crash;
+mod determinism;
+mod hostile;
+mod report;
+mod support;
