@@ -49,6 +49,18 @@ enum Command {
     Check(cmd::check::CheckArgs),
     /// Take a module or guest crate into the proposal store (`{digest, status, gates}`).
     Submit(cmd::submit::SubmitArgs),
+    /// Write a new ed25519 reviewer key file (0600) and print its public key.
+    Keygen(cmd::keygen::KeygenArgs),
+    /// Sign an approval of a candidate: digest, skill@version, risk classes, expiry.
+    Approve(cmd::approve::ApproveArgs),
+    /// Append an approved candidate to the hash-chained registry.
+    Promote(cmd::promote::PromoteArgs),
+    /// Make an earlier good version of a skill current again (appends; never deletes).
+    Rollback(cmd::rollback::RollbackArgs),
+    /// List current and past versions of every promoted skill.
+    Registry(cmd::registry::RegistryArgs),
+    /// Recompute every digest, signature and the registry chain; name the first bad thing.
+    Verify(cmd::verify::VerifyArgs),
 }
 
 /// What a verb found: pass (exit 0) or the checked thing failed (exit 1).
@@ -78,6 +90,12 @@ fn dispatch(cli: &Cli) -> anyhow::Result<Verdict> {
         Command::Counterexample(a) => cmd::counterexample::run(&cli.global, a),
         Command::Check(a) => cmd::check::run(&cli.global, a),
         Command::Submit(a) => cmd::submit::run(&cli.global, a),
+        Command::Keygen(a) => cmd::keygen::run(&cli.global, a),
+        Command::Approve(a) => cmd::approve::run(&cli.global, a),
+        Command::Promote(a) => cmd::promote::run(&cli.global, a),
+        Command::Rollback(a) => cmd::rollback::run(&cli.global, a),
+        Command::Registry(a) => cmd::registry::run(&cli.global, a),
+        Command::Verify(a) => cmd::verify::run(&cli.global, a),
     }
 }
 

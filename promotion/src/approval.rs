@@ -137,6 +137,11 @@ pub struct ApproveRequest<'a> {
     pub now: OffsetDateTime,
 }
 
+/// Now (UTC), for callers that do not inject a time.
+pub fn now_utc() -> OffsetDateTime {
+    OffsetDateTime::now_utc()
+}
+
 /// Formats a time as RFC 3339 UTC.
 pub fn rfc3339(t: OffsetDateTime) -> String {
     t.to_offset(time::UtcOffset::UTC)

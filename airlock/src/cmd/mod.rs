@@ -1,12 +1,18 @@
 //! One module per verb. Each takes the global flags and its own arguments and returns a
 //! [`crate::Verdict`] or a host error (exit 2).
 
+pub mod approve;
 pub mod check;
 pub mod counterexample;
+pub mod keygen;
 pub mod policies;
+pub mod promote;
+pub mod registry;
 pub mod replay;
+pub mod rollback;
 pub mod run;
 pub mod submit;
+pub mod verify;
 
 use anyhow::Context;
 

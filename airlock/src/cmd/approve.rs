@@ -1,0 +1,69 @@
+//! `airlock approve DIGEST --reviewer NAME --key FILE --expires TIME [--risk-class C]...`: a
+//! signed approval bound to the digest, `skill@version`, the risk classes and the expiry.
+
+use std::path::PathBuf;
+
+use clap::Args;
+use serde_json::json;
+
+use crate::{Global, Verdict};
+
+/// Arguments of `airlock approve`.
+#[derive(Debug, Args)]
+pub struct ApproveArgs {
+    /// The candidate: its module digest or manifest digest (`sha256:…`).
+    #[arg(value_name = "DIGEST")]
+    pub digest: String,
+    /// The reviewer's name in the authority policy.
+    #[arg(long, value_name = "NAME")]
+    pub reviewer: String,
+    /// The reviewer's key file (from `airlock keygen`).
+    #[arg(long, value_name = "FILE")]
+    pub key: PathBuf,
+    /// When the approval expires: RFC 3339 with offset, or a duration such as `8h`, `2d`.
+    #[arg(long, value_name = "TIME")]
+    pub expires: String,
+    /// A risk class approved (repeat for several; default: every class of the cell registry).
+    #[arg(long = "risk-class", value_name = "C")]
+    pub risk_class: Vec<String>,
+    /// The proposal store (an OCI image layout).
+    #[arg(long, value_name = "DIR", env = "AIRLOCK_STORE", default_value = ".airlock")]
+    pub store: PathBuf,
+}
+
+/// Exit 0 approved, 1 refused (one-line reason), 2 bad input or host error.
+pub fn run(g: &Global, a: &ApproveArgs) -> anyhow::Result<Verdict> {
+    let policies = super::load_policies(g)?;
+    let store = promotion::Store::open(&a.store)?;
+    let key = promotion::attest::read_key_file(&a.key)?;
+    let now = promotion::approval::now_utc();
+    let expires_at = promotion::approval::parse_expiry(&a.expires, now)?;
+    let req = promotion::approval::ApproveRequest {
+        digest: &a.digest,
+        reviewer: &a.reviewer,
+        key: &key,
+        expires_at,
+        risk_classes: a.risk_class.clone(),
+        now,
+    };
+    match promotion::approval::approve(&store, &policies, &req) {
+        Ok(done) => {
+            if g.json {
+                super::print_json(&json!({
+                    "approved": true,
+                    "approval": done.approval,
+                    "manifest_digest": done.manifest,
+                    "envelope_digest": done.envelope,
+                }))?;
+            } else {
+                let ap = &done.approval;
+                println!("approved  {} {}", ap.skill, ap.implementation_digest);
+                println!("          {} by {} for [{}] until {}", ap.approval_id, ap.reviewer, ap.risk_classes.join(", "), ap.expires_at);
+                println!("          artifact {}", done.manifest);
+            }
+            Ok(Verdict::Pass)
+        }
+        Err(promotion::approval::ReviewError::Refused(r)) => super::promote::refused(g, "approved", &r),
+        Err(promotion::approval::ReviewError::Host(e)) => Err(e.into()),
+    }
+}

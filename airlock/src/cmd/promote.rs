@@ -1,0 +1,83 @@
+//! `airlock promote DIGEST`: append a hash-chained registry entry for an approved candidate.
+
+use std::path::PathBuf;
+
+use clap::Args;
+use serde_json::json;
+
+use crate::{Global, Verdict};
+
+/// Arguments of `airlock promote`.
+#[derive(Debug, Args)]
+pub struct PromoteArgs {
+    /// The candidate: its module digest or manifest digest (`sha256:…`).
+    #[arg(value_name = "DIGEST")]
+    pub digest: String,
+    /// The proposal store (an OCI image layout).
+    #[arg(long, value_name = "DIR", env = "AIRLOCK_STORE", default_value = ".airlock")]
+    pub store: PathBuf,
+}
+
+/// Exit 0 promoted, 1 refused (one-line reason), 2 host error.
+pub fn run(g: &Global, a: &PromoteArgs) -> anyhow::Result<Verdict> {
+    let policies = super::load_policies(g)?;
+    let store = promotion::Store::open(&a.store)?;
+    let now = promotion::approval::now_utc();
+    let actor = promotion::default_actor();
+    match promotion::registry::promote(&store, &policies, &a.digest, &actor, now) {
+        Ok(done) => {
+            super::promote::report(g, "promoted", &done)?;
+            Ok(Verdict::Pass)
+        }
+        Err(promotion::approval::ReviewError::Refused(r)) => super::promote::refused(g, "promoted", &r),
+        Err(promotion::approval::ReviewError::Host(e)) => Err(e.into()),
+    }
+}
+
+/// The human or JSON report of an appended entry (shared with `rollback`).
+pub fn report(g: &Global, what: &str, done: &promotion::registry::Appended) -> anyhow::Result<()> {
+    let e = &done.entry;
+    if g.json {
+        super::print_json(&json!({
+            what: true,
+            "entry": e,
+            "hash": done.hash,
+        }))?;
+    } else {
+        println!("{what:<9} {} {}", e.id(), e.implementation_digest);
+        println!(
+            "          registry line {} hash {}",
+            e.seq + 1,
+            done.hash
+        );
+        println!(
+            "          approval {} by {}; replaces {}; rollback target {}",
+            e.approval.approval_id,
+            e.approval.reviewer,
+            e.replaces.as_deref().unwrap_or("nothing"),
+            e.rollback_target.as_deref().unwrap_or("none")
+        );
+        if let Some(b) = &e.marked_bad {
+            println!("          marked bad {}@{b}", e.skill);
+        }
+    }
+    Ok(())
+}
+
+/// Reports a refusal: one line on stderr (and `{<what>: false, code, reason}` with `--json`);
+/// exit 1.
+pub fn refused(
+    g: &Global,
+    what: &str,
+    r: &promotion::approval::Refusal,
+) -> anyhow::Result<Verdict> {
+    if g.json {
+        super::print_json(&json!({
+            what: false,
+            "code": r.code,
+            "reason": r.message,
+        }))?;
+    }
+    eprintln!("airlock: refused: {r}");
+    Ok(Verdict::Fail)
+}

@@ -1,0 +1,48 @@
+//! `airlock verify`: recompute every blob digest, every receipt and approval signature and the
+//! registry's hash chain; name the first bad thing (exit 1).
+
+use std::path::PathBuf;
+
+use clap::Args;
+
+use crate::{Global, Verdict};
+
+/// Arguments of `airlock verify`.
+#[derive(Debug, Args)]
+pub struct VerifyArgs {
+    /// The proposal store (an OCI image layout).
+    #[arg(long, value_name = "DIR", env = "AIRLOCK_STORE", default_value = ".airlock")]
+    pub store: PathBuf,
+}
+
+/// Exit 0 verified, 1 something does not verify, 2 not a store or unreadable.
+pub fn run(g: &Global, a: &VerifyArgs) -> anyhow::Result<Verdict> {
+    let policies = super::load_policies(g)?;
+    let store = promotion::Store::open(&a.store)?;
+    let r = promotion::verify::verify(&store, &policies)?;
+    if g.json {
+        super::print_json(&serde_json::to_value(&r)?)?;
+    } else {
+        println!(
+            "verify    {} blobs, {} candidates, {} receipts, {} attestations, {} approvals, {} registry entries",
+            r.blobs, r.candidates, r.receipts, r.attestations, r.approvals, r.entries
+        );
+        if let Some(k) = &r.pipeline_key {
+            println!("          pipeline key {k}");
+        }
+        if let Some(h) = &r.head {
+            println!("          registry head {} ({})", h.seq + 1, h.hash);
+        }
+        for n in &r.notes {
+            println!("note      {n}");
+        }
+        for p in &r.problems {
+            println!("BAD       {p}");
+        }
+        println!("{}", if r.ok { "verified" } else { "NOT verified" });
+    }
+    if let Some(p) = &r.first_bad {
+        eprintln!("airlock: verify: first bad: {p}");
+    }
+    Ok(if r.ok { Verdict::Pass } else { Verdict::Fail })
+}
