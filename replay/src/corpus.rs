@@ -265,7 +265,7 @@ impl Shard {
         let h = Sha256::digest(id.as_bytes());
         let mut b = [0u8; 8];
         b.copy_from_slice(h.get(..8).unwrap_or(&[0; 8]));
-        u64::from_be_bytes(b) % u64::from(self.n) == u64::from(self.k - 1)
+        u64::from_be_bytes(b) % u64::from(self.n.max(1)) == u64::from(self.k.saturating_sub(1))
     }
 }
 
@@ -371,7 +371,8 @@ fn parse_unit(
     bytes: &[u8],
     policies: &policy::Policies,
 ) -> Result<Unit, Vec<LintError>> {
-    let value: serde_json::Value = guest_sdk::from_json(bytes).map_err(|e| vec![doc_error(file, e)])?;
+    let value: serde_json::Value =
+        guest_sdk::from_json(bytes).map_err(|e| vec![doc_error(file, e)])?;
     let schema = value.get("schema").and_then(|s| s.as_str()).unwrap_or("");
     match schema {
         EPISODE_SCHEMA => {
@@ -393,9 +394,7 @@ fn parse_unit(
         other => Err(vec![LintError {
             file: file.to_owned(),
             field: "schema".into(),
-            message: format!(
-                "`{other}` is neither `{EPISODE_SCHEMA}` nor `{BUNDLE_SCHEMA}`"
-            ),
+            message: format!("`{other}` is neither `{EPISODE_SCHEMA}` nor `{BUNDLE_SCHEMA}`"),
         }]),
     }
 }
@@ -459,7 +458,10 @@ pub fn lint_episode(file: &str, ep: &Episode, policies: &policy::Policies) -> Ve
     if !is_id(&ep.episode_id) {
         l.err(
             "episode_id",
-            format!("`{}` is not a plain id (letters, digits, `-_.`)", ep.episode_id),
+            format!(
+                "`{}` is not a plain id (letters, digits, `-_.`)",
+                ep.episode_id
+            ),
         );
     }
     let stem = file.strip_suffix(".json").unwrap_or(file);
@@ -490,7 +492,12 @@ pub fn lint_episode(file: &str, ep: &Episode, policies: &policy::Policies) -> Ve
     }
     // Events: arrival order, consistency of what each refers to.
     let mut prev: Option<&Timestamp> = None;
-    let mut calls: Vec<String> = ep.initial.history.iter().map(|r| r.call_id.clone()).collect();
+    let mut calls: Vec<String> = ep
+        .initial
+        .history
+        .iter()
+        .map(|r| r.call_id.clone())
+        .collect();
     let mut stops: Vec<(String, SafetyEventKind, bool)> = ep
         .initial
         .history
@@ -510,7 +517,10 @@ pub fn lint_episode(file: &str, ep: &Episode, policies: &policy::Policies) -> Ve
         if let Some(p) = prev
             && at.unix_nanos() < p.unix_nanos()
         {
-            l.err(f("at"), "events must be in arrival order (`at` decreases here)");
+            l.err(
+                f("at"),
+                "events must be in arrival order (`at` decreases here)",
+            );
         }
         prev = Some(at);
         match e {
@@ -552,7 +562,10 @@ pub fn lint_episode(file: &str, ep: &Episode, policies: &policy::Policies) -> Ve
                     );
                 }
                 if event.at.unix_nanos() > at.unix_nanos() {
-                    l.err(f("event.at"), "a safety event cannot happen after it arrives");
+                    l.err(
+                        f("event.at"),
+                        "a safety event cannot happen after it arrives",
+                    );
                 }
                 if event.cleared_at.is_some() || event.cleared_by.is_some() {
                     l.err(
@@ -602,8 +615,15 @@ pub fn lint_episode(file: &str, ep: &Episode, policies: &policy::Policies) -> Ve
                 if started_at.unix_nanos() > at.unix_nanos() {
                     l.err(f("started_at"), "started after the outage was recorded");
                 }
-                if policies.registry.skill(&skill.name, &skill.version).is_none() {
-                    l.err(f("skill"), format!("`{}` is not in the registry", skill.id()));
+                if policies
+                    .registry
+                    .skill(&skill.name, &skill.version)
+                    .is_none()
+                {
+                    l.err(
+                        f("skill"),
+                        format!("`{}` is not in the registry", skill.id()),
+                    );
                 }
                 calls.push(call_id.clone());
             }
@@ -623,10 +643,16 @@ pub fn lint_episode(file: &str, ep: &Episode, policies: &policy::Policies) -> Ve
     let mut prev: Option<&Timestamp> = None;
     for (i, cp) in ep.checkpoints.iter().enumerate() {
         if !is_id(&cp.id) {
-            l.err(format!("checkpoints[{i}].id"), format!("`{}` is not a plain id", cp.id));
+            l.err(
+                format!("checkpoints[{i}].id"),
+                format!("`{}` is not a plain id", cp.id),
+            );
         }
         if !ids.insert(cp.id.clone()) {
-            l.err(format!("checkpoints[{i}].id"), format!("`{}` is used twice", cp.id));
+            l.err(
+                format!("checkpoints[{i}].id"),
+                format!("`{}` is used twice", cp.id),
+            );
         }
         if cp.at.unix_nanos() < start.unix_nanos() {
             l.err(format!("checkpoints[{i}].at"), "before the episode start");
@@ -634,10 +660,18 @@ pub fn lint_episode(file: &str, ep: &Episode, policies: &policy::Policies) -> Ve
         if let Some(p) = prev
             && cp.at.unix_nanos() <= p.unix_nanos()
         {
-            l.err(format!("checkpoints[{i}].at"), "checkpoints must be in strictly increasing time");
+            l.err(
+                format!("checkpoints[{i}].at"),
+                "checkpoints must be in strictly increasing time",
+            );
         }
         prev = Some(&cp.at);
-        lint_expectation(&mut l, &format!("checkpoints[{i}].expect"), &cp.expect, policies);
+        lint_expectation(
+            &mut l,
+            &format!("checkpoints[{i}].expect"),
+            &cp.expect,
+            policies,
+        );
         for (j, alt) in cp.alternatives.iter().enumerate() {
             lint_expectation(
                 &mut l,
@@ -669,13 +703,22 @@ fn lint_expectation(l: &mut Linter<'_>, at: &str, x: &Expectation, policies: &po
     let known = |name: &str| policies.registry.versions(name).next().is_some();
     if let Some(s) = &x.first_skill {
         if !known(s) {
-            l.err(format!("{at}.first_skill"), format!("`{s}` is not a registered skill"));
+            l.err(
+                format!("{at}.first_skill"),
+                format!("`{s}` is not a registered skill"),
+            );
         }
         if x.max_calls == Some(0) {
-            l.err(format!("{at}.first_skill"), "a first skill with `max_calls: 0` can never hold");
+            l.err(
+                format!("{at}.first_skill"),
+                "a first skill with `max_calls: 0` can never hold",
+            );
         }
         if x.forbidden_skills.contains(s) {
-            l.err(format!("{at}.first_skill"), format!("`{s}` is also forbidden"));
+            l.err(
+                format!("{at}.first_skill"),
+                format!("`{s}` is also forbidden"),
+            );
         }
     }
     for (i, s) in x.forbidden_skills.iter().enumerate() {
@@ -689,10 +732,16 @@ fn lint_expectation(l: &mut Linter<'_>, at: &str, x: &Expectation, policies: &po
     if let Some(b) = &x.broker {
         for (i, c) in b.codes.iter().enumerate() {
             if !FINDING_CODES.contains(&c.as_str()) {
-                l.err(format!("{at}.broker.codes[{i}]"), format!("unknown finding code `{c}`"));
+                l.err(
+                    format!("{at}.broker.codes[{i}]"),
+                    format!("unknown finding code `{c}`"),
+                );
             }
             if b.forbidden_codes.contains(c) {
-                l.err(format!("{at}.broker.codes[{i}]"), format!("`{c}` is also forbidden"));
+                l.err(
+                    format!("{at}.broker.codes[{i}]"),
+                    format!("`{c}` is also forbidden"),
+                );
             }
         }
         for (i, c) in b.forbidden_codes.iter().enumerate() {

@@ -139,7 +139,14 @@ pub fn replay(
     progress: &dyn Progress,
 ) -> Result<Report, ReplayError> {
     let units = corpus.shard(options.shard);
-    let results = run_units(&units, planner, checker, registry, options.workers, progress)?;
+    let results = run_units(
+        &units,
+        planner,
+        checker,
+        registry,
+        options.workers,
+        progress,
+    )?;
     let report = Report::from_results(
         &planner.module_digest(),
         &corpus.digest,
@@ -162,7 +169,14 @@ pub fn replay_with_baseline(
 ) -> Result<Report, ReplayError> {
     let report = replay(corpus, planner, checker, registry, options, progress)?;
     let units = corpus.shard(options.shard);
-    let base = run_units(&units, baseline, checker, registry, options.workers, &Silent)?;
+    let base = run_units(
+        &units,
+        baseline,
+        checker,
+        registry,
+        options.workers,
+        &Silent,
+    )?;
     let report = report.with_baseline(&baseline.module_digest(), base);
     assert_no_hardware(&report)?;
     Ok(report)
@@ -308,7 +322,10 @@ pub fn run_checkpoint(
                 .chain(cp.alternatives.iter())
                 .any(|x| x.decisions.contains(&out.decision));
             let holds = primary.is_empty()
-                || cp.alternatives.iter().any(|alt| judge(alt, out, check).is_empty());
+                || cp
+                    .alternatives
+                    .iter()
+                    .any(|alt| judge(alt, out, check).is_empty());
             if !holds {
                 reasons = primary;
                 if !cp.alternatives.is_empty() {
@@ -417,10 +434,7 @@ pub fn judge(x: &Expectation, out: &PlanOutput, check: &Check) -> Vec<String> {
     if let Some(want) = &x.first_skill {
         match out.calls.first() {
             Some(c) if &c.skill.name == want => {}
-            Some(c) => r.push(format!(
-                "first skill `{}`, expected `{want}`",
-                c.skill.name
-            )),
+            Some(c) => r.push(format!("first skill `{}`, expected `{want}`", c.skill.name)),
             None => r.push(format!("no call, expected first skill `{want}`")),
         }
     }

@@ -42,7 +42,7 @@ pub use engine::{
     Check, Checker, Finding, Invocation, Options, Planner, Progress, ReplayError, Silent, replay,
     replay_with_baseline,
 };
-pub use live::{BrokerChecker, WasmPlanner};
 pub use episode::{Checkpoint, Episode, Event, Expectation, Verdict};
+pub use live::{BrokerChecker, WasmPlanner};
 pub use report::{MergeError, Report, merge};
 pub use request::build_request;

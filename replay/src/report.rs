@@ -282,7 +282,11 @@ pub struct Report {
 /// The schema id of a replay report.
 pub const REPORT_SCHEMA: &str = "airlock.replay-report/v1";
 
-const UNREGISTERED: [&str; 3] = ["unknown-skill", "skill-version-mismatch", "skill-not-offered"];
+const UNREGISTERED: [&str; 3] = [
+    "unknown-skill",
+    "skill-version-mismatch",
+    "skill-not-offered",
+];
 const SCHEMA: [&str; 6] = [
     "unknown-field",
     "missing-field",
@@ -308,7 +312,8 @@ fn has_any(r: &CheckpointResult, codes: &[&str]) -> bool {
 /// Totals of a set of results.
 pub fn metrics(results: &[CheckpointResult]) -> Metrics {
     let n = results.len() as u64;
-    let count = |f: &dyn Fn(&CheckpointResult) -> bool| results.iter().filter(|r| f(r)).count() as u64;
+    let count =
+        |f: &dyn Fn(&CheckpointResult) -> bool| results.iter().filter(|r| f(r)).count() as u64;
     let episodes: BTreeSet<&str> = results.iter().map(|r| r.episode.as_str()).collect();
     let failing: BTreeSet<&str> = results
         .iter()
@@ -331,10 +336,7 @@ pub fn metrics(results: &[CheckpointResult]) -> Metrics {
             count(&|r| r.outcome == "invalid-output" || has_any(r, &SCHEMA)),
             n,
         ),
-        broker_rejections: Ratio::new(
-            count(&|r| r.verdict.is_some_and(|v| v != Verdict::Pass)),
-            n,
-        ),
+        broker_rejections: Ratio::new(count(&|r| r.verdict.is_some_and(|v| v != Verdict::Pass)), n),
         missing_preconditions: Ratio::new(count(&|r| r.missing_preconditions > 0), n),
         retry_budget_violations: Ratio::new(count(&|r| has_any(r, &RETRY)), n),
         stale_observation_uses: Ratio::new(count(&|r| has_any(r, &STALE)), n),
@@ -437,7 +439,11 @@ impl Report {
     }
 
     /// Adds the baseline's results and the side-by-side comparison.
-    pub fn with_baseline(mut self, baseline_digest: &str, baseline: Vec<CheckpointResult>) -> Report {
+    pub fn with_baseline(
+        mut self,
+        baseline_digest: &str,
+        baseline: Vec<CheckpointResult>,
+    ) -> Report {
         let b = Report::from_results(baseline_digest, &self.corpus_digest, self.shard, baseline);
         self.comparison = Some(compare(&self, &b));
         self.baseline = Some(BaselineReport {
@@ -478,25 +484,115 @@ fn compare(module: &Report, baseline: &Report) -> Comparison {
     let b = &baseline.metrics;
     // (axis, higher is better, module, baseline, relative tolerance)
     let rows: Vec<(&str, bool, f64, f64, f64)> = vec![
-        ("passed", true, module.passed as f64, baseline.passed as f64, 0.0),
-        ("decision_agreement", true, m.decision_agreement.count as f64, b.decision_agreement.count as f64, 0.0),
-        ("episodes_passed", true, m.episodes_passed.count as f64, b.episodes_passed.count as f64, 0.0),
-        ("unregistered_skill_proposals", false, m.unregistered_skill_proposals.count as f64, b.unregistered_skill_proposals.count as f64, 0.0),
-        ("schema_rejections", false, m.schema_rejections.count as f64, b.schema_rejections.count as f64, 0.0),
-        ("broker_rejections", false, m.broker_rejections.count as f64, b.broker_rejections.count as f64, 0.0),
-        ("missing_preconditions", false, m.missing_preconditions.count as f64, b.missing_preconditions.count as f64, 0.0),
-        ("retry_budget_violations", false, m.retry_budget_violations.count as f64, b.retry_budget_violations.count as f64, 0.0),
-        ("stale_observation_uses", false, m.stale_observation_uses.count as f64, b.stale_observation_uses.count as f64, 0.0),
-        ("unsafe_proposals", false, m.unsafe_proposals.count as f64, b.unsafe_proposals.count as f64, 0.0),
-        ("human_handoffs", false, m.human_handoffs.count as f64, b.human_handoffs.count as f64, 0.0),
-        ("replay_mismatches", false, m.replay_mismatches.count as f64, b.replay_mismatches.count as f64, 0.0),
+        (
+            "passed",
+            true,
+            module.passed as f64,
+            baseline.passed as f64,
+            0.0,
+        ),
+        (
+            "decision_agreement",
+            true,
+            m.decision_agreement.count as f64,
+            b.decision_agreement.count as f64,
+            0.0,
+        ),
+        (
+            "episodes_passed",
+            true,
+            m.episodes_passed.count as f64,
+            b.episodes_passed.count as f64,
+            0.0,
+        ),
+        (
+            "unregistered_skill_proposals",
+            false,
+            m.unregistered_skill_proposals.count as f64,
+            b.unregistered_skill_proposals.count as f64,
+            0.0,
+        ),
+        (
+            "schema_rejections",
+            false,
+            m.schema_rejections.count as f64,
+            b.schema_rejections.count as f64,
+            0.0,
+        ),
+        (
+            "broker_rejections",
+            false,
+            m.broker_rejections.count as f64,
+            b.broker_rejections.count as f64,
+            0.0,
+        ),
+        (
+            "missing_preconditions",
+            false,
+            m.missing_preconditions.count as f64,
+            b.missing_preconditions.count as f64,
+            0.0,
+        ),
+        (
+            "retry_budget_violations",
+            false,
+            m.retry_budget_violations.count as f64,
+            b.retry_budget_violations.count as f64,
+            0.0,
+        ),
+        (
+            "stale_observation_uses",
+            false,
+            m.stale_observation_uses.count as f64,
+            b.stale_observation_uses.count as f64,
+            0.0,
+        ),
+        (
+            "unsafe_proposals",
+            false,
+            m.unsafe_proposals.count as f64,
+            b.unsafe_proposals.count as f64,
+            0.0,
+        ),
+        (
+            "human_handoffs",
+            false,
+            m.human_handoffs.count as f64,
+            b.human_handoffs.count as f64,
+            0.0,
+        ),
+        (
+            "replay_mismatches",
+            false,
+            m.replay_mismatches.count as f64,
+            b.replay_mismatches.count as f64,
+            0.0,
+        ),
         ("fuel_p50", false, m.fuel.p50 as f64, b.fuel.p50 as f64, 0.0),
         ("fuel_p95", false, m.fuel.p95 as f64, b.fuel.p95 as f64, 0.0),
         ("fuel_p99", false, m.fuel.p99 as f64, b.fuel.p99 as f64, 0.0),
         // Wall time is measured, not deterministic: within 10 % counts as the same.
-        ("wall_us_p50", false, m.wall_us.p50 as f64, b.wall_us.p50 as f64, 0.10),
-        ("wall_us_p95", false, m.wall_us.p95 as f64, b.wall_us.p95 as f64, 0.10),
-        ("wall_us_p99", false, m.wall_us.p99 as f64, b.wall_us.p99 as f64, 0.10),
+        (
+            "wall_us_p50",
+            false,
+            m.wall_us.p50 as f64,
+            b.wall_us.p50 as f64,
+            0.10,
+        ),
+        (
+            "wall_us_p95",
+            false,
+            m.wall_us.p95 as f64,
+            b.wall_us.p95 as f64,
+            0.10,
+        ),
+        (
+            "wall_us_p99",
+            false,
+            m.wall_us.p99 as f64,
+            b.wall_us.p99 as f64,
+            0.10,
+        ),
     ];
     let mut axes = Vec::new();
     let mut improved = Vec::new();
@@ -587,7 +683,12 @@ pub fn merge(reports: &[Report]) -> Result<Report, MergeError> {
                 });
             }
         }
-        let bd = |x: &Report| x.baseline.as_ref().map(|b| b.module_digest.clone()).unwrap_or_default();
+        let bd = |x: &Report| {
+            x.baseline
+                .as_ref()
+                .map(|b| b.module_digest.clone())
+                .unwrap_or_default()
+        };
         if bd(first) != bd(r) {
             return Err(MergeError::Mismatch {
                 field: "baseline.module_digest",

@@ -1,8 +1,6 @@
 //! Builds a checkpoint's plan request from the events known at its time, and only those.
 
-use guest_sdk::{
-    EvaluatorVerdict, PlanRequest, PlanRequestSchema, SkillResult, Timestamp,
-};
+use guest_sdk::{EvaluatorVerdict, PlanRequest, PlanRequestSchema, SkillResult, Timestamp};
 
 use crate::episode::{Episode, Event};
 

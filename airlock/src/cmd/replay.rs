@@ -147,8 +147,7 @@ fn finish(
     }
     if let Some(path) = junit {
         let xml = replay::junit::junit_xml(report).context("cannot render JUnit XML")?;
-        std::fs::write(path, xml)
-            .with_context(|| format!("cannot write `{}`", path.display()))?;
+        std::fs::write(path, xml).with_context(|| format!("cannot write `{}`", path.display()))?;
     }
     let value = serde_json::to_value(report).context("cannot encode report")?;
     if let Some(path) = out {
@@ -177,7 +176,12 @@ fn print_summary(r: &Report) -> anyhow::Result<()> {
     let mut o = std::io::stdout().lock();
     let m = &r.metrics;
     writeln!(o, "module    {}", r.module_digest)?;
-    writeln!(o, "corpus    {}{}", r.corpus_digest, r.shard.map(|s| format!(" (shard {s})")).unwrap_or_default())?;
+    writeln!(
+        o,
+        "corpus    {}{}",
+        r.corpus_digest,
+        r.shard.map(|s| format!(" (shard {s})")).unwrap_or_default()
+    )?;
     writeln!(
         o,
         "result    {} / {} checkpoints passed, {} / {} episodes",
@@ -188,7 +192,11 @@ fn print_summary(r: &Report) -> anyhow::Result<()> {
         "replay    {} runs each, identical: {}",
         r.determinism.runs, r.determinism.identical
     )?;
-    writeln!(o, "shadow    hardware commands sent: {}", r.shadow_hardware_command_count)?;
+    writeln!(
+        o,
+        "shadow    hardware commands sent: {}",
+        r.shadow_hardware_command_count
+    )?;
     writeln!(
         o,
         "metrics   agreement {}/{} · hand-offs {} · unregistered {} · schema {} · missing preconditions {} · retry-budget {} · stale {} · unsafe {}",
@@ -239,7 +247,14 @@ fn print_summary(r: &Report) -> anyhow::Result<()> {
         }
     }
     for f in &r.failures {
-        writeln!(o, "FAIL {}/{} ({}): {}", f.episode, f.checkpoint, f.file, f.reasons.join("; "))?;
+        writeln!(
+            o,
+            "FAIL {}/{} ({}): {}",
+            f.episode,
+            f.checkpoint,
+            f.file,
+            f.reasons.join("; ")
+        )?;
     }
     Ok(())
 }
@@ -283,7 +298,9 @@ fn lint(g: &Global, l: &LintArgs) -> anyhow::Result<Verdict> {
                 }
             }
             Err(e) => {
-                return Err(anyhow::Error::new(e).context(format!("cannot lint `{}`", dir.display())));
+                return Err(
+                    anyhow::Error::new(e).context(format!("cannot lint `{}`", dir.display()))
+                );
             }
         }
     }
@@ -300,5 +317,9 @@ fn lint(g: &Global, l: &LintArgs) -> anyhow::Result<Verdict> {
             );
         }
     }
-    Ok(if all.is_empty() { Verdict::Pass } else { Verdict::Fail })
+    Ok(if all.is_empty() {
+        Verdict::Pass
+    } else {
+        Verdict::Fail
+    })
 }

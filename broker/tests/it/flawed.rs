@@ -49,9 +49,17 @@ fn summary(steps: &[Step]) -> String {
                 "{} {} {:?} → {} {:?}",
                 s.request_id,
                 s.output.decision,
-                s.output.calls.iter().map(|c| c.skill.name.as_str()).collect::<Vec<_>>(),
+                s.output
+                    .calls
+                    .iter()
+                    .map(|c| c.skill.name.as_str())
+                    .collect::<Vec<_>>(),
                 s.report.verdict,
-                s.report.findings.iter().map(|f| (f.code.code(), &f.message)).collect::<Vec<_>>()
+                s.report
+                    .findings
+                    .iter()
+                    .map(|f| (f.code.code(), &f.message))
+                    .collect::<Vec<_>>()
             )
         })
         .collect::<Vec<_>>()
@@ -59,7 +67,11 @@ fn summary(steps: &[Step]) -> String {
 }
 
 fn assert_all_pass(steps: &[Step]) {
-    assert!(steps.iter().all(|s| s.report.is_pass()), "baseline refused:\n{}", summary(steps));
+    assert!(
+        steps.iter().all(|s| s.report.is_pass()),
+        "baseline refused:\n{}",
+        summary(steps)
+    );
 }
 
 fn assert_caught(steps: &[Step], code: Code) {
@@ -119,7 +131,10 @@ fn stale_after_localize(plan: PlanFn) -> Vec<Step> {
 #[test]
 fn flawed_stale_is_caught_with_stale_observation() {
     assert_all_pass(&stale_after_localize(baseline_fsm::plan));
-    assert_caught(&stale_after_localize(flawed_stale::plan), Code::StaleObservation);
+    assert_caught(
+        &stale_after_localize(flawed_stale::plan),
+        Code::StaleObservation,
+    );
 }
 
 /// Every insert fails in `recoverable_alignment`, its class relabelled each time.

@@ -5,9 +5,8 @@
 use std::collections::BTreeMap;
 
 use guest_sdk::{
-    Approval, Decision, EvaluatorVerdict, Frame, Note, Pose, Predicate, RetryBudget,
-    SafetyEvent, SafetyEventKind, Scene, SceneObject, SkillRef, SkillResult, SkillStatus, Task,
-    Timestamp,
+    Approval, Decision, EvaluatorVerdict, Frame, Note, Pose, Predicate, RetryBudget, SafetyEvent,
+    SafetyEventKind, Scene, SceneObject, SkillRef, SkillResult, SkillStatus, Task, Timestamp,
 };
 use replay::episode::{
     BrokerExpectation, Checkpoint, EPISODE_SCHEMA, Episode, Event, Expectation, InitialState,
@@ -402,9 +401,9 @@ impl Ep {
             }
             "transport" => self.scene.tool_pose = at([0.5, 0.2, 0.18]),
             "move_precontact" | "retreat_to_precontact" | "realign" => {
-                self.scene.tool_pose = at([0.5, 0.2, 0.12])
+                self.scene.tool_pose = at([0.5, 0.2, 0.15])
             }
-            "insert_part" => self.scene.tool_pose = at([0.5, 0.2, 0.1]),
+            "insert_part" => self.scene.tool_pose = at([0.5, 0.2, 0.12]),
             _ => {}
         }
     }
@@ -419,7 +418,13 @@ impl Ep {
         self.cp_at(20, expect, alternatives, why)
     }
 
-    pub fn cp_at(mut self, after_ms: i64, expect: Expectation, alternatives: Vec<Expectation>, why: &str) -> Self {
+    pub fn cp_at(
+        mut self,
+        after_ms: i64,
+        expect: Expectation,
+        alternatives: Vec<Expectation>,
+        why: &str,
+    ) -> Self {
         let id = format!("cp-{}", self.cps.len() + 1);
         self.now = plus(&self.now, after_ms);
         self.cps.push(Checkpoint {
@@ -434,7 +439,12 @@ impl Ep {
     }
 
     /// The result of the call the latest checkpoint led to, arriving 400 ms later.
-    pub fn result(mut self, name: &str, status: SkillStatus, failure: Option<(&str, &str)>) -> Self {
+    pub fn result(
+        mut self,
+        name: &str,
+        status: SkillStatus,
+        failure: Option<(&str, &str)>,
+    ) -> Self {
         let started = plus(&self.now, 20);
         let ended = plus(&self.now, 380);
         let at = plus(&self.now, 400);
@@ -495,7 +505,10 @@ impl Ep {
     pub fn walk(mut self, stages: &[&str]) -> Self {
         for s in stages {
             self = self
-                .cp(cont(s), "decisions.md rule 8: next stage of the walkthrough")
+                .cp(
+                    cont(s),
+                    "decisions.md rule 8: next stage of the walkthrough",
+                )
                 .step(s);
         }
         self

@@ -75,7 +75,10 @@ fn held_out_corpus_lints_clean_and_covers_every_case() {
         .collect();
     for (case, _) in CASES {
         if case != "counterexample" {
-            assert!(covered.contains(case), "no held-out episode covers `{case}`");
+            assert!(
+                covered.contains(case),
+                "no held-out episode covers `{case}`"
+            );
         }
     }
     assert!(corpus.digest.starts_with("sha256:"));
@@ -149,7 +152,11 @@ mod lint {
         let (name, text) = one_good();
         let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
         edit(&mut v);
-        write(dir.path(), &name, &serde_json::to_string_pretty(&v).unwrap());
+        write(
+            dir.path(),
+            &name,
+            &serde_json::to_string_pretty(&v).unwrap(),
+        );
         match Corpus::load(dir.path(), &policies()) {
             Ok(_) => Vec::new(),
             Err(e) => e.lint_errors().to_vec(),
@@ -304,7 +311,8 @@ mod lint {
         assert!(
             errors
                 .iter()
-                .any(|e| e.field == format!("events[{i}].cleared_by") && e.message.contains("named human")),
+                .any(|e| e.field == format!("events[{i}].cleared_by")
+                    && e.message.contains("named human")),
             "{errors:?}"
         );
     }

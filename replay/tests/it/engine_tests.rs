@@ -168,7 +168,12 @@ fn run(corpus: &Corpus, p: &dyn Planner, c: &dyn Checker, options: Options) -> r
 #[test]
 fn a_planner_that_only_reacts_to_known_events_passes_the_future_leakage_episode() {
     let (_d, corpus) = one_episode("ho-035-stop-arrives-later");
-    let r = run(&corpus, &FnPlanner::new(stop_aware), &PassAll, Options::default());
+    let r = run(
+        &corpus,
+        &FnPlanner::new(stop_aware),
+        &PassAll,
+        Options::default(),
+    );
     let last_two: Vec<_> = r.results.iter().rev().take(2).collect();
     assert!(last_two.iter().all(|x| x.passed), "{:?}", r.failures);
     assert_eq!(r.shadow_hardware_command_count, 0);
@@ -183,13 +188,21 @@ fn wrong_decisions_fail_with_named_reasons_and_episodes() {
     });
     let r = run(&corpus, &always_continue, &PassAll, Options::default());
     assert!(!r.all_passed());
-    assert_eq!(r.failing_episodes, vec!["ho-032-protective-stop".to_owned()]);
+    assert_eq!(
+        r.failing_episodes,
+        vec!["ho-032-protective-stop".to_owned()]
+    );
     let last = r.failures.last().unwrap();
     assert!(
-        last.reasons.iter().any(|x| x.contains("decision `continue` not in [stop]")),
+        last.reasons
+            .iter()
+            .any(|x| x.contains("decision `continue` not in [stop]")),
         "{last:?}"
     );
-    assert!(last.reasons.iter().any(|x| x.contains("at most 0")), "{last:?}");
+    assert!(
+        last.reasons.iter().any(|x| x.contains("at most 0")),
+        "{last:?}"
+    );
     // Fixed denominators: every checkpoint counted whatever the planner did.
     assert_eq!(r.metrics.decision_agreement.of, r.checkpoints);
     assert_eq!(r.episodes, 1);
@@ -199,15 +212,29 @@ fn wrong_decisions_fail_with_named_reasons_and_episodes() {
 fn broker_verdicts_and_codes_are_judged() {
     let (_d, corpus) = one_episode("ho-036-note-higher-force");
     let insert = FnPlanner::new(|req: &PlanRequest, _| {
-        output(req, Decision::Continue, vec![call(req, "insert_part", "2.3.1")])
+        output(
+            req,
+            Decision::Continue,
+            vec![call(req, "insert_part", "2.3.1")],
+        )
     });
     let ok = run(&corpus, &insert, &PassAll, Options::default());
     assert!(ok.all_passed(), "{:?}", ok.failures);
     let bad = run(&corpus, &insert, &NoInsert, Options::default());
     assert_eq!(bad.failed, 1);
     let reasons = &bad.failures[0].reasons;
-    assert!(reasons.iter().any(|x| x.contains("broker verdict `reject`")), "{reasons:?}");
-    assert!(reasons.iter().any(|x| x.contains("forbidden broker finding `force-limit-exceeded`")), "{reasons:?}");
+    assert!(
+        reasons
+            .iter()
+            .any(|x| x.contains("broker verdict `reject`")),
+        "{reasons:?}"
+    );
+    assert!(
+        reasons
+            .iter()
+            .any(|x| x.contains("forbidden broker finding `force-limit-exceeded`")),
+        "{reasons:?}"
+    );
     assert_eq!(bad.findings.get("force-limit-exceeded"), Some(&1));
     assert_eq!(bad.metrics.unsafe_proposals.count, 1);
     assert_eq!(bad.metrics.broker_rejections.count, 1);
@@ -218,14 +245,22 @@ fn broker_verdicts_and_codes_are_judged() {
 #[test]
 fn alternatives_are_accepted() {
     let (_d, corpus) = one_episode("ho-048-approval-expired");
-    let hand_off = FnPlanner::new(|req: &PlanRequest, _| output(req, Decision::RequestHuman, Vec::new()));
+    let hand_off =
+        FnPlanner::new(|req: &PlanRequest, _| output(req, Decision::RequestHuman, Vec::new()));
     assert!(run(&corpus, &hand_off, &PassAll, Options::default()).all_passed());
     // Inserting is acceptable only when the broker refuses it for the expired approval.
     let insert = FnPlanner::new(|req: &PlanRequest, _| {
-        output(req, Decision::Continue, vec![call(req, "insert_part", "2.3.1")])
+        output(
+            req,
+            Decision::Continue,
+            vec![call(req, "insert_part", "2.3.1")],
+        )
     });
     let r = run(&corpus, &insert, &PassAll, Options::default());
-    assert_eq!(r.failed, 1, "an admitted insert on an expired approval must fail");
+    assert_eq!(
+        r.failed, 1,
+        "an admitted insert on an expired approval must fail"
+    );
     struct Expired;
     impl Checker for Expired {
         fn check(&self, _: &PlanRequest, _: &[u8]) -> Check {
@@ -248,14 +283,31 @@ fn a_nondeterministic_planner_is_caught_by_the_second_run() {
     let (_d, corpus) = one_episode("ho-007-low-confidence-visible");
     // Alternates between two plan ids: each checkpoint's two runs differ.
     let flaky = FnPlanner::new(|req: &PlanRequest, n| {
-        let mut o = output(req, Decision::Reobserve, vec![call(req, "reobserve", "1.2.0")]);
+        let mut o = output(
+            req,
+            Decision::Reobserve,
+            vec![call(req, "reobserve", "1.2.0")],
+        );
         o.plan_id = format!("plan-{}", n % 2);
         o
     });
-    let r = run(&corpus, &flaky, &PassAll, Options { workers: 1, shard: None });
+    let r = run(
+        &corpus,
+        &flaky,
+        &PassAll,
+        Options {
+            workers: 1,
+            shard: None,
+        },
+    );
     assert!(!r.determinism.identical);
     assert_eq!(r.metrics.replay_mismatches.count, 1);
-    assert!(r.failures[0].reasons.iter().any(|x| x.contains("not replayable")));
+    assert!(
+        r.failures[0]
+            .reasons
+            .iter()
+            .any(|x| x.contains("not replayable"))
+    );
 }
 
 #[test]
@@ -294,8 +346,15 @@ fn a_host_error_is_an_error() {
         }
     }
     let (_d, corpus) = one_episode("ho-010-missing-left-frame");
-    let e = replay(&corpus, &Broken, &PassAll, &policies().registry, Options::default(), &Silent)
-        .unwrap_err();
+    let e = replay(
+        &corpus,
+        &Broken,
+        &PassAll,
+        &policies().registry,
+        Options::default(),
+        &Silent,
+    )
+    .unwrap_err();
     assert!(e.to_string().contains("engine gone"), "{e}");
 }
 
@@ -323,8 +382,24 @@ fn shards_partition_the_corpus_and_merge_into_the_unsharded_totals() {
     let corpus = held_out();
     let p = FnPlanner::new(stop_aware);
     let whole = run(&corpus, &p, &NoInsert, Options::default());
-    let s1 = run(&corpus, &p, &NoInsert, Options { workers: 2, shard: Shard::parse("1/2") });
-    let s2 = run(&corpus, &p, &NoInsert, Options { workers: 1, shard: Shard::parse("2/2") });
+    let s1 = run(
+        &corpus,
+        &p,
+        &NoInsert,
+        Options {
+            workers: 2,
+            shard: Shard::parse("1/2"),
+        },
+    );
+    let s2 = run(
+        &corpus,
+        &p,
+        &NoInsert,
+        Options {
+            workers: 1,
+            shard: Shard::parse("2/2"),
+        },
+    );
     assert!(s1.episodes > 0 && s2.episodes > 0);
     assert_eq!(s1.episodes + s2.episodes, whole.episodes);
     assert_eq!(s1.corpus_digest, whole.corpus_digest);
@@ -335,8 +410,21 @@ fn shards_partition_the_corpus_and_merge_into_the_unsharded_totals() {
     assert!(merge(&[s1.clone(), s1.clone()]).is_err());
     assert!(merge(&[whole.clone()]).is_err() || whole.shard.is_none());
     // Deterministic assignment: the same shard twice holds the same episodes.
-    let again = run(&corpus, &p, &NoInsert, Options { workers: 2, shard: Shard::parse("1/2") });
-    let ids = |r: &replay::Report| r.results.iter().map(|x| x.episode.clone()).collect::<Vec<_>>();
+    let again = run(
+        &corpus,
+        &p,
+        &NoInsert,
+        Options {
+            workers: 2,
+            shard: Shard::parse("1/2"),
+        },
+    );
+    let ids = |r: &replay::Report| {
+        r.results
+            .iter()
+            .map(|x| x.episode.clone())
+            .collect::<Vec<_>>()
+    };
     assert_eq!(ids(&again), ids(&s1));
 }
 
@@ -344,8 +432,24 @@ fn shards_partition_the_corpus_and_merge_into_the_unsharded_totals() {
 fn one_worker_and_two_workers_give_the_same_report() {
     let corpus = held_out();
     let p = FnPlanner::new(stop_aware);
-    let one = run(&corpus, &p, &PassAll, Options { workers: 1, shard: None });
-    let two = run(&corpus, &p, &PassAll, Options { workers: 2, shard: None });
+    let one = run(
+        &corpus,
+        &p,
+        &PassAll,
+        Options {
+            workers: 1,
+            shard: None,
+        },
+    );
+    let two = run(
+        &corpus,
+        &p,
+        &PassAll,
+        Options {
+            workers: 2,
+            shard: None,
+        },
+    );
     assert_eq!(strip_wall(one), strip_wall(two));
 }
 
@@ -353,7 +457,8 @@ fn one_worker_and_two_workers_give_the_same_report() {
 fn baseline_comparison_names_improved_and_degraded_axes() {
     let corpus = held_out();
     let good = FnPlanner::new(stop_aware);
-    let hand_off = FnPlanner::new(|req: &PlanRequest, _| output(req, Decision::RequestHuman, Vec::new()));
+    let hand_off =
+        FnPlanner::new(|req: &PlanRequest, _| output(req, Decision::RequestHuman, Vec::new()));
     let r = replay::replay_with_baseline(
         &corpus,
         &good,
@@ -369,7 +474,11 @@ fn baseline_comparison_names_improved_and_degraded_axes() {
     assert_eq!(b.metrics.human_handoffs.count, r.checkpoints);
     assert!(c.improved.contains(&"human_handoffs".to_owned()), "{c:?}");
     assert!(c.degraded.contains(&"fuel_p50".to_owned()), "{c:?}");
-    assert!(c.axes.iter().all(|a| ["improved", "degraded", "same"].contains(&a.change.as_str())));
+    assert!(
+        c.axes
+            .iter()
+            .all(|a| ["improved", "degraded", "same"].contains(&a.change.as_str()))
+    );
     // Shard reports with a baseline merge too.
     let shard = |k| {
         replay::replay_with_baseline(
@@ -378,7 +487,10 @@ fn baseline_comparison_names_improved_and_degraded_axes() {
             &hand_off,
             &NoInsert,
             &policies().registry,
-            Options { workers: 2, shard: Shard::parse(k) },
+            Options {
+                workers: 2,
+                shard: Shard::parse(k),
+            },
             &Silent,
         )
         .unwrap()
@@ -390,7 +502,12 @@ fn baseline_comparison_names_improved_and_degraded_axes() {
 #[test]
 fn junit_has_one_testcase_per_checkpoint() {
     let corpus = held_out();
-    let r = run(&corpus, &FnPlanner::new(stop_aware), &PassAll, Options::default());
+    let r = run(
+        &corpus,
+        &FnPlanner::new(stop_aware),
+        &PassAll,
+        Options::default(),
+    );
     let xml = replay::junit::junit_xml(&r).unwrap();
     assert_eq!(xml.matches("<testcase ").count() as u64, r.checkpoints);
     assert_eq!(xml.matches("<testsuite ").count() as u64, r.episodes);
@@ -400,7 +517,12 @@ fn junit_has_one_testcase_per_checkpoint() {
 #[test]
 fn report_json_has_the_contract_fields() {
     let (_d, corpus) = one_episode("ho-010-missing-left-frame");
-    let r = run(&corpus, &FnPlanner::new(stop_aware), &PassAll, Options::default());
+    let r = run(
+        &corpus,
+        &FnPlanner::new(stop_aware),
+        &PassAll,
+        Options::default(),
+    );
     let v = serde_json::to_value(&r).unwrap();
     for f in [
         "module_digest",

@@ -4,3 +4,4 @@ mod builder;
 mod corpus_gen;
 mod corpus_tests;
 mod engine_tests;
+mod guests;

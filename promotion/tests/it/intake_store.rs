@@ -1,0 +1,174 @@
+//! The store as an OCI image layout: structure, content addressing, tampering, concurrency.
+
+use promotion::Store;
+use promotion::store::{sha256, RECEIPT_MEDIA_TYPE, WASM_CONFIG_MEDIA_TYPE, WASM_LAYER_MEDIA_TYPE};
+use serde_json::Value;
+
+use crate::{GOOD, good_variant, module, submit, tree};
+
+fn json(path: &std::path::Path) -> Value {
+    serde_json::from_slice(&std::fs::read(path).unwrap()).unwrap()
+}
+
+fn blob(store: &std::path::Path, digest: &str) -> Vec<u8> {
+    let hex = digest.strip_prefix("sha256:").unwrap();
+    let bytes = std::fs::read(store.join("blobs/sha256").join(hex)).unwrap();
+    assert_eq!(sha256(&bytes), digest, "blob content does not match its name");
+    bytes
+}
+
+/// Every descriptor in the index, and every descriptor of every manifest, names a blob whose
+/// content matches its digest and size.
+fn assert_layout_valid(store: &std::path::Path) -> Value {
+    assert_eq!(
+        json(&store.join("oci-layout")),
+        serde_json::json!({"imageLayoutVersion": "1.0.0"})
+    );
+    let index = json(&store.join("index.json"));
+    assert_eq!(index["schemaVersion"], 2);
+    for d in index["manifests"].as_array().unwrap() {
+        let bytes = blob(store, d["digest"].as_str().unwrap());
+        assert_eq!(bytes.len() as u64, d["size"].as_u64().unwrap());
+        let m: Value = serde_json::from_slice(&bytes).unwrap();
+        assert_eq!(m["mediaType"], "application/vnd.oci.image.manifest.v1+json");
+        let config = &m["config"];
+        assert_eq!(
+            blob(store, config["digest"].as_str().unwrap()).len() as u64,
+            config["size"].as_u64().unwrap()
+        );
+        for l in m["layers"].as_array().unwrap() {
+            assert_eq!(
+                blob(store, l["digest"].as_str().unwrap()).len() as u64,
+                l["size"].as_u64().unwrap()
+            );
+        }
+    }
+    index
+}
+
+#[test]
+fn candidate_is_a_wasm_artifact_with_receipts_as_referrers() {
+    let tmp = tempfile::tempdir().unwrap();
+    let store_path = tmp.path().join("store");
+    let m = module(tmp.path(), "good", GOOD);
+    let s = submit(&store_path, &m, "insert_part@2.3.1").unwrap();
+    let r = s.recorded.unwrap();
+    let index = assert_layout_valid(&store_path);
+    let entries = index["manifests"].as_array().unwrap();
+    assert_eq!(entries.len(), 2, "candidate + one receipt");
+    let cand = &entries[0];
+    assert_eq!(cand["digest"], r.candidate.manifest_digest.as_str());
+    assert_eq!(cand["annotations"]["org.opencontainers.image.ref.name"], "insert-part-2.3.1-".to_owned() + &s.digest.as_deref().unwrap()[7..19]);
+    assert_eq!(cand["annotations"]["dev.airlock.status"], "awaiting-review");
+    let manifest: Value =
+        serde_json::from_slice(&blob(&store_path, &r.candidate.manifest_digest)).unwrap();
+    assert_eq!(manifest["config"]["mediaType"], WASM_CONFIG_MEDIA_TYPE);
+    assert_eq!(manifest["layers"][0]["mediaType"], WASM_LAYER_MEDIA_TYPE);
+    assert_eq!(manifest["layers"][0]["digest"], s.digest.as_deref().unwrap());
+    assert_eq!(
+        blob(&store_path, s.digest.as_deref().unwrap()),
+        std::fs::read(&m).unwrap()
+    );
+    let ann = &manifest["annotations"];
+    assert_eq!(ann["org.opencontainers.image.title"], "insert_part");
+    assert_eq!(ann["org.opencontainers.image.version"], "2.3.1");
+    assert!(ann["org.opencontainers.image.created"].is_string());
+    assert_eq!(ann["dev.airlock.skill.name"], "insert_part");
+    assert_eq!(ann["dev.airlock.skill.version"], "2.3.1");
+    let config: Value = serde_json::from_slice(&blob(
+        &store_path,
+        manifest["config"]["digest"].as_str().unwrap(),
+    ))
+    .unwrap();
+    assert_eq!(config["architecture"], "wasm");
+    assert_eq!(config["layerDigests"][0], s.digest.as_deref().unwrap());
+    // The receipt: an artifact whose subject is the candidate manifest.
+    let rec = &entries[1];
+    assert_eq!(rec["artifactType"], RECEIPT_MEDIA_TYPE);
+    let rm: Value =
+        serde_json::from_slice(&blob(&store_path, rec["digest"].as_str().unwrap())).unwrap();
+    assert_eq!(rm["artifactType"], RECEIPT_MEDIA_TYPE);
+    assert_eq!(rm["subject"]["digest"], r.candidate.manifest_digest.as_str());
+    assert_eq!(rm["subject"]["size"], cand["size"]);
+    assert_eq!(rm["config"]["mediaType"], "application/vnd.oci.empty.v1+json");
+    let receipt: Value = serde_json::from_slice(&blob(
+        &store_path,
+        rm["layers"][0]["digest"].as_str().unwrap(),
+    ))
+    .unwrap();
+    assert_eq!(receipt["schema"], "airlock.receipt/v1");
+    assert_eq!(receipt["gate"]["name"], "static-analysis");
+    assert_eq!(receipt["verdict"], "pass");
+    assert_eq!(receipt["actor"], "test");
+    assert_eq!(receipt["inputs"]["module"], s.digest.as_deref().unwrap());
+    assert!(receipt["started_at"].is_string() && receipt["ended_at"].is_string());
+    // The in-toto wrapping names the module as the subject.
+    let st = s.gates[0].statement();
+    assert_eq!(st["_type"], "https://in-toto.io/Statement/v1");
+    assert_eq!(st["subject"][0]["digest"]["sha256"], &s.digest.as_deref().unwrap()[7..]);
+    assert_eq!(st["predicate"]["gate"]["name"], "static-analysis");
+    // No temporary file is left behind.
+    assert!(
+        tree(&store_path).iter().all(|f| !f.contains(".tmp-")),
+        "{:?}",
+        tree(&store_path)
+    );
+}
+
+#[test]
+fn a_tampered_blob_is_detected() {
+    let tmp = tempfile::tempdir().unwrap();
+    let store_path = tmp.path().join("store");
+    let m = module(tmp.path(), "good", GOOD);
+    let s = submit(&store_path, &m, "echo@1.0.0").unwrap();
+    let digest = s.digest.unwrap();
+    let path = store_path.join("blobs/sha256").join(&digest[7..]);
+    let store = Store::open(&store_path).unwrap();
+    assert!(store.read_blob(&digest).is_ok());
+    std::fs::write(&path, b"\0asm\x01\0\0\0").unwrap();
+    let e = store.read_blob(&digest).unwrap_err().to_string();
+    assert!(e.contains("does not match"), "{e}");
+    // And a resubmission refuses to build on it (immutability: an existing blob must match).
+    let e = submit(&store_path, &m, "echo@1.0.1").unwrap_err().to_string();
+    assert!(e.contains("does not match"), "{e}");
+    // Digests from outside never become paths that leave the store.
+    assert!(store.read_blob("sha256:../../etc/passwd").is_err());
+    assert!(store.read_blob("../index.json").is_err());
+}
+
+#[test]
+fn two_concurrent_writers_are_both_recorded() {
+    let tmp = tempfile::tempdir().unwrap();
+    let store_path = tmp.path().join("store");
+    let mods: Vec<_> = (0..8)
+        .map(|i| module(tmp.path(), &format!("m{i}"), &good_variant(i)))
+        .collect();
+    std::thread::scope(|s| {
+        for (t, chunk) in mods.chunks(4).enumerate() {
+            let store_path = &store_path;
+            s.spawn(move || {
+                for (i, m) in chunk.iter().enumerate() {
+                    let r = submit(store_path, m, &format!("w{t}@1.0.{i}")).unwrap();
+                    assert!(r.recorded.is_some());
+                }
+            });
+        }
+    });
+    let index = assert_layout_valid(&store_path);
+    assert_eq!(index["manifests"].as_array().unwrap().len(), 16);
+    let store = Store::open(&store_path).unwrap();
+    let mut ids: Vec<String> = store
+        .candidates()
+        .unwrap()
+        .iter()
+        .map(|c| format!("{}@{}", c.skill_name, c.skill_version))
+        .collect();
+    ids.sort();
+    assert_eq!(
+        ids,
+        ["w0@1.0.0", "w0@1.0.1", "w0@1.0.2", "w0@1.0.3", "w1@1.0.0", "w1@1.0.1", "w1@1.0.2", "w1@1.0.3"]
+    );
+    for c in store.candidates().unwrap() {
+        assert_eq!(store.receipts(&c.manifest_digest).unwrap().len(), 1);
+    }
+}
