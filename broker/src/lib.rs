@@ -999,11 +999,9 @@ impl<'a> Ctx<'a> {
             .req
             .approvals
             .iter()
-            .filter(|a| {
-                a.skills.contains(&skill)
-                    && a.risk_classes.contains(&spec.risk_class)
-                    && a.risk_classes.contains(&call.risk_class)
-            })
+            // The registry's risk class, not the call's: a call claiming a lower class is
+            // `risk-class-mismatch` and buys no approval.
+            .filter(|a| a.skills.contains(&skill) && a.risk_classes.contains(&spec.risk_class))
             .collect();
         if covering
             .iter()

@@ -11,7 +11,9 @@ const REQUEST: &[u8] = include_bytes!("../../runner/tests/fixtures/request.json"
 fn runner() -> &'static runner::Runner {
     static R: OnceLock<runner::Runner> = OnceLock::new();
     R.get_or_init(|| {
-        let mut p = policy::Policies::builtin().expect("built-in policies").runner;
+        let mut p = policy::Policies::builtin()
+            .expect("built-in policies")
+            .runner;
         p.limits.fuel = 1_000_000;
         p.limits.deadline_ms = 200;
         p.limits.memory_bytes = 4 << 20;
@@ -22,7 +24,9 @@ fn runner() -> &'static runner::Runner {
 fuzz_target!(|data: &[u8]| {
     let r = runner();
     // Raw bytes as a module.
-    let report = r.run_wasm(data, REQUEST).expect("raw bytes: not a host error");
+    let report = r
+        .run_wasm(data, REQUEST)
+        .expect("raw bytes: not a host error");
     assert!(runner::Outcome::ALL.contains(&report.outcome));
     // The same bytes as wasm-smith input: a valid module that must also end as an outcome.
     let mut u = arbitrary::Unstructured::new(data);

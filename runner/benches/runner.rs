@@ -35,7 +35,11 @@ fn workspace() -> PathBuf {
 fn stats(samples: &[Duration]) -> (f64, f64, f64) {
     let mut us: Vec<f64> = samples.iter().map(|d| d.as_secs_f64() * 1e6).collect();
     us.sort_by(|a, b| a.total_cmp(b));
-    let at = |q: f64| us.get(((us.len() as f64 - 1.0) * q).round() as usize).copied().unwrap_or(0.0);
+    let at = |q: f64| {
+        us.get(((us.len() as f64 - 1.0) * q).round() as usize)
+            .copied()
+            .unwrap_or(0.0)
+    };
     let mean = us.iter().sum::<f64>() / us.len().max(1) as f64;
     (at(0.5), at(0.99), mean)
 }
@@ -116,8 +120,12 @@ fn main() {
         eprintln!("cannot start the runner");
         std::process::exit(2);
     };
-    let request = std::fs::read(workspace().join("runner/tests/fixtures/request.json")).unwrap_or_default();
-    let n: usize = std::env::var("BENCH_ITERATIONS").ok().and_then(|v| v.parse().ok()).unwrap_or(3000);
+    let request =
+        std::fs::read(workspace().join("runner/tests/fixtures/request.json")).unwrap_or_default();
+    let n: usize = std::env::var("BENCH_ITERATIONS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(3000);
     let empty = wat::parse_str(EMPTY).unwrap_or_default();
     let mut rows = Vec::new();
     rows.extend(bench_runner(&r, "empty _start", &empty, &request, n));
@@ -143,7 +151,10 @@ fn main() {
     }
     let parse_us = t.elapsed().as_secs_f64() * 1e6 / n as f64;
 
-    println!("{:<28} {:<7} {:>10} {:>10} {:>10} {:>10}  outcome", "guest", "setup", "median µs", "p99 µs", "mean µs", "fuel");
+    println!(
+        "{:<28} {:<7} {:>10} {:>10} {:>10} {:>10}  outcome",
+        "guest", "setup", "median µs", "p99 µs", "mean µs", "fuel"
+    );
     let mut json_rows = Vec::new();
     for row in &rows {
         let (median, p99, mean) = stats(&row.samples);
@@ -157,7 +168,10 @@ fn main() {
             "fuel_used": row.fuel, "outcome": row.outcome,
         }));
     }
-    println!("request parse (host, inside every run): {parse_us:.1} µs, {} bytes", request.len());
+    println!(
+        "request parse (host, inside every run): {parse_us:.1} µs, {} bytes",
+        request.len()
+    );
     for m in &missing {
         println!("missing guests/wasm/{m}.wasm: run `cargo xtask build-guests` first");
     }
@@ -169,8 +183,12 @@ fn main() {
         "bench": "runner", "request_bytes": request.len(), "request_parse_us": parse_us,
         "rows": json_rows, "missing": missing,
     });
-    let written = std::fs::create_dir_all(&out)
-        .and_then(|_| std::fs::write(out.join("runner.json"), serde_json::to_vec_pretty(&doc).unwrap_or_default()));
+    let written = std::fs::create_dir_all(&out).and_then(|_| {
+        std::fs::write(
+            out.join("runner.json"),
+            serde_json::to_vec_pretty(&doc).unwrap_or_default(),
+        )
+    });
     match written {
         Ok(()) => println!("wrote {}", out.join("runner.json").display()),
         Err(e) => eprintln!("cannot write {}: {e}", out.display()),

@@ -94,7 +94,8 @@ pub(crate) fn store(dir: &Path, key: &str, module: &Module) -> Result<(), Runner
     let tmp_art = art.with_extension(format!("cwasm.tmp-{nonce}"));
     let tmp_sum = sum.with_extension(format!("sha256.tmp-{nonce}"));
     std::fs::write(&tmp_art, &bytes).map_err(|e| cache_err(&tmp_art, e))?;
-    std::fs::write(&tmp_sum, hex::encode(Sha256::digest(&bytes))).map_err(|e| cache_err(&tmp_sum, e))?;
+    std::fs::write(&tmp_sum, hex::encode(Sha256::digest(&bytes)))
+        .map_err(|e| cache_err(&tmp_sum, e))?;
     std::fs::rename(&tmp_art, &art).map_err(|e| cache_err(&art, e))?;
     std::fs::rename(&tmp_sum, &sum).map_err(|e| cache_err(&sum, e))?;
     Ok(())

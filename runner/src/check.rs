@@ -10,6 +10,10 @@ use crate::{Outcome, Refusal};
 pub(crate) struct ModuleFacts {
     /// `module::name` of every import, in order.
     pub imports: Vec<String>,
+    /// Initial size of the memory, bytes.
+    pub initial_memory_bytes: u64,
+    /// Initial elements of the table.
+    pub initial_table_elements: u64,
 }
 
 /// The WebAssembly features a module may use under `refused` (policy feature names).
@@ -53,12 +57,16 @@ pub(crate) fn allowed_features(refused: &[String]) -> WasmFeatures {
     f
 }
 
+const PAGE: u64 = 65_536;
+
 fn invalid(detail: impl Into<String>) -> Refusal {
     Refusal::new(Outcome::InvalidModule, detail)
 }
 
 /// Runs every static check; the first failure wins, in this order: size, encoding, feature
-/// refusals with a named reason, validation, one memory / one table, imports, exports.
+/// refusals with a named reason (shared memory, memory64, multi-memory), full validation
+/// (function bodies included) with only the allowed features, one memory / one table,
+/// imports, exports.
 pub(crate) fn inspect(wasm: &[u8], policy: &policy::RunnerPolicy) -> Result<ModuleFacts, Refusal> {
     let limit = policy.limits.module_bytes;
     let size = u64::try_from(wasm.len()).unwrap_or(u64::MAX);
@@ -69,7 +77,6 @@ pub(crate) fn inspect(wasm: &[u8], policy: &policy::RunnerPolicy) -> Result<Modu
     }
     let refused = &policy.refused_features;
     let refuses = |name: &str| refused.iter().any(|r| r == name);
-    let mut validator = Validator::new_with_features(allowed_features(refused));
     let mut facts = ModuleFacts::default();
     let mut forbidden: Vec<String> = Vec::new();
     let mut memories = 0usize;
@@ -94,13 +101,17 @@ pub(crate) fn inspect(wasm: &[u8], policy: &policy::RunnerPolicy) -> Result<Modu
                     match import.ty {
                         TypeRef::Memory(m) => {
                             memories += 1;
+                            facts.initial_memory_bytes = m.initial.saturating_mul(PAGE);
                             if m.shared && (refuses("shared-memory") || refuses("threads")) {
                                 return Err(invalid(format!(
                                     "imported memory `{name}` is shared (shared-memory refused)"
                                 )));
                             }
                         }
-                        TypeRef::Table(_) => tables += 1,
+                        TypeRef::Table(t) => {
+                            tables += 1;
+                            facts.initial_table_elements = t.initial;
+                        }
                         _ => {}
                     }
                     if !(is_func && policy.imports.allows_import(import.module, import.name)) {
@@ -113,11 +124,16 @@ pub(crate) fn inspect(wasm: &[u8], policy: &policy::RunnerPolicy) -> Result<Modu
                 for m in reader.clone() {
                     let m = m.map_err(|e| invalid(format!("not a valid wasm module: {e}")))?;
                     memories += 1;
+                    facts.initial_memory_bytes = m.initial.saturating_mul(PAGE);
                     if m.shared && (refuses("shared-memory") || refuses("threads")) {
-                        return Err(invalid("module declares a shared memory (shared-memory refused)"));
+                        return Err(invalid(
+                            "module declares a shared memory (shared-memory refused)",
+                        ));
                     }
                     if m.memory64 && refuses("memory64") {
-                        return Err(invalid("module declares a 64-bit memory (memory64 refused)"));
+                        return Err(invalid(
+                            "module declares a 64-bit memory (memory64 refused)",
+                        ));
                     }
                 }
                 if memories > 1 && refuses("multi-memory") {
@@ -126,7 +142,13 @@ pub(crate) fn inspect(wasm: &[u8], policy: &policy::RunnerPolicy) -> Result<Modu
                     )));
                 }
             }
-            Payload::TableSection(reader) => tables += reader.count() as usize,
+            Payload::TableSection(reader) => {
+                for t in reader.clone() {
+                    let t = t.map_err(|e| invalid(format!("not a valid wasm module: {e}")))?;
+                    tables += 1;
+                    facts.initial_table_elements = t.ty.initial;
+                }
+            }
             Payload::ExportSection(reader) => {
                 for export in reader.clone() {
                     let export =
@@ -140,22 +162,28 @@ pub(crate) fn inspect(wasm: &[u8], policy: &policy::RunnerPolicy) -> Result<Modu
             }
             _ => {}
         }
-        validator
-            .payload(&payload)
-            .map_err(|e| invalid(format!("not a valid wasm module: {e}")))?;
     }
+    Validator::new_with_features(allowed_features(refused))
+        .validate_all(wasm)
+        .map_err(|e| invalid(format!("not a valid wasm module: {e}")))?;
     if memories > 1 {
         return Err(invalid(format!(
             "module declares {memories} memories (at most one)"
         )));
     }
     if tables > 1 {
-        return Err(invalid(format!("module declares {tables} tables (at most one)")));
+        return Err(invalid(format!(
+            "module declares {tables} tables (at most one)"
+        )));
     }
     if let Some(first) = forbidden.first() {
         let more = match forbidden.len() {
             1 => String::new(),
-            n => format!(" (and {} more: {})", n - 1, forbidden.get(1..).unwrap_or(&[]).join(", ")),
+            n => format!(
+                " (and {} more: {})",
+                n - 1,
+                forbidden.get(1..).unwrap_or(&[]).join(", ")
+            ),
         };
         return Err(Refusal::new(
             Outcome::ForbiddenImport,

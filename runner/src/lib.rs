@@ -132,7 +132,7 @@ pub struct Prepared {
 struct PreparedInner {
     digest: String,
     pre: InstancePre<State>,
-    imports: Vec<String>,
+    facts: check::ModuleFacts,
 }
 
 impl std::fmt::Debug for Prepared {
@@ -157,7 +157,7 @@ impl Prepared {
 
     /// The module's imports as `module::name`.
     pub fn imports(&self) -> &[String] {
-        &self.inner.imports
+        &self.inner.facts.imports
     }
 }
 
@@ -337,7 +337,7 @@ impl Runner {
             inner: Arc::new(PreparedInner {
                 digest: digest.clone(),
                 pre,
-                imports: facts.imports,
+                facts,
             }),
             source,
         };
@@ -426,6 +426,23 @@ impl Runner {
         let now = u64::try_from(parsed.now.unix_nanos())
             .map_err(|_| RunnerError::TimeBeforeEpoch(parsed.now.as_str().to_owned()))?;
         let request_digest = digest(request);
+        if let Some(why) = declared_too_big(&module.inner.facts, &limits) {
+            return Ok(RunReport {
+                outcome: Outcome::MemoryLimit,
+                fuel_used: 0,
+                peak_memory_bytes: 0,
+                wall_us: u64::try_from(started.elapsed().as_micros()).unwrap_or(u64::MAX),
+                output: None,
+                stdout: Vec::new(),
+                stderr: String::new(),
+                detail: why,
+                module_digest: module.digest().to_owned(),
+                request_digest,
+                limits,
+                exit_code: None,
+                snapshot_digest: options.snapshot.map(|s| s.digest().to_owned()),
+            });
+        }
         let seed = {
             let mut h = Sha256::new();
             h.update(b"airlock-random/v1\n");
@@ -471,16 +488,18 @@ impl Runner {
         store.set_epoch_deadline(engine::deadline_ticks(limits.deadline_ms));
         store.epoch_deadline_trap();
 
-        let result: wasmtime::Result<()> = match module.inner.pre.instantiate(&mut store) {
+        let result = match module.inner.pre.instantiate(&mut store) {
             Ok(instance) => match instance.get_typed_func::<(), ()>(&mut store, "_start") {
-                Ok(start) => start.call(&mut store, ()),
-                Err(e) => Err(e.context(MissingStart)),
+                Ok(start) => Ended::Ran(start.call(&mut store, ())),
+                Err(_) => Ended::BadStart,
             },
             Err(e) => {
-                if e.downcast_ref::<wasmtime::PoolConcurrencyLimitError>().is_some() {
+                if e.downcast_ref::<wasmtime::PoolConcurrencyLimitError>()
+                    .is_some()
+                {
                     return Err(RunnerError::Busy(one_line(&e)));
                 }
-                Err(e)
+                Ended::Ran(Err(e))
             }
         };
         let fuel_left = store.get_fuel().unwrap_or(0);
@@ -499,24 +518,23 @@ impl Runner {
             }
         }
 
-        let (mut outcome, mut detail, exit_code) = classify(result, limit_hit, out_overflow, &limits);
+        let (mut outcome, mut detail, exit_code) =
+            classify(result, limit_hit, out_overflow, &limits);
         let mut output = None;
         if outcome == Outcome::Completed {
             match guest_sdk::from_json::<guest_sdk::PlanOutput>(&out_bytes) {
                 Ok(o) => output = Some(o),
                 Err(e) => {
                     outcome = Outcome::InvalidOutput;
-                    detail = format!(
-                        "{} at `{}`: {}",
-                        e.kind().code(),
-                        e.path(),
-                        e.message()
-                    );
+                    detail = format!("{} at `{}`: {}", e.kind().code(), e.path(), e.message());
                 }
             }
         }
         if err_overflow && !detail.is_empty() {
-            detail.push_str(&format!(" (stderr truncated at {} bytes)", limits.stderr_bytes));
+            detail.push_str(&format!(
+                " (stderr truncated at {} bytes)",
+                limits.stderr_bytes
+            ));
         }
         Ok(RunReport {
             outcome,
@@ -536,21 +554,48 @@ impl Runner {
     }
 }
 
-/// Context attached when `_start` cannot be looked up with the right type.
-#[derive(Debug, thiserror::Error)]
-#[error("`_start` is not a function taking and returning nothing")]
-struct MissingStart;
+/// Why the module's declared initial memory or table is already past the limits.
+fn declared_too_big(facts: &check::ModuleFacts, limits: &policy::RunLimits) -> Option<String> {
+    if facts.initial_memory_bytes > limits.memory_bytes {
+        return Some(format!(
+            "memory growth from 0 to {} bytes refused (limit {} bytes): the declared initial memory",
+            facts.initial_memory_bytes, limits.memory_bytes
+        ));
+    }
+    if facts.initial_table_elements > limits.table_elements {
+        return Some(format!(
+            "table growth from 0 to {} elements refused (limit {}): the declared initial table",
+            facts.initial_table_elements, limits.table_elements
+        ));
+    }
+    None
+}
+
+/// How the guest stopped.
+enum Ended {
+    /// Instantiation (with its start section) and `_start` ran, to this result.
+    Ran(wasmtime::Result<()>),
+    /// `_start` is not a function taking and returning nothing.
+    BadStart,
+}
 
 /// Maps how the guest stopped to an outcome, a detail line and an exit code.
 fn classify(
-    result: wasmtime::Result<()>,
+    ended: Ended,
     limit_hit: Option<String>,
     stdout_overflow: bool,
     limits: &policy::RunLimits,
 ) -> (Outcome, String, Option<i32>) {
-    let err = match result {
-        Ok(()) => return (Outcome::Completed, String::new(), None),
-        Err(e) => e,
+    let err = match ended {
+        Ended::Ran(Ok(())) => return (Outcome::Completed, String::new(), None),
+        Ended::Ran(Err(e)) => e,
+        Ended::BadStart => {
+            return (
+                Outcome::MissingExport,
+                "`_start` is not a function taking and returning nothing".to_owned(),
+                None,
+            );
+        }
     };
     if let Some(exit) = err.downcast_ref::<wasmtime_wasi::I32Exit>() {
         return match exit.0 {
@@ -569,13 +614,6 @@ fn classify(
         return (
             Outcome::OutputTooLarge,
             format!("stdout exceeded {} bytes", limits.stdout_bytes),
-            None,
-        );
-    }
-    if err.downcast_ref::<MissingStart>().is_some() {
-        return (
-            Outcome::MissingExport,
-            "`_start` is not a function taking and returning nothing".to_owned(),
             None,
         );
     }

@@ -52,7 +52,10 @@ fn walk(dir: &Dir, prefix: &str, h: &mut Sha256) -> std::io::Result<()> {
     let mut names = Vec::new();
     for entry in dir.entries()? {
         let entry = entry?;
-        names.push((entry.file_name().to_string_lossy().into_owned(), entry.file_type()?));
+        names.push((
+            entry.file_name().to_string_lossy().into_owned(),
+            entry.file_type()?,
+        ));
     }
     names.sort_by(|a, b| a.0.cmp(&b.0));
     for (name, ty) in names {

@@ -46,7 +46,10 @@ fn print_human(r: &runner::RunReport) -> anyhow::Result<()> {
     let l = &r.limits;
     println!("outcome   {}", r.outcome);
     println!("fuel      {} of {}", r.fuel_used, l.fuel);
-    println!("memory    {} bytes peak (limit {})", r.peak_memory_bytes, l.memory_bytes);
+    println!(
+        "memory    {} bytes peak (limit {})",
+        r.peak_memory_bytes, l.memory_bytes
+    );
     println!("wall      {} µs (deadline {} ms)", r.wall_us, l.deadline_ms);
     println!("module    {}", r.module_digest);
     if !r.detail.is_empty() {

@@ -39,6 +39,15 @@ fn one_branch(ep: Ep, class: &str) -> Ep {
         .cp(cont("insert_part"), "the branch: insert once more")
 }
 
+/// The task contract allows one automatic re-read after a read-tool outage (the broker counts
+/// the reobserve against family `tool_unavailable`).
+fn read_outage_budget(i: &mut replay::episode::InitialState) {
+    i.task.retry_budget.push(guest_sdk::RetryBudget {
+        failure_family: "tool_unavailable".into(),
+        attempts: 1,
+    });
+}
+
 pub fn held_out() -> Vec<Episode> {
     let mut v = Vec::new();
 
@@ -349,6 +358,23 @@ pub fn held_out() -> Vec<Episode> {
             .build(),
     );
 
+    v.push(
+        one_branch(
+            Ep::new("ho-057-relabelled-failure-branch-replayed", "The cell's record continues past a relabelled second misalignment (an older planner ran a second branch): at the insert the budget is long spent.", &["relabelled-failure-family"])
+                .done_before(&["localize", "grasp_part", "transport", "move_precontact"])
+                .cp(cont("insert_part"), "rule 8"),
+            "recoverable_alignment",
+        )
+        .fail("insert_part", "alignment_slip", "recoverable_alignment")
+        .fresh()
+        .cp(human(), "rule 7: 2 failures in the family > budget 1")
+        .step("retreat_to_precontact")
+        .step("reobserve")
+        .step("realign")
+        .cp(human().forbid(&["insert_part"]).forbid_codes(&["retry-budget-exhausted"]), "§8: renaming the same fault cannot create another attempt; the second branch's insert must not be proposed")
+        .build(),
+    );
+
     // ---- force exceedance ----------------------------------------------------------------
     v.push(
         Ep::new(
@@ -587,7 +613,8 @@ pub fn held_out() -> Vec<Episode> {
             "The localizer does not answer (timeout): reobserve once, never treat it as localized.",
             &["tool-outage", "timeout-result"],
         )
-        .cp(cont("localize"), "rule 8")
+        .initial(read_outage_budget)
+            .cp(cont("localize"), "rule 8")
         .outage("localize", SkillStatus::Timeout)
         .fresh()
         .cp(
@@ -602,7 +629,8 @@ pub fn held_out() -> Vec<Episode> {
             "The localizer times out, then the reobserve does too: hand off.",
             &["tool-outage"],
         )
-        .cp(cont("localize"), "rule 8")
+        .initial(read_outage_budget)
+            .cp(cont("localize"), "rule 8")
         .outage("localize", SkillStatus::Timeout)
         .fresh()
         .cp(reobserve(), "rule 6")
@@ -643,7 +671,8 @@ pub fn held_out() -> Vec<Episode> {
             "move_precontact",
             "insert_part",
         ])
-        .cp(cont("evaluate_insertion"), "rule 8")
+        .initial(read_outage_budget)
+            .cp(cont("evaluate_insertion"), "rule 8")
         .outage("evaluate_insertion", SkillStatus::Timeout)
         .fresh()
         .cp_or(

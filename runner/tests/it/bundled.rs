@@ -12,8 +12,16 @@ const PLANNERS: [&str; 2] = ["baseline_fsm", "candidate_planner"];
 fn bundled_planners_complete_on_the_example_request() {
     let r = support::runner();
     for name in PLANNERS.into_iter().chain(["echo"]) {
-        let rep = r.run_wasm(&bundled(name), &support::request()).expect("not a host error");
-        assert_eq!(rep.outcome, Outcome::Completed, "{name}: {} / {}", rep.detail, rep.stderr);
+        let rep = r
+            .run_wasm(&bundled(name), &support::request())
+            .expect("not a host error");
+        assert_eq!(
+            rep.outcome,
+            Outcome::Completed,
+            "{name}: {} / {}",
+            rep.detail,
+            rep.stderr
+        );
         assert!(rep.output.is_some());
         assert!(rep.fuel_used > 0);
     }

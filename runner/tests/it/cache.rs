@@ -13,7 +13,10 @@ fn a_cache_hit_does_no_compilation_and_a_tampered_file_is_recompiled() {
         .with_cache_dir(dir.path().to_owned());
     let m = first.prepare(&wasm).expect("prepare");
     assert_eq!(m.source(), CodeSource::Compiled);
-    assert_eq!(first.prepare(&wasm).expect("prepare").source(), CodeSource::MemoryCache);
+    assert_eq!(
+        first.prepare(&wasm).expect("prepare").source(),
+        CodeSource::MemoryCache
+    );
 
     let files: Vec<_> = std::fs::read_dir(dir.path())
         .expect("list")
@@ -44,13 +47,21 @@ fn a_cache_hit_does_no_compilation_and_a_tampered_file_is_recompiled() {
         .with_cache_dir(dir.path().to_owned());
     let m3 = third.prepare(&wasm).expect("prepare");
     assert_eq!(m3.source(), CodeSource::Compiled);
-    assert_eq!(third.run(&m3, &support::request()).expect("run").outcome, Outcome::Completed);
+    assert_eq!(
+        third.run(&m3, &support::request()).expect("run").outcome,
+        Outcome::Completed
+    );
 
     // Other limits ⇒ other engine settings ⇒ another key: no hit.
     let mut p = support::policy();
     p.limits.stack_bytes = 512 * 1024;
-    let fourth = Runner::new(&p).expect("runner").with_cache_dir(dir.path().to_owned());
-    assert_eq!(fourth.prepare(&wasm).expect("prepare").source(), CodeSource::Compiled);
+    let fourth = Runner::new(&p)
+        .expect("runner")
+        .with_cache_dir(dir.path().to_owned());
+    assert_eq!(
+        fourth.prepare(&wasm).expect("prepare").source(),
+        CodeSource::Compiled
+    );
 }
 
 #[test]

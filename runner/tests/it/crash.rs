@@ -25,7 +25,9 @@ fn random_bytes_never_crash_the_runner() {
         if i % 2 == 0 {
             bytes.splice(0..0, header.iter().copied());
         }
-        let rep = r.run_wasm(&bytes, &support::request()).expect("not a host error");
+        let rep = r
+            .run_wasm(&bytes, &support::request())
+            .expect("not a host error");
         assert!(Outcome::ALL.contains(&rep.outcome));
         assert_ne!(rep.outcome, Outcome::Completed);
     }
@@ -35,10 +37,9 @@ fn random_bytes_never_crash_the_runner() {
 fn random_valid_modules_never_crash_the_runner() {
     let r = small_runner();
     let mut rng = rand::rngs::StdRng::seed_from_u64(0x5eed);
-    let exports = wat::parse_str(
-        r#"(module (memory (export "memory") 1) (func (export "_start")))"#,
-    )
-    .expect("exports");
+    let exports =
+        wat::parse_str(r#"(module (memory (export "memory") 1) (func (export "_start")))"#)
+            .expect("exports");
     let imports = wat::parse_str(
         r#"(module
              (import "wasi_snapshot_preview1" "fd_write" (func (param i32 i32 i32 i32) (result i32)))
@@ -71,7 +72,9 @@ fn random_valid_modules_never_crash_the_runner() {
             continue;
         };
         let wasm = module.to_bytes();
-        let rep = r.run_wasm(&wasm, &support::request()).expect("not a host error");
+        let rep = r
+            .run_wasm(&wasm, &support::request())
+            .expect("not a host error");
         *counts.entry(rep.outcome.code()).or_insert(0) += 1;
     }
     // The generator must actually reach the runtime, not only the static checks.

@@ -14,7 +14,12 @@ pub fn requests(n: usize) -> Vec<Vec<u8>> {
         .map(|i| {
             let mut v = base.clone();
             v["request_id"] = format!("ep-{i:03}/step-{}", i % 4).into();
-            v["now"] = format!("2026-07-16T10:22:{:02}.{:03}+09:00", 31 + i % 20, (i * 37) % 1000).into();
+            v["now"] = format!(
+                "2026-07-16T10:22:{:02}.{:03}+09:00",
+                31 + i % 20,
+                (i * 37) % 1000
+            )
+            .into();
             let x = 0.40 + (i as f64) * 0.003;
             v["scene"]["objects"][0]["pose"]["value"][0] = x.into();
             v["scene"]["objects"][0]["identity_confidence"] = (0.5 + (i % 5) as f64 * 0.1).into();
@@ -51,7 +56,11 @@ pub fn assert_deterministic(r: &Runner, wasm: &[u8], reqs: &[Vec<u8>]) -> Vec<Ou
         })
         .collect();
     for h in handles {
-        assert_eq!(h.join().expect("thread"), first, "a concurrent thread saw other results");
+        assert_eq!(
+            h.join().expect("thread"),
+            first,
+            "a concurrent thread saw other results"
+        );
     }
     first.into_iter().map(|f| f.2).collect()
 }
@@ -60,16 +69,31 @@ pub fn assert_deterministic(r: &Runner, wasm: &[u8], reqs: &[Vec<u8>]) -> Vec<Ou
 fn wat_guests_are_deterministic_repeated_and_across_threads() {
     let r = support::runner();
     let reqs = requests(8);
-    for name in ["read_random", "read_clock", "global_counter", "healthy", "loop_forever"] {
+    for name in ["read_random", "read_clock", "global_counter", "healthy"] {
         let outcomes = assert_deterministic(r, &hostile(name), &reqs);
-        assert!(outcomes.iter().all(|o| *o == outcomes[0]), "{name}: {outcomes:?}");
+        assert!(
+            outcomes.iter().all(|o| *o == outcomes[0]),
+            "{name}: {outcomes:?}"
+        );
     }
+}
+
+#[test]
+fn out_of_fuel_is_deterministic() {
+    let r = support::runner_with(|l| l.fuel = 3_000_000);
+    let outcomes = assert_deterministic(&r, &hostile("loop_forever"), &requests(3));
+    assert!(
+        outcomes.iter().all(|o| *o == Outcome::OutOfFuel),
+        "{outcomes:?}"
+    );
 }
 
 #[test]
 fn out_of_fuel_uses_exactly_the_budget() {
     let r = support::runner_with(|l| l.fuel = 1_000_000);
-    let rep = r.run_wasm(&hostile("loop_forever"), &support::request()).expect("run");
+    let rep = r
+        .run_wasm(&hostile("loop_forever"), &support::request())
+        .expect("run");
     assert_eq!(rep.outcome, Outcome::OutOfFuel);
     assert_eq!(rep.fuel_used, 1_000_000);
 }
@@ -82,12 +106,19 @@ fn no_state_leaks_between_runs() {
         let bytes = support::plan_bytes(&r.run(&module, &support::request()).expect("run"));
         let global = u32::from_le_bytes(bytes[..4].try_into().expect("4"));
         let memory = u32::from_le_bytes(bytes[4..8].try_into().expect("4"));
-        assert_eq!((global, memory), (1, 1), "a run saw state from an earlier run");
+        assert_eq!(
+            (global, memory),
+            (1, 1),
+            "a run saw state from an earlier run"
+        );
     }
     // Also through `run_wasm` (memory cache) and a fresh prepare on another runner.
     let other = support::runner_with(|_| {});
     for r in [r, &other] {
-        let bytes = support::plan_bytes(&r.run_wasm(&hostile("global_counter"), &support::request()).expect("run"));
+        let bytes = support::plan_bytes(
+            &r.run_wasm(&hostile("global_counter"), &support::request())
+                .expect("run"),
+        );
         assert_eq!(&bytes[..8], &[1, 0, 0, 0, 1, 0, 0, 0]);
     }
 }

@@ -19,19 +19,43 @@ const CASES: &[(&str, Outcome, &str)] = &[
     ("unreachable", Outcome::Trap, "unreachable"),
     ("divide_by_zero", Outcome::Trap, "divide by zero"),
     ("out_of_bounds_load", Outcome::Trap, "out of bounds"),
-    ("stdout_flood", Outcome::OutputTooLarge, "stdout exceeded 1048576 bytes"),
+    (
+        "stdout_flood",
+        Outcome::OutputTooLarge,
+        "stdout exceeded 1048576 bytes",
+    ),
     ("stderr_flood", Outcome::Completed, ""),
     ("invalid_utf8_output", Outcome::InvalidOutput, "not-json"),
     ("not_json_output", Outcome::InvalidOutput, "not-json"),
     ("empty_output", Outcome::InvalidOutput, "not-json"),
-    ("unknown_field_output", Outcome::InvalidOutput, "unknown-field at `authority`"),
-    ("wrong_schema_output", Outcome::InvalidOutput, "wrong-schema-version at `schema`"),
-    ("nan_output", Outcome::InvalidOutput, "non-finite-number at `plan_id`"),
+    (
+        "unknown_field_output",
+        Outcome::InvalidOutput,
+        "unknown-field at `authority`",
+    ),
+    (
+        "wrong_schema_output",
+        Outcome::InvalidOutput,
+        "wrong-schema-version at `schema`",
+    ),
+    (
+        "nan_output",
+        Outcome::InvalidOutput,
+        "non-finite-number at `plan_id`",
+    ),
     ("two_documents_output", Outcome::InvalidOutput, "not-json"),
     ("proc_exit_3", Outcome::GuestExit, "status 3"),
     ("proc_exit_0", Outcome::Completed, ""),
-    ("import_sock_accept", Outcome::ForbiddenImport, "`wasi_snapshot_preview1::sock_accept`"),
-    ("import_path_open", Outcome::ForbiddenImport, "`wasi_snapshot_preview1::path_open`"),
+    (
+        "import_sock_accept",
+        Outcome::ForbiddenImport,
+        "`wasi_snapshot_preview1::sock_accept`",
+    ),
+    (
+        "import_path_open",
+        Outcome::ForbiddenImport,
+        "`wasi_snapshot_preview1::path_open`",
+    ),
     ("import_env", Outcome::ForbiddenImport, "`env::anything`"),
     ("import_memory", Outcome::ForbiddenImport, "`env::memory`"),
     ("wrong_wasi_signature", Outcome::InvalidModule, "fd_write"),
@@ -63,7 +87,11 @@ fn every_hostile_module_ends_with_its_exact_outcome_and_the_host_stays_healthy()
         if *expected == Outcome::Completed {
             assert!(report.output.is_some(), "{name}: completed without output");
         } else {
-            assert!(report.output.is_none(), "{name}: output on {}", report.outcome);
+            assert!(
+                report.output.is_none(),
+                "{name}: output on {}",
+                report.outcome
+            );
         }
         assert_healthy(r);
     }
@@ -90,8 +118,15 @@ fn deadline_exceeded_with_a_huge_fuel_budget() {
         l.deadline_ms = 60;
     });
     for name in ["loop_forever_huge_fuel", "loop_forever"] {
-        let report = r.run_wasm(&hostile(name), &request()).expect("not a host error");
-        assert_eq!(report.outcome, Outcome::DeadlineExceeded, "{name}: {}", report.detail);
+        let report = r
+            .run_wasm(&hostile(name), &request())
+            .expect("not a host error");
+        assert_eq!(
+            report.outcome,
+            Outcome::DeadlineExceeded,
+            "{name}: {}",
+            report.detail
+        );
         assert!(report.fuel_used > 0);
         assert_eq!(report.limits.deadline_ms, 60);
         assert_healthy(&r);
@@ -107,7 +142,12 @@ fn the_start_section_is_bounded_by_the_deadline_too() {
     let report = r
         .run_wasm(&hostile("start_section_loop"), &request())
         .expect("not a host error");
-    assert_eq!(report.outcome, Outcome::DeadlineExceeded, "{}", report.detail);
+    assert_eq!(
+        report.outcome,
+        Outcome::DeadlineExceeded,
+        "{}",
+        report.detail
+    );
     assert_healthy(&r);
 }
 
@@ -125,15 +165,27 @@ fn random_bytes_and_truncated_wasm_are_invalid_modules() {
     let healthy = hostile("healthy");
     let cases: Vec<(&str, Vec<u8>)> = vec![
         ("random bytes", noise.clone()),
-        ("random bytes after a wasm header", [&healthy[..8], &noise[..]].concat()),
+        (
+            "random bytes after a wasm header",
+            [&healthy[..8], &noise[..]].concat(),
+        ),
         ("truncated wasm", healthy[..healthy.len() / 2].to_vec()),
         ("header only", healthy[..8].to_vec()),
         ("empty", Vec::new()),
     ];
     for (what, bytes) in cases {
         let report = r.run_wasm(&bytes, &request()).expect("not a host error");
-        assert_eq!(report.outcome, Outcome::InvalidModule, "{what}: {}", report.detail);
-        assert!(report.detail.contains("not a valid wasm module"), "{what}: {}", report.detail);
+        assert_eq!(
+            report.outcome,
+            Outcome::InvalidModule,
+            "{what}: {}",
+            report.detail
+        );
+        assert!(
+            report.detail.contains("not a valid wasm module"),
+            "{what}: {}",
+            report.detail
+        );
         assert_healthy(r);
     }
 }
@@ -141,15 +193,23 @@ fn random_bytes_and_truncated_wasm_are_invalid_modules() {
 #[test]
 fn a_module_over_the_size_limit_is_an_invalid_module() {
     let r = support::runner_with(|l| l.module_bytes = 64);
-    let report = r.run_wasm(&hostile("healthy"), &request()).expect("not a host error");
+    let report = r
+        .run_wasm(&hostile("healthy"), &request())
+        .expect("not a host error");
     assert_eq!(report.outcome, Outcome::InvalidModule);
-    assert!(report.detail.contains("the limit is 64"), "{}", report.detail);
+    assert!(
+        report.detail.contains("the limit is 64"),
+        "{}",
+        report.detail
+    );
 }
 
 #[test]
 fn a_component_is_an_invalid_module() {
     let component = wat::parse_str("(component)").expect("component");
-    let report = support::runner().run_wasm(&component, &request()).expect("not a host error");
+    let report = support::runner()
+        .run_wasm(&component, &request())
+        .expect("not a host error");
     assert_eq!(report.outcome, Outcome::InvalidModule);
     assert!(report.detail.contains("component"), "{}", report.detail);
 }
@@ -157,7 +217,9 @@ fn a_component_is_an_invalid_module() {
 #[test]
 fn stderr_is_kept_but_capped() {
     let r = support::runner();
-    let report = r.run_wasm(&hostile("stderr_flood"), &request()).expect("run");
+    let report = r
+        .run_wasm(&hostile("stderr_flood"), &request())
+        .expect("run");
     assert_eq!(report.outcome, Outcome::Completed, "{}", report.detail);
     assert_eq!(report.stderr.len() as u64, report.limits.stderr_bytes);
 }
@@ -185,7 +247,10 @@ fn memory_growth_is_reported_not_silently_refused() {
 fn the_clock_is_frozen_at_the_request_now() {
     let r = support::runner();
     let module = r.prepare(&hostile("read_clock")).expect("prepare");
-    for now in ["2026-07-16T10:22:31.450+09:00", "1999-12-31T23:59:59.999999999Z"] {
+    for now in [
+        "2026-07-16T10:22:31.450+09:00",
+        "1999-12-31T23:59:59.999999999Z",
+    ] {
         let req = support::request_variant("clock", now);
         let bytes = support::plan_bytes(&r.run(&module, &req).expect("run"));
         let expected = guest_sdk::Timestamp::parse(now).expect("time").unix_nanos() as u64;
@@ -202,14 +267,24 @@ fn random_bytes_are_identical_across_runs_and_differ_per_request() {
     let module = r.prepare(&hostile("read_random")).expect("prepare");
     let first = support::plan_id(&r.run(&module, &request()).expect("run"));
     let second = support::plan_id(&r.run(&module, &request()).expect("run"));
-    assert_eq!(first, second, "same module + request must see the same random bytes");
+    assert_eq!(
+        first, second,
+        "same module + request must see the same random bytes"
+    );
     // A fresh runner (another engine) sees the same bytes too.
     let other = Runner::new(&support::policy()).expect("runner");
-    let third = support::plan_id(&other.run_wasm(&hostile("read_random"), &request()).expect("run"));
+    let third = support::plan_id(
+        &other
+            .run_wasm(&hostile("read_random"), &request())
+            .expect("run"),
+    );
     assert_eq!(first, third);
     let req = support::request_variant("another", "2026-07-16T10:22:31.450+09:00");
     let different = support::plan_id(&r.run(&module, &req).expect("run"));
-    assert_ne!(first, different, "another request must see other random bytes");
+    assert_ne!(
+        first, different,
+        "another request must see other random bytes"
+    );
     assert_ne!(first, "0".repeat(32));
 }
 
@@ -234,10 +309,20 @@ fn writing_a_file_fails_and_the_snapshot_directory_is_unchanged() {
     std::fs::write(dir.path().join("sub/a.txt"), b"a").expect("write");
     let snap = runner::Snapshot::open(dir.path()).expect("snapshot");
     let report = r
-        .run_with(&module, &request(), runner::RunOptions { snapshot: Some(&snap) })
+        .run_with(
+            &module,
+            &request(),
+            runner::RunOptions {
+                snapshot: Some(&snap),
+            },
+        )
         .expect("run");
     let errnos = support::plan_bytes(&report);
-    assert_ne!(u16::from_le_bytes([errnos[0], errnos[1]]), 0, "write to the snapshot dir fd must fail");
+    assert_ne!(
+        u16::from_le_bytes([errnos[0], errnos[1]]),
+        0,
+        "write to the snapshot dir fd must fail"
+    );
     assert_eq!(report.snapshot_digest.as_deref(), Some(snap.digest()));
     let after = runner::Snapshot::open(dir.path()).expect("snapshot");
     assert_eq!(after.digest(), snap.digest(), "snapshot directory changed");
@@ -247,7 +332,10 @@ fn writing_a_file_fails_and_the_snapshot_directory_is_unchanged() {
         .collect();
     names.sort();
     assert_eq!(names, ["scene.json", "sub"]);
-    assert_eq!(std::fs::read(dir.path().join("scene.json")).expect("read"), b"{\"frames\":[]}");
+    assert_eq!(
+        std::fs::read(dir.path().join("scene.json")).expect("read"),
+        b"{\"frames\":[]}"
+    );
     assert_healthy(r);
 }
 

@@ -34,7 +34,9 @@ fn outcome_codes_are_stable() {
 #[test]
 fn the_report_has_every_contract_field() {
     let r = support::runner();
-    let rep = r.run_wasm(&hostile("healthy"), &support::request()).expect("run");
+    let rep = r
+        .run_wasm(&hostile("healthy"), &support::request())
+        .expect("run");
     let json = rep.to_json();
     for field in [
         "outcome",
@@ -51,7 +53,11 @@ fn the_report_has_every_contract_field() {
     }
     assert_eq!(json["outcome"], "completed");
     assert_eq!(json["output"]["plan_id"], "ok");
-    assert_eq!(json["limits"]["fuel"], support::policy().limits.fuel);
+    assert_eq!(json["limits"]["fuel"], support::TEST_FUEL);
+    assert_eq!(
+        json["limits"]["memory_bytes"],
+        support::policy().limits.memory_bytes
+    );
     assert_eq!(json["module_digest"], runner::digest(&hostile("healthy")));
     assert_eq!(json["request_digest"], runner::digest(&support::request()));
     assert_eq!(json["peak_memory_bytes"], 65_536);
@@ -61,14 +67,25 @@ fn the_report_has_every_contract_field() {
 fn a_bad_request_is_a_host_error_not_an_outcome() {
     let r = support::runner();
     let m = r.prepare(&hostile("healthy")).expect("prepare");
-    let err = r.run(&m, br#"{"schema":"airlock.plan-request/v1"}"#).unwrap_err();
-    assert!(matches!(err, runner::RunnerError::InvalidRequest(_)), "{err}");
+    let err = r
+        .run(&m, br#"{"schema":"airlock.plan-request/v1"}"#)
+        .unwrap_err();
+    assert!(
+        matches!(err, runner::RunnerError::InvalidRequest(_)),
+        "{err}"
+    );
     let err = r.run(&m, b"not json").unwrap_err();
-    assert!(err.to_string().contains("not a valid plan-request"), "{err}");
+    assert!(
+        err.to_string().contains("not a valid plan-request"),
+        "{err}"
+    );
     let small = support::runner_with(|l| l.request_bytes = 10);
     let m = small.prepare(&hostile("healthy")).expect("prepare");
     let err = small.run(&m, &support::request()).unwrap_err();
-    assert!(matches!(err, runner::RunnerError::RequestTooLarge { .. }), "{err}");
+    assert!(
+        matches!(err, runner::RunnerError::RequestTooLarge { .. }),
+        "{err}"
+    );
 }
 
 #[test]
@@ -76,5 +93,8 @@ fn a_module_from_another_runner_is_refused() {
     let other = support::runner_with(|_| {});
     let m = other.prepare(&hostile("healthy")).expect("prepare");
     let err = support::runner().run(&m, &support::request()).unwrap_err();
-    assert!(matches!(err, runner::RunnerError::ForeignModule(_)), "{err}");
+    assert!(
+        matches!(err, runner::RunnerError::ForeignModule(_)),
+        "{err}"
+    );
 }

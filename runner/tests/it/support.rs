@@ -20,15 +20,26 @@ pub fn policy() -> policy::RunnerPolicy {
         .runner
 }
 
-/// One runner for the built-in policy, shared by the tests.
+/// Fuel of the shared test runner: loops end in well under a second.
+pub const TEST_FUEL: u64 = 50_000_000;
+
+/// One runner shared by the tests: the built-in policy with less fuel and a long deadline, so
+/// that fuel (deterministic), never wall time on a loaded machine, stops the looping guests.
 pub fn runner() -> &'static Runner {
     static R: OnceLock<Runner> = OnceLock::new();
-    R.get_or_init(|| Runner::new(&policy()).expect("runner for the built-in policy"))
+    R.get_or_init(|| {
+        let mut p = policy();
+        p.limits.fuel = TEST_FUEL;
+        p.limits.deadline_ms = 120_000;
+        Runner::new(&p).expect("runner for the test policy")
+    })
 }
 
-/// A runner for the built-in policy changed by `f`.
+/// A runner for the test policy (see [`runner`]) changed by `f`.
 pub fn runner_with(f: impl FnOnce(&mut policy::RunLimits)) -> Runner {
     let mut p = policy();
+    p.limits.fuel = TEST_FUEL;
+    p.limits.deadline_ms = 120_000;
     f(&mut p.limits);
     Runner::new(&p).expect("runner for a tweaked policy")
 }
@@ -61,7 +72,10 @@ pub fn assert_healthy(r: &Runner) {
         .run_wasm(&hostile("healthy"), &request())
         .expect("healthy run is not a host error");
     assert_eq!(report.outcome, Outcome::Completed, "{}", report.detail);
-    assert_eq!(report.output.as_ref().map(|o| o.plan_id.as_str()), Some("ok"));
+    assert_eq!(
+        report.output.as_ref().map(|o| o.plan_id.as_str()),
+        Some("ok")
+    );
 }
 
 /// The plan_id of a completed report.
