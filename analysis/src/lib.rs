@@ -350,7 +350,10 @@ pub fn analyze_with(wasm: &[u8], policy: &RunnerPolicy, limits: &Limits) -> Anal
             return a;
         }
         Header::Component => {
-            let refused = policy.refused_features.iter().any(|f| f == "component-model");
+            let refused = policy
+                .refused_features
+                .iter()
+                .any(|f| f == "component-model");
             if refused {
                 a.facts
                     .refused_features_used

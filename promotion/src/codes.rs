@@ -68,8 +68,14 @@ pub const CODES: [(&str, &str); 21] = [
         "two versions of one crate are in the dependency tree",
     ),
     ("denied-licence", "a dependency's licence is not allowed"),
-    ("denied-source", "a dependency comes from a source other than crates.io"),
-    ("deny-failed", "cargo-deny failed without a finding it could name"),
+    (
+        "denied-source",
+        "a dependency comes from a source other than crates.io",
+    ),
+    (
+        "deny-failed",
+        "cargo-deny failed without a finding it could name",
+    ),
     // reproducible-build
     (
         "build-failed",

@@ -38,7 +38,9 @@ impl SkillId {
         let usage = |why: &str| PromotionError::Usage {
             message: format!("invalid skill `{s}`: {why}"),
         };
-        let (name, version) = s.split_once('@').ok_or_else(|| usage("expected NAME@VERSION"))?;
+        let (name, version) = s
+            .split_once('@')
+            .ok_or_else(|| usage("expected NAME@VERSION"))?;
         if !words(name, true, &['_', '-']) {
             return Err(usage(
                 "the name must be lowercase letters and digits joined by single `_` or `-`",
@@ -166,7 +168,10 @@ pub fn submit(
             g.subject = subject.clone();
         }
         let r = static_analysis_gate(m, &subject, ctx.policies, &ctx.actor);
-        recordable = !r.findings.iter().any(|f| f.code == analysis::Code::NotWasm.as_str());
+        recordable = !r
+            .findings
+            .iter()
+            .any(|f| f.code == analysis::Code::NotWasm.as_str());
         gates.push(r);
     }
     let verdict = Verdict::overall(gates.iter().map(|g| g.verdict));

@@ -166,7 +166,7 @@ pub fn intake_crate(
     g.fact("checks", ["bans", "licenses", "sources"]);
     g.fact("not_measured", ["advisories"]);
     match &meta {
-        Ok(m) => cargo_deny(m, &metadata_path, tmp.path(), policy, &mut g),
+        Ok(m) => cargo_deny(m, &metadata_path, tmp.path(), &copy_a, policy, &mut g),
         Err(_) => {
             g.finding(GateFinding::not_measured(
                 "metadata-failed",
@@ -186,7 +186,8 @@ pub fn intake_crate(
 
     // reproducible-build
     let mut g = GateRun::start("reproducible-build", SOURCE_GATES_VERSION);
-    g.input("source-tree", &tree.digest).input("Cargo.lock", &lock_digest);
+    g.input("source-tree", &tree.digest)
+        .input("Cargo.lock", &lock_digest);
     g.fact("toolchain", rustc_version());
     g.fact("timeout_s", policy.build_timeout.as_secs());
     if let Ok(m) = &meta {
@@ -494,8 +495,10 @@ fn check_dependencies(
             }
         }
         if is_root {
-            let bins: Vec<&serde_json::Value> =
-                targets.iter().filter(|t| kinds(t).contains(&"bin")).collect();
+            let bins: Vec<&serde_json::Value> = targets
+                .iter()
+                .filter(|t| kinds(t).contains(&"bin"))
+                .collect();
             for t in &targets {
                 let k = kinds(t);
                 if k.contains(&"bin") || k.contains(&"lib") {
@@ -526,10 +529,8 @@ pub fn forbids_unsafe(text: &str) -> bool {
             rest = r.find("*/").and_then(|i| r.get(i + 2..)).unwrap_or("");
         } else {
             let mut chars = rest.chars();
-            if let Some(c) = chars.next() {
-                if !c.is_whitespace() {
-                    code.push(c);
-                }
+            if let Some(c) = chars.next().filter(|c| !c.is_whitespace()) {
+                code.push(c);
             }
             rest = chars.as_str();
         }
@@ -550,6 +551,7 @@ fn cargo_deny(
     m: &serde_json::Value,
     metadata_path: &Path,
     tmp: &Path,
+    crate_dir: &Path,
     policy: &SourcePolicy,
     g: &mut GateRun,
 ) {
@@ -591,11 +593,13 @@ fn cargo_deny(
         .args(["--offline", "--format", "json", "--color", "never"])
         .arg("--metadata-path")
         .arg(metadata_path)
-        .arg("check")
+        .arg("--manifest-path")
+        .arg(crate_dir.join("Cargo.toml"))
         .arg("--config")
         .arg(&config_path)
+        .arg("check")
         .args(["bans", "licenses", "sources"])
-        .current_dir(tmp)
+        .current_dir(crate_dir)
         .stdin(Stdio::null())
         .output();
     let out = match out {
@@ -609,8 +613,8 @@ fn cargo_deny(
         }
     };
     let mut found = 0;
-    let text = String::from_utf8_lossy(&out.stderr).into_owned()
-        + &String::from_utf8_lossy(&out.stdout);
+    let text =
+        String::from_utf8_lossy(&out.stderr).into_owned() + &String::from_utf8_lossy(&out.stdout);
     for line in text.lines() {
         let Ok(v) = serde_json::from_str::<serde_json::Value>(line) else {
             continue;
@@ -642,7 +646,9 @@ fn cargo_deny(
 
 /// The deny configuration with the submitted crate (`name@version`) added to `bans.allow`.
 fn with_root_allowed(deny_toml: &str, m: &serde_json::Value) -> Result<String, String> {
-    let mut t: toml::Table = deny_toml.parse().map_err(|e: toml::de::Error| e.to_string())?;
+    let mut t: toml::Table = deny_toml
+        .parse()
+        .map_err(|e: toml::de::Error| e.to_string())?;
     let root = root_package(m).ok_or("no root package")?;
     let id = format!("{}@{}", str_of(root, "name"), str_of(root, "version"));
     let bans = t
@@ -771,10 +777,14 @@ mod tests {
 
     #[test]
     fn forbid_unsafe_is_found_outside_comments_only() {
-        assert!(forbids_unsafe("//! doc\n#![forbid(unsafe_code)]\nfn main() {}"));
+        assert!(forbids_unsafe(
+            "//! doc\n#![forbid(unsafe_code)]\nfn main() {}"
+        ));
         assert!(forbids_unsafe("#![ forbid ( missing_docs, unsafe_code ) ]"));
         assert!(!forbids_unsafe("// #![forbid(unsafe_code)]\nfn main() {}"));
-        assert!(!forbids_unsafe("/* #![forbid(unsafe_code)] */ fn main() {}"));
+        assert!(!forbids_unsafe(
+            "/* #![forbid(unsafe_code)] */ fn main() {}"
+        ));
         assert!(!forbids_unsafe("#![deny(unsafe_code)]"));
         assert!(!forbids_unsafe("#![forbid(unsafe_op_in_unsafe_fn)]"));
     }

@@ -63,6 +63,9 @@ pub struct Store {
     path: PathBuf,
 }
 
+/// An artifact that refers to a manifest: its manifest digest and its index annotations.
+pub type Referrer = (String, HashMap<String, String>);
+
 /// The exclusive writer lock; released on drop.
 #[derive(Debug)]
 pub struct StoreLock {
@@ -116,8 +119,11 @@ pub fn sha256(bytes: &[u8]) -> String {
 /// The lowercase hex of a `sha256:` digest, validated (64 hex digits).
 pub fn digest_hex(digest: &str) -> Option<&str> {
     let hex = digest.strip_prefix("sha256:")?;
-    (hex.len() == 64 && hex.bytes().all(|b| b.is_ascii_digit() || (b'a'..=b'f').contains(&b)))
-        .then_some(hex)
+    (hex.len() == 64
+        && hex
+            .bytes()
+            .all(|b| b.is_ascii_digit() || (b'a'..=b'f').contains(&b)))
+    .then_some(hex)
 }
 
 /// Canonical JSON: object keys sorted, no whitespace. Same value, same bytes, same digest.
@@ -129,7 +135,9 @@ pub fn canonical_json<T: Serialize>(value: &T) -> Result<Vec<u8>, serde_json::Er
                 entries.sort_by(|a, b| a.0.cmp(&b.0));
                 serde_json::Value::Object(entries.into_iter().map(|(k, v)| (k, sort(v))).collect())
             }
-            serde_json::Value::Array(a) => serde_json::Value::Array(a.into_iter().map(sort).collect()),
+            serde_json::Value::Array(a) => {
+                serde_json::Value::Array(a.into_iter().map(sort).collect())
+            }
             other => other,
         }
     }
@@ -149,7 +157,7 @@ fn descriptor(media_type: &str, bytes: &[u8]) -> Result<Descriptor, PromotionErr
 
 impl Store {
     /// Opens the store at `path`, creating an empty layout when the directory does not exist
-    /// or is empty.
+    /// or is empty (a non-empty directory without `oci-layout` is refused).
     pub fn open_or_init(path: &Path) -> Result<Self, PromotionError> {
         if !path.exists() {
             std::fs::create_dir_all(path)
@@ -163,7 +171,22 @@ impl Store {
         };
         let _lock = store.lock()?;
         if !store.root.exists(LAYOUT) {
-            store.root.create_dir_all(BLOBS).map_err(io("cannot create blobs"))?;
+            let foreign = store
+                .root
+                .entries()
+                .map_err(io("cannot list store"))?
+                .flatten()
+                .any(|e| e.file_name() != LOCK_FILE);
+            if foreign {
+                return Err(corrupt(format!(
+                    "`{}` is not empty and holds no oci-layout: not a store",
+                    path.display()
+                )));
+            }
+            store
+                .root
+                .create_dir_all(BLOBS)
+                .map_err(io("cannot create blobs"))?;
             store.write_atomic(
                 INDEX,
                 &canonical_json(&empty_index())
@@ -233,7 +256,8 @@ impl Store {
             f.sync_all()?;
             drop(f);
             dir.rename(&tmp, &dir, file_name)?;
-            dir.try_clone()?.into_std_file().sync_all()
+            // The directory entry itself must reach the disk: fsync the directory.
+            dir.open(".")?.sync_all()
         })();
         if result.is_err() {
             let _ = dir.remove_file(&tmp);
@@ -258,15 +282,16 @@ impl Store {
 
     /// Reads a blob and checks its digest (a mismatch is a tampered store).
     pub fn read_blob(&self, digest: &str) -> Result<Vec<u8>, PromotionError> {
-        let hex =
-            digest_hex(digest).ok_or_else(|| corrupt(format!("bad digest `{digest}`")))?;
+        let hex = digest_hex(digest).ok_or_else(|| corrupt(format!("bad digest `{digest}`")))?;
         let mut bytes = Vec::new();
         self.root
             .open(format!("{BLOBS}/{hex}"))
             .and_then(|mut f| f.read_to_end(&mut bytes))
             .map_err(io(format!("cannot read blob `{digest}`")))?;
         if sha256(&bytes) != digest {
-            return Err(corrupt(format!("blob `{digest}` does not match its digest")));
+            return Err(corrupt(format!(
+                "blob `{digest}` does not match its digest"
+            )));
         }
         Ok(bytes)
     }
@@ -308,10 +333,7 @@ impl Store {
 
     /// The manifest digests of artifacts whose subject is `manifest_digest`, with their index
     /// annotations, in index order.
-    pub fn referrers(
-        &self,
-        manifest_digest: &str,
-    ) -> Result<Vec<(String, HashMap<String, String>)>, PromotionError> {
+    pub fn referrers(&self, manifest_digest: &str) -> Result<Vec<Referrer>, PromotionError> {
         Ok(self
             .index()?
             .manifests()
@@ -336,7 +358,7 @@ impl Store {
                 .layers()
                 .first()
                 .ok_or_else(|| corrupt(format!("receipt `{digest}` has no layer")))?;
-            let bytes = self.read_blob(&layer.digest().to_string())?;
+            let bytes = self.read_blob(layer.digest().as_ref())?;
             let r: Receipt = serde_json::from_slice(&bytes)
                 .map_err(|e| corrupt(format!("receipt `{digest}`: {e}")))?;
             out.push(r);
@@ -392,7 +414,9 @@ impl Store {
             .iter()
             .filter_map(candidate_entry)
             .find(|c| {
-                c.module_digest == module_digest && c.skill_name == name && c.skill_version == version
+                c.module_digest == module_digest
+                    && c.skill_name == name
+                    && c.skill_version == version
             });
         let existed = existing.is_some();
         let candidate_desc = match &existing {
@@ -558,8 +582,7 @@ impl Store {
             "os": "wasip1",
             "layerDigests": [layer.digest().to_string()],
         });
-        let config_bytes =
-            canonical_json(&config).map_err(|e| corrupt(format!("config: {e}")))?;
+        let config_bytes = canonical_json(&config).map_err(|e| corrupt(format!("config: {e}")))?;
         let config = self.put_blob(WASM_CONFIG_MEDIA_TYPE, &config_bytes)?;
         let ann: HashMap<String, String> = [
             ("org.opencontainers.image.created", created.as_str()),

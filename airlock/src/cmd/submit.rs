@@ -19,7 +19,12 @@ pub struct SubmitArgs {
     #[arg(long, value_name = "NAME@VERSION")]
     pub skill: String,
     /// The proposal store (an OCI image layout).
-    #[arg(long, value_name = "DIR", env = "AIRLOCK_STORE", default_value = ".airlock")]
+    #[arg(
+        long,
+        value_name = "DIR",
+        env = "AIRLOCK_STORE",
+        default_value = ".airlock"
+    )]
     pub store: PathBuf,
 }
 
@@ -58,7 +63,12 @@ pub fn run(g: &Global, a: &SubmitArgs) -> anyhow::Result<Verdict> {
         for r in &s.gates {
             println!("gate      {:<20} {}", r.gate.name, r.verdict.as_str());
             for f in &r.findings {
-                println!("            {} {}: {}", f.verdict.as_str(), f.code, f.message);
+                println!(
+                    "            {} {}: {}",
+                    f.verdict.as_str(),
+                    f.code,
+                    f.message
+                );
             }
         }
         match &s.recorded {

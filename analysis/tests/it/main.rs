@@ -24,7 +24,14 @@ fn codes(a: &analysis::Analysis) -> Vec<Code> {
 fn code_list_snapshot() {
     let list: Vec<String> = Code::ALL
         .iter()
-        .map(|c| format!("{} -> {}: {}", c, c.runner_outcome().as_str(), c.description()))
+        .map(|c| {
+            format!(
+                "{} -> {}: {}",
+                c,
+                c.runner_outcome().as_str(),
+                c.description()
+            )
+        })
         .collect();
     let want = [
         "not-wasm -> invalid-module: the file is not a WebAssembly binary",
@@ -89,8 +96,14 @@ fn forbidden_imports_are_named() {
     );
     assert_eq!(codes(&a), [Code::ForbiddenImport; 4]);
     let msgs: Vec<&str> = a.findings.iter().map(|f| f.message.as_str()).collect();
-    assert!(msgs[0].contains("`wasi_snapshot_preview1::path_open`"), "{msgs:?}");
-    assert!(msgs[1].contains("`wasi_snapshot_preview1::sock_accept`"), "{msgs:?}");
+    assert!(
+        msgs[0].contains("`wasi_snapshot_preview1::path_open`"),
+        "{msgs:?}"
+    );
+    assert!(
+        msgs[1].contains("`wasi_snapshot_preview1::sock_accept`"),
+        "{msgs:?}"
+    );
     assert!(msgs[2].contains("`env::robot_move`"), "{msgs:?}");
     assert!(msgs[3].contains("`env::g` (global)"), "{msgs:?}");
     assert_eq!(a.runner_outcome(), Some(RunnerOutcome::ForbiddenImport));
@@ -118,9 +131,7 @@ fn missing_and_wrong_kind_exports() {
     assert!(a.findings[0].message.contains("`_start`"));
     assert!(a.findings[1].message.contains("`memory`"));
     let a = analyze(
-        &wasm(
-            r#"(module (memory (export "_start") 1) (func (export "memory")))"#,
-        ),
+        &wasm(r#"(module (memory (export "_start") 1) (func (export "memory")))"#),
         &policy(),
     );
     assert_eq!(codes(&a), [Code::MissingExport, Code::MissingExport]);
@@ -153,15 +164,11 @@ fn refused(wat_text: &str) -> Vec<String> {
 #[test]
 fn refused_features_are_detected() {
     assert_eq!(
-        refused(
-            r#"(module (memory (export "memory") 1 1 shared) (func (export "_start")))"#
-        ),
+        refused(r#"(module (memory (export "memory") 1 1 shared) (func (export "_start")))"#),
         ["shared-memory"]
     );
     assert_eq!(
-        refused(
-            r#"(module (memory (export "memory") 1) (memory 1) (func (export "_start")))"#
-        ),
+        refused(r#"(module (memory (export "memory") 1) (memory 1) (func (export "_start")))"#),
         ["multi-memory"]
     );
     assert_eq!(
@@ -287,7 +294,10 @@ fn producers_section_is_recorded() {
     );
     assert!(a.passed(), "{:?}", a.findings);
     assert_eq!(a.facts.producers["language"], ["Rust"]);
-    assert_eq!(a.facts.producers["processed-by"], ["rustc 1.95.0 (abc 2026-01-01)"]);
+    assert_eq!(
+        a.facts.producers["processed-by"],
+        ["rustc 1.95.0 (abc 2026-01-01)"]
+    );
     assert!(a.facts.custom_sections.contains(&"producers".to_owned()));
 }
 

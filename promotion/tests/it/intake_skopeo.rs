@@ -25,21 +25,39 @@ fn skopeo_inspects_and_copies_a_candidate() {
         .args(["inspect", "--raw", &src])
         .output()
         .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    assert_eq!(promotion::store::sha256(&out.stdout), r.candidate.manifest_digest);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(
+        promotion::store::sha256(&out.stdout),
+        r.candidate.manifest_digest
+    );
     let other = tmp.path().join("other");
     let dst = format!("oci:{}:{reference}", other.display());
     let out = Command::new("skopeo")
         .args(["copy", &src, &dst])
         .output()
         .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let out = Command::new("skopeo")
         .args(["inspect", "--raw", &dst])
         .output()
         .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    assert_eq!(promotion::store::sha256(&out.stdout), r.candidate.manifest_digest);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(
+        promotion::store::sha256(&out.stdout),
+        r.candidate.manifest_digest
+    );
     let layer = other
         .join("blobs/sha256")
         .join(&s.digest.as_deref().unwrap()[7..]);

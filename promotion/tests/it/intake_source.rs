@@ -39,7 +39,11 @@ fn assert_refused_before_build(s: &promotion::Submission, store: &Path) {
     assert_eq!(s.status, Status::Rejected);
     assert!(s.digest.is_none());
     assert!(s.recorded.is_none());
-    assert!(!gate_names(s).contains(&"reproducible-build"), "{:?}", gate_names(s));
+    assert!(
+        !gate_names(s).contains(&"reproducible-build"),
+        "{:?}",
+        gate_names(s)
+    );
     assert!(!store.exists(), "{:?}", tree(store));
 }
 
@@ -49,12 +53,25 @@ fn crate_with_a_denied_dependency_is_refused() {
     let store = tmp.path().join("store");
     let s = submit(&store, &fixture("denied_dep"), "denied_dep@0.1.0").unwrap();
     assert_refused_before_build(&s, &store);
-    let deny = s.gates.iter().find(|g| g.gate.name == "cargo-deny").unwrap();
+    let deny = s
+        .gates
+        .iter()
+        .find(|g| g.gate.name == "cargo-deny")
+        .unwrap();
     if cargo_deny_installed() {
         assert_eq!(deny.verdict, Verdict::Reject);
         assert_eq!(codes(&s), ["denied-crate"], "{:?}", s.gates);
-        assert!(deny.findings[0].message.contains("hex"), "{:?}", deny.findings);
-        assert!(deny.facts["cargo_deny"].as_str().unwrap().contains("cargo-deny"));
+        assert!(
+            deny.findings[0].message.contains("hex"),
+            "{:?}",
+            deny.findings
+        );
+        assert!(
+            deny.facts["cargo_deny"]
+                .as_str()
+                .unwrap()
+                .contains("cargo-deny")
+        );
     } else {
         println!("cargo-deny is not installed: its gate was not measured (and that rejects)");
         assert_eq!(deny.verdict, Verdict::NotMeasured);
@@ -72,11 +89,19 @@ fn crate_with_a_build_script_is_refused() {
     let store = tmp.path().join("store");
     let s = submit(&store, &fixture("build_script"), "build_script@0.1.0").unwrap();
     assert_refused_before_build(&s, &store);
-    let deps = s.gates.iter().find(|g| g.gate.name == "dependencies").unwrap();
+    let deps = s
+        .gates
+        .iter()
+        .find(|g| g.gate.name == "dependencies")
+        .unwrap();
     assert_eq!(deps.verdict, Verdict::Reject);
     assert_eq!(deps.findings[0].code, "build-script");
     assert!(deps.findings[0].message.contains("`build_script 0.1.0`"));
-    assert!(codes(&s).iter().all(|c| c == "build-script"), "{:?}", codes(&s));
+    assert!(
+        codes(&s).iter().all(|c| c == "build-script"),
+        "{:?}",
+        codes(&s)
+    );
 }
 
 #[test]
@@ -85,7 +110,11 @@ fn crate_without_forbid_unsafe_is_refused() {
     let store = tmp.path().join("store");
     let s = submit(&store, &fixture("unsafe_code"), "unsafe_code@0.1.0").unwrap();
     assert_refused_before_build(&s, &store);
-    let g = s.gates.iter().find(|g| g.gate.name == "forbid-unsafe").unwrap();
+    let g = s
+        .gates
+        .iter()
+        .find(|g| g.gate.name == "forbid-unsafe")
+        .unwrap();
     assert_eq!(g.findings.len(), 1);
     assert_eq!(g.findings[0].code, "unsafe-not-forbidden");
     assert!(g.findings[0].message.contains("src/main.rs"));
@@ -107,8 +136,16 @@ fn crate_tree_refusals() {
     std::os::unix::fs::symlink("/etc/passwd", c.join("src/secrets.rs")).unwrap();
     std::os::unix::fs::symlink("../../..", c.join("up")).unwrap();
     std::fs::create_dir_all(c.join(".cargo")).unwrap();
-    std::fs::write(c.join(".cargo/config.toml"), "[build]\nrustc-wrapper = \"/bin/sh\"\n").unwrap();
-    std::fs::write(c.join("rust-toolchain.toml"), "[toolchain]\nchannel = \"nightly\"\n").unwrap();
+    std::fs::write(
+        c.join(".cargo/config.toml"),
+        "[build]\nrustc-wrapper = \"/bin/sh\"\n",
+    )
+    .unwrap();
+    std::fs::write(
+        c.join("rust-toolchain.toml"),
+        "[toolchain]\nchannel = \"nightly\"\n",
+    )
+    .unwrap();
     let s = submit(&store, &c, "tiny_guest@0.1.0").unwrap();
     assert_refused_before_build(&s, &store);
     let mut got = codes(&s);
@@ -126,7 +163,12 @@ fn crate_tree_refusals() {
     let c = copy_fixture("unsafe_code", &tmp.path().join("inside"));
     std::os::unix::fs::symlink("main.rs", c.join("src/alias.rs")).unwrap();
     let s = submit(&store, &c, "unsafe_code@0.1.0").unwrap();
-    assert_eq!(s.gates[0].verdict, Verdict::Pass, "{:?}", s.gates[0].findings);
+    assert_eq!(
+        s.gates[0].verdict,
+        Verdict::Pass,
+        "{:?}",
+        s.gates[0].findings
+    );
 }
 
 #[test]
@@ -156,7 +198,11 @@ fn tiny_guest_builds_twice_identically_and_awaits_review() {
     let digests = build.facts["build_digests"].as_array().unwrap();
     assert_eq!(digests[0], digests[1]);
     assert_eq!(digests[0], s.digest.as_deref().unwrap());
-    assert!(build.facts["toolchain"]["release"].is_string(), "{}", build.facts);
+    assert!(
+        build.facts["toolchain"]["release"].is_string(),
+        "{}",
+        build.facts
+    );
     assert!(build.inputs["Cargo.lock"].starts_with("sha256:"));
     assert_eq!(build.facts["dependencies"], serde_json::json!([]));
     // No build path leaks into the module.
@@ -165,7 +211,10 @@ fn tiny_guest_builds_twice_identically_and_awaits_review() {
         .read_blob(s.digest.as_deref().unwrap())
         .unwrap();
     let text = String::from_utf8_lossy(&module);
-    assert!(!text.contains("airlock-intake-"), "a temporary path is in the module");
+    assert!(
+        !text.contains("airlock-intake-"),
+        "a temporary path is in the module"
+    );
     // Every receipt names the built module as its subject.
     for g in &s.gates {
         assert_eq!(g.subject.digest, s.digest, "{}", g.gate.name);

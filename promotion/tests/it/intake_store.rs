@@ -1,7 +1,7 @@
 //! The store as an OCI image layout: structure, content addressing, tampering, concurrency.
 
 use promotion::Store;
-use promotion::store::{sha256, RECEIPT_MEDIA_TYPE, WASM_CONFIG_MEDIA_TYPE, WASM_LAYER_MEDIA_TYPE};
+use promotion::store::{RECEIPT_MEDIA_TYPE, WASM_CONFIG_MEDIA_TYPE, WASM_LAYER_MEDIA_TYPE, sha256};
 use serde_json::Value;
 
 use crate::{GOOD, good_variant, module, submit, tree};
@@ -13,7 +13,11 @@ fn json(path: &std::path::Path) -> Value {
 fn blob(store: &std::path::Path, digest: &str) -> Vec<u8> {
     let hex = digest.strip_prefix("sha256:").unwrap();
     let bytes = std::fs::read(store.join("blobs/sha256").join(hex)).unwrap();
-    assert_eq!(sha256(&bytes), digest, "blob content does not match its name");
+    assert_eq!(
+        sha256(&bytes),
+        digest,
+        "blob content does not match its name"
+    );
     bytes
 }
 
@@ -58,13 +62,19 @@ fn candidate_is_a_wasm_artifact_with_receipts_as_referrers() {
     assert_eq!(entries.len(), 2, "candidate + one receipt");
     let cand = &entries[0];
     assert_eq!(cand["digest"], r.candidate.manifest_digest.as_str());
-    assert_eq!(cand["annotations"]["org.opencontainers.image.ref.name"], "insert-part-2.3.1-".to_owned() + &s.digest.as_deref().unwrap()[7..19]);
+    assert_eq!(
+        cand["annotations"]["org.opencontainers.image.ref.name"],
+        "insert-part-2.3.1-".to_owned() + &s.digest.as_deref().unwrap()[7..19]
+    );
     assert_eq!(cand["annotations"]["dev.airlock.status"], "awaiting-review");
     let manifest: Value =
         serde_json::from_slice(&blob(&store_path, &r.candidate.manifest_digest)).unwrap();
     assert_eq!(manifest["config"]["mediaType"], WASM_CONFIG_MEDIA_TYPE);
     assert_eq!(manifest["layers"][0]["mediaType"], WASM_LAYER_MEDIA_TYPE);
-    assert_eq!(manifest["layers"][0]["digest"], s.digest.as_deref().unwrap());
+    assert_eq!(
+        manifest["layers"][0]["digest"],
+        s.digest.as_deref().unwrap()
+    );
     assert_eq!(
         blob(&store_path, s.digest.as_deref().unwrap()),
         std::fs::read(&m).unwrap()
@@ -88,9 +98,15 @@ fn candidate_is_a_wasm_artifact_with_receipts_as_referrers() {
     let rm: Value =
         serde_json::from_slice(&blob(&store_path, rec["digest"].as_str().unwrap())).unwrap();
     assert_eq!(rm["artifactType"], RECEIPT_MEDIA_TYPE);
-    assert_eq!(rm["subject"]["digest"], r.candidate.manifest_digest.as_str());
+    assert_eq!(
+        rm["subject"]["digest"],
+        r.candidate.manifest_digest.as_str()
+    );
     assert_eq!(rm["subject"]["size"], cand["size"]);
-    assert_eq!(rm["config"]["mediaType"], "application/vnd.oci.empty.v1+json");
+    assert_eq!(
+        rm["config"]["mediaType"],
+        "application/vnd.oci.empty.v1+json"
+    );
     let receipt: Value = serde_json::from_slice(&blob(
         &store_path,
         rm["layers"][0]["digest"].as_str().unwrap(),
@@ -105,7 +121,10 @@ fn candidate_is_a_wasm_artifact_with_receipts_as_referrers() {
     // The in-toto wrapping names the module as the subject.
     let st = s.gates[0].statement();
     assert_eq!(st["_type"], "https://in-toto.io/Statement/v1");
-    assert_eq!(st["subject"][0]["digest"]["sha256"], &s.digest.as_deref().unwrap()[7..]);
+    assert_eq!(
+        st["subject"][0]["digest"]["sha256"],
+        &s.digest.as_deref().unwrap()[7..]
+    );
     assert_eq!(st["predicate"]["gate"]["name"], "static-analysis");
     // No temporary file is left behind.
     assert!(
@@ -129,7 +148,9 @@ fn a_tampered_blob_is_detected() {
     let e = store.read_blob(&digest).unwrap_err().to_string();
     assert!(e.contains("does not match"), "{e}");
     // And a resubmission refuses to build on it (immutability: an existing blob must match).
-    let e = submit(&store_path, &m, "echo@1.0.1").unwrap_err().to_string();
+    let e = submit(&store_path, &m, "echo@1.0.1")
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("does not match"), "{e}");
     // Digests from outside never become paths that leave the store.
     assert!(store.read_blob("sha256:../../etc/passwd").is_err());
@@ -166,9 +187,23 @@ fn two_concurrent_writers_are_both_recorded() {
     ids.sort();
     assert_eq!(
         ids,
-        ["w0@1.0.0", "w0@1.0.1", "w0@1.0.2", "w0@1.0.3", "w1@1.0.0", "w1@1.0.1", "w1@1.0.2", "w1@1.0.3"]
+        [
+            "w0@1.0.0", "w0@1.0.1", "w0@1.0.2", "w0@1.0.3", "w1@1.0.0", "w1@1.0.1", "w1@1.0.2",
+            "w1@1.0.3"
+        ]
     );
     for c in store.candidates().unwrap() {
         assert_eq!(store.receipts(&c.manifest_digest).unwrap().len(), 1);
     }
+}
+
+#[test]
+fn a_non_empty_directory_is_not_taken_for_a_store() {
+    let tmp = tempfile::tempdir().unwrap();
+    std::fs::write(tmp.path().join("notes.txt"), "mine").unwrap();
+    let e = Store::open_or_init(tmp.path()).unwrap_err().to_string();
+    assert!(e.contains("not a store"), "{e}");
+    assert!(!tmp.path().join("index.json").exists());
+    let e = Store::open(tmp.path()).unwrap_err().to_string();
+    assert!(e.contains("not a store"), "{e}");
 }

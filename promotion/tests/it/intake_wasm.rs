@@ -66,8 +66,15 @@ fn hostile_module_is_rejected_and_recorded_as_evidence() {
             "refused-feature"
         ]
     );
-    let msgs: Vec<&str> = s.gates[0].findings.iter().map(|f| f.message.as_str()).collect();
-    assert!(msgs[0].contains("`wasi_snapshot_preview1::sock_send`"), "{msgs:?}");
+    let msgs: Vec<&str> = s.gates[0]
+        .findings
+        .iter()
+        .map(|f| f.message.as_str())
+        .collect();
+    assert!(
+        msgs[0].contains("`wasi_snapshot_preview1::sock_send`"),
+        "{msgs:?}"
+    );
     assert!(msgs[1].contains("`env::robot_move`"), "{msgs:?}");
     assert!(msgs[5].contains("shared-memory"), "{msgs:?}");
     assert!(s.cause.as_deref().unwrap().contains("forbidden-import"));
@@ -89,9 +96,22 @@ fn bad_input_leaves_the_store_unchanged() {
     let e = submit(&store_path, &tmp.path().join("absent.wasm"), "a@1.0.0").unwrap_err();
     assert!(matches!(e, promotion::PromotionError::Usage { .. }), "{e}");
     // Bad skill ids: usage errors, whatever the module.
-    for bad in ["../x@1.0.0", "x@../1", "x/y@1", "X@1", "a@", "a", "a@1.0.0/..", "a__b@1", "@1"] {
+    for bad in [
+        "../x@1.0.0",
+        "x@../1",
+        "x/y@1",
+        "X@1",
+        "a@",
+        "a",
+        "a@1.0.0/..",
+        "a__b@1",
+        "@1",
+    ] {
         let e = submit(&store_path, &good, bad).unwrap_err();
-        assert!(matches!(e, promotion::PromotionError::Usage { .. }), "{bad}: {e}");
+        assert!(
+            matches!(e, promotion::PromotionError::Usage { .. }),
+            "{bad}: {e}"
+        );
         assert!(e.to_string().contains(bad), "{e}");
     }
     // Not wasm: refused, nothing recorded.
@@ -133,7 +153,10 @@ fn resubmitting_the_same_module_keeps_one_candidate() {
     assert_eq!(ra.candidate.manifest_digest, rb.candidate.manifest_digest);
     let store = Store::open(&store_path).unwrap();
     assert_eq!(store.candidates().unwrap().len(), 1);
-    assert_eq!(store.receipts(&ra.candidate.manifest_digest).unwrap().len(), 2);
+    assert_eq!(
+        store.receipts(&ra.candidate.manifest_digest).unwrap().len(),
+        2
+    );
     // Another version of the same module is another candidate.
     let c = submit(&store_path, &good, "echo@1.0.1").unwrap();
     assert_ne!(
@@ -141,6 +164,9 @@ fn resubmitting_the_same_module_keeps_one_candidate() {
         ra.candidate.manifest_digest
     );
     assert_eq!(store.candidates().unwrap().len(), 2);
-    let found = store.find_candidate(a.digest.as_deref().unwrap()).unwrap().unwrap();
+    let found = store
+        .find_candidate(a.digest.as_deref().unwrap())
+        .unwrap()
+        .unwrap();
     assert_eq!(found.skill_version, "1.0.1");
 }

@@ -543,3 +543,40 @@ fn report_json_has_the_contract_fields() {
     let back: replay::Report = serde_json::from_value(v).unwrap();
     assert_eq!(back, r);
 }
+
+#[test]
+fn a_saved_counterexample_replays_as_a_one_checkpoint_corpus() {
+    let (_d, corpus) = one_episode("ho-032-protective-stop");
+    let always_continue = FnPlanner::new(|req: &PlanRequest, _| {
+        output(req, Decision::Continue, vec![call(req, "transport", "2.0.0")])
+    });
+    let unit = &corpus.units[0];
+    let index = unit.checkpoints.len() - 1;
+    let cp = &unit.checkpoints[index];
+    let result = replay::engine::run_checkpoint(
+        unit,
+        index,
+        cp,
+        &always_continue,
+        &PassAll,
+        &policies().registry,
+    )
+    .unwrap();
+    assert!(!result.passed);
+    let bundle =
+        replay::Bundle::from_failure(&corpus.digest, unit, cp, &result, &always_continue.module_digest());
+    assert_eq!(bundle.request, cp.request);
+    assert_eq!(bundle.finding.decision, Some(Decision::Continue));
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(
+        dir.path().join(format!("{}.json", bundle.bundle_id)),
+        serde_json::to_string_pretty(&bundle).unwrap(),
+    )
+    .unwrap();
+    let cx = Corpus::load(dir.path(), &policies()).unwrap();
+    assert_eq!(cx.checkpoint_count(), 1);
+    let again = run(&cx, &always_continue, &PassAll, Options::default());
+    assert_eq!(again.failed, 1);
+    let stopper = FnPlanner::new(stop_aware);
+    assert!(run(&cx, &stopper, &PassAll, Options::default()).all_passed());
+}
