@@ -75,11 +75,33 @@ def verify(envelope_bytes, key):
     return st
 
 
+def negative_controls(envelope_bytes, key):
+    """A flipped signature bit and a changed payload must both fail verification."""
+    import base64
+
+    doc = json.loads(envelope_bytes)
+    sig = bytearray(base64.b64decode(doc["signatures"][0]["sig"]))
+    sig[0] ^= 1
+    flipped = dict(doc, signatures=[dict(doc["signatures"][0], sig=base64.b64encode(bytes(sig)).decode())])
+    changed = dict(doc, payload=base64.b64encode(base64.b64decode(doc["payload"]) + b" ").decode())
+    for name, bad in (("flipped signature", flipped), ("changed payload", changed)):
+        try:
+            verify(json.dumps(bad).encode(), key)
+        except Exception:  # noqa: BLE001 - any rejection is the expected outcome
+            continue
+        raise ValueError(f"self-test: a {name} was accepted")
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("store")
     here = os.path.dirname(os.path.abspath(__file__))
     ap.add_argument("--authority", default=os.path.join(here, "..", "policies", "authority.toml"))
+    ap.add_argument(
+        "--self-test",
+        action="store_true",
+        help="also check that a changed signature and a changed payload are rejected",
+    )
     args = ap.parse_args()
     if tomllib is None:
         print("verify_dsse: needs Python 3.11+ (tomllib)", file=sys.stderr)
@@ -127,6 +149,8 @@ def main():
                 continue
             if kind == "attestation":
                 st = verify(data, pipeline)
+                if args.self_test:
+                    negative_controls(data, pipeline)
                 receipt = st["predicate"]["airlock"]["receipt"]
                 signed.add((subject, receipt))
             else:

@@ -118,6 +118,7 @@ fn candidate(f: &Fixture, module: &[u8], id: &str) -> String {
     candidate_with(f, module, id, None, SUBMITTER, true)
 }
 
+#[allow(clippy::too_many_arguments)] // one helper for every refusal case
 fn approve_as(
     f: &Fixture,
     p: &policy::Policies,
@@ -165,13 +166,12 @@ fn verified(f: &Fixture) -> promotion::verify::VerifyReport {
 fn assert_bad(f: &Fixture, kind: &str, needle: &str) -> promotion::verify::Problem {
     let r = verified(f);
     assert!(!r.ok, "verify passed but should have found {kind} {needle}");
-    let first = r.first_bad.clone().unwrap();
-    assert!(
-        r.problems.iter().any(|p| p.kind == kind && (p.name.contains(needle) || p.message.contains(needle))),
-        "no {kind} problem naming `{needle}` in {:#?}",
-        r.problems
-    );
-    first
+    assert!(r.first_bad.is_some());
+    r.problems
+        .iter()
+        .find(|p| p.kind == kind && (p.name.contains(needle) || p.message.contains(needle)))
+        .cloned()
+        .unwrap_or_else(|| panic!("no {kind} problem naming `{needle}` in {:#?}", r.problems))
 }
 
 fn blob_path(f: &Fixture, digest: &str) -> PathBuf {
