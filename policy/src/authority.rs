@@ -134,8 +134,7 @@ pub(crate) fn parse(file: &str, text: &str) -> Result<Authority, PolicyError> {
             ));
         }
         let key_ok = r.public_key.len() == 64
-            && r
-                .public_key
+            && r.public_key
                 .bytes()
                 .all(|b| b.is_ascii_digit() || (b'a'..=b'f').contains(&b));
         if !key_ok {

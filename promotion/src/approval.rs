@@ -30,24 +30,66 @@ pub const KIND_APPROVAL: &str = "approval";
 
 /// Refusal codes of the approval and promotion path, with descriptions (stable, kebab-case).
 pub const REFUSAL_CODES: [(&str, &str); 18] = [
-    ("unknown-candidate", "no candidate in the store has this digest"),
+    (
+        "unknown-candidate",
+        "no candidate in the store has this digest",
+    ),
     ("no-receipts", "the candidate has no gate receipts"),
-    ("gate-not-passed", "a gate's verdict is not `pass` (reject, unknown, stale, incompatible or not_measured)"),
-    ("unsigned-receipt", "a receipt has no valid pipeline signature"),
-    ("reviewer-unknown", "the reviewer is not in the authority policy"),
-    ("reviewer-scope", "the reviewer may not approve one of the risk classes"),
-    ("unknown-risk-class", "the risk class is not one the cell registry uses"),
+    (
+        "gate-not-passed",
+        "a gate's verdict is not `pass` (reject, unknown, stale, incompatible or not_measured)",
+    ),
+    (
+        "unsigned-receipt",
+        "a receipt has no valid pipeline signature",
+    ),
+    (
+        "reviewer-unknown",
+        "the reviewer is not in the authority policy",
+    ),
+    (
+        "reviewer-scope",
+        "the reviewer may not approve one of the risk classes",
+    ),
+    (
+        "unknown-risk-class",
+        "the risk class is not one the cell registry uses",
+    ),
     ("self-approval", "the reviewer submitted the candidate"),
-    ("key-mismatch", "the key is not the reviewer's registered public key"),
+    (
+        "key-mismatch",
+        "the key is not the reviewer's registered public key",
+    ),
     ("approval-expired", "the approval's expiry is past"),
-    ("approval-signature", "the approval's signature does not verify"),
-    ("approval-scope", "the approval is for another digest, candidate or skill version"),
+    (
+        "approval-signature",
+        "the approval's signature does not verify",
+    ),
+    (
+        "approval-scope",
+        "the approval is for another digest, candidate or skill version",
+    ),
     ("approval-missing", "the candidate has no valid approval"),
-    ("version-immutable", "the skill version is already promoted with another digest"),
-    ("already-promoted", "this skill version is already in the registry"),
-    ("marked-bad", "the version was rolled back from and is marked bad"),
-    ("no-rollback-target", "there is no earlier good version to roll back to"),
-    ("registry-tampered", "the registry log does not verify, so nothing is appended to it"),
+    (
+        "version-immutable",
+        "the skill version is already promoted with another digest",
+    ),
+    (
+        "already-promoted",
+        "this skill version is already in the registry",
+    ),
+    (
+        "marked-bad",
+        "the version was rolled back from and is marked bad",
+    ),
+    (
+        "no-rollback-target",
+        "there is no earlier good version to roll back to",
+    ),
+    (
+        "registry-tampered",
+        "the registry log does not verify, so nothing is appended to it",
+    ),
 ];
 
 /// A refusal: the thing checked failed (exit 1), with a stable code and one line.
@@ -316,7 +358,10 @@ pub fn approve(
             if !known.contains(rc) {
                 return Err(Refusal::new(
                     "unknown-risk-class",
-                    format!("`{rc}` is not a risk class of the cell registry ({})", known.join(", ")),
+                    format!(
+                        "`{rc}` is not a risk class of the cell registry ({})",
+                        known.join(", ")
+                    ),
                 )
                 .into());
             }
@@ -341,7 +386,11 @@ pub fn approve(
     let skill = format!("{}@{}", c.skill_name, c.skill_version);
     let id_src = format!(
         "{}\n{}\n{}\n{}\n{}",
-        c.manifest_digest, req.reviewer, issued_at, rfc3339(req.expires_at), risk_classes.join(",")
+        c.manifest_digest,
+        req.reviewer,
+        issued_at,
+        rfc3339(req.expires_at),
+        risk_classes.join(",")
     );
     let approval_id = format!(
         "approval-{}",
@@ -395,8 +444,12 @@ pub fn check_approval(
         .envelope
         .unverified_statement()
         .map_err(|e| Refusal::new("approval-signature", format!("{what}: {e}")))?;
-    let approval: Approval = serde_json::from_value(unverified.predicate.clone())
-        .map_err(|e| Refusal::new("approval-signature", format!("{what}: not an approval: {e}")))?;
+    let approval: Approval = serde_json::from_value(unverified.predicate.clone()).map_err(|e| {
+        Refusal::new(
+            "approval-signature",
+            format!("{what}: not an approval: {e}"),
+        )
+    })?;
     let key = attest::public_key_from_hex(&approval.reviewer_key)
         .map_err(|e| Refusal::new("approval-signature", format!("{what}: {e}")))?;
     let statement = stored
@@ -440,7 +493,11 @@ pub fn check_approval(
         (Some(i), Some(e)) if i <= at && at < e => Ok(approval),
         (Some(i), Some(_)) if at < i => Err(Refusal::new(
             "approval-expired",
-            format!("{what} is issued at `{}`, after `{}`", approval.issued_at, rfc3339(at)),
+            format!(
+                "{what} is issued at `{}`, after `{}`",
+                approval.issued_at,
+                rfc3339(at)
+            ),
         )
         .into()),
         _ => Err(Refusal::new(

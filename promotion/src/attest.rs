@@ -238,7 +238,9 @@ impl Statement {
             statement_type: IN_TOTO_STATEMENT_TYPE.to_owned(),
             subject: vec![StatementSubject {
                 name: name.to_owned(),
-                digest: [("sha256".to_owned(), hex.to_owned())].into_iter().collect(),
+                digest: [("sha256".to_owned(), hex.to_owned())]
+                    .into_iter()
+                    .collect(),
             }],
             predicate_type: predicate_type.to_owned(),
             predicate,
@@ -361,7 +363,12 @@ pub fn pipeline_key(store: &Store) -> Result<SigningKey, PromotionError> {
     let key = generate_key()?;
     dir.create_dir_all(KEYS_DIR)
         .map_err(io_err("cannot create `keys`"))?;
-    write_atomic(&dir, PIPELINE_PUB, key_hex(&key.verifying_key()).as_bytes(), 0o644)?;
+    write_atomic(
+        &dir,
+        PIPELINE_PUB,
+        key_hex(&key.verifying_key()).as_bytes(),
+        0o644,
+    )?;
     write_atomic(&dir, PIPELINE_KEY, &key_file_bytes(&key)?, 0o600)?;
     Ok(key)
 }
@@ -760,7 +767,8 @@ pub(crate) fn write_atomic(
         f.sync_all()?;
         drop(f);
         dir.rename(&tmp, &dir, file_name)?;
-        dir.try_clone()?.into_std_file().sync_all()
+        // The directory entry itself must reach the disk: fsync the directory.
+        dir.open(".")?.sync_all()
     })();
     if result.is_err() {
         let _ = dir.remove_file(&tmp);

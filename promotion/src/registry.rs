@@ -182,14 +182,17 @@ pub fn check_chain(log: &Log) -> Result<(Vec<Entry>, bool), ChainError> {
     for (i, line) in log.lines.iter().enumerate() {
         let n = i + 1;
         let bad = |message: String| ChainError { line: n, message };
-        let e: Entry = serde_json::from_slice(line)
-            .map_err(|e| bad(format!("not a registry entry: {e}")))?;
+        let e: Entry =
+            serde_json::from_slice(line).map_err(|e| bad(format!("not a registry entry: {e}")))?;
         let canonical = canonical_json(&e).map_err(|e| bad(format!("cannot encode: {e}")))?;
         if &canonical != line {
             return Err(bad("not in canonical form (edited by hand?)".to_owned()));
         }
         if e.schema != ENTRY_SCHEMA {
-            return Err(bad(format!("schema `{}` is not `{ENTRY_SCHEMA}`", e.schema)));
+            return Err(bad(format!(
+                "schema `{}` is not `{ENTRY_SCHEMA}`",
+                e.schema
+            )));
         }
         if e.seq != i as u64 {
             return Err(bad(format!(
@@ -296,7 +299,11 @@ pub struct Appended {
 }
 
 fn chain_refusal(e: ChainError) -> ReviewError {
-    Refusal::new("registry-tampered", format!("the registry does not verify: {e}")).into()
+    Refusal::new(
+        "registry-tampered",
+        format!("the registry does not verify: {e}"),
+    )
+    .into()
 }
 
 /// Appends `make(entries)` under the store lock. `make` refuses or builds the entry (without
@@ -315,7 +322,8 @@ fn append(
         .last()
         .map(|l| sha256(l))
         .unwrap_or_else(|| GENESIS.to_owned());
-    let line = canonical_json(&entry).map_err(|e| store_err(format!("cannot encode entry: {e}")))?;
+    let line =
+        canonical_json(&entry).map_err(|e| store_err(format!("cannot encode entry: {e}")))?;
     let hash = sha256(&line);
     let mut bytes = Vec::new();
     for l in log.lines.iter().chain(std::iter::once(&line)) {
@@ -370,10 +378,9 @@ pub fn promote(
         let state = fold(entries);
         let s = state.get(&c.skill_name).cloned().unwrap_or_default();
         let id = format!("{}@{}", c.skill_name, c.skill_version);
-        if let Some(prior) = entries
-            .iter()
-            .find(|e| e.action == Action::Promote && e.skill == c.skill_name && e.version == c.skill_version)
-        {
+        if let Some(prior) = entries.iter().find(|e| {
+            e.action == Action::Promote && e.skill == c.skill_name && e.version == c.skill_version
+        }) {
             if prior.implementation_digest != c.module_digest {
                 return Err(Refusal::new(
                     "version-immutable",
@@ -394,7 +401,10 @@ pub fn promote(
             }
             return Err(Refusal::new(
                 "already-promoted",
-                format!("`{id}` is already promoted (registry line {})", prior.seq + 1),
+                format!(
+                    "`{id}` is already promoted (registry line {})",
+                    prior.seq + 1
+                ),
             )
             .into());
         }
@@ -437,7 +447,10 @@ pub fn rollback(
     let appended = append(store, |entries| {
         let state = fold(entries);
         let s = state.get(skill).ok_or_else(|| {
-            Refusal::new("no-rollback-target", format!("`{skill}` was never promoted"))
+            Refusal::new(
+                "no-rollback-target",
+                format!("`{skill}` was never promoted"),
+            )
         })?;
         let current = s.current.clone().unwrap_or_default();
         let current_entry = entries.iter().rev().find(|e| e.skill == skill);

@@ -106,7 +106,11 @@ pub fn verify(store: &Store, policies: &policy::Policies) -> Result<VerifyReport
         }
         let digest = format!("sha256:{name}");
         if digest_hex(&digest).is_none() {
-            acc.bad("blob", format!("blobs/sha256/{name}"), "not a sha256 blob name");
+            acc.bad(
+                "blob",
+                format!("blobs/sha256/{name}"),
+                "not a sha256 blob name",
+            );
             continue;
         }
         let mut bytes = Vec::new();
@@ -156,7 +160,11 @@ pub fn verify(store: &Store, policies: &policy::Policies) -> Result<VerifyReport
                 Ok(b) => acc.bad(
                     "index",
                     &digest,
-                    format!("blob `{rd}` has size {} where the manifest says {}", b.len(), r.size()),
+                    format!(
+                        "blob `{rd}` has size {} where the manifest says {}",
+                        b.len(),
+                        r.size()
+                    ),
                 ),
                 Err(e) => acc.bad("index", &digest, format!("references {e}")),
             }
@@ -334,7 +342,9 @@ fn check_entry(
             .collect();
     for a in &e.attestations {
         if !attested.contains(a) {
-            return Err(format!("attestation `{a}` is not attached to the candidate"));
+            return Err(format!(
+                "attestation `{a}` is not attached to the candidate"
+            ));
         }
     }
     match e.action {
@@ -360,7 +370,10 @@ fn check_entry(
                 .into_iter()
                 .find(|a| a.manifest == e.approval.manifest)
                 .ok_or_else(|| {
-                    format!("approval `{}` is not attached to the candidate", e.approval.manifest)
+                    format!(
+                        "approval `{}` is not attached to the candidate",
+                        e.approval.manifest
+                    )
                 })?;
             if env.blob != e.approval.envelope {
                 return Err(format!(
@@ -368,9 +381,8 @@ fn check_entry(
                     env.blob, e.approval.envelope
                 ));
             }
-            let a = approval::check_approval(store, policies, &c, &env, at).map_err(|x| {
-                format!("approval not valid when promoted: {x}")
-            })?;
+            let a = approval::check_approval(store, policies, &c, &env, at)
+                .map_err(|x| format!("approval not valid when promoted: {x}"))?;
             if a.approval_id != e.approval.approval_id || a.reviewer != e.approval.reviewer {
                 return Err(format!(
                     "names approval `{}` by `{}`, the envelope holds `{}` by `{}`",
@@ -381,7 +393,9 @@ fn check_entry(
         Action::Rollback => {
             let promoted = before
                 .iter()
-                .find(|p| p.action == Action::Promote && p.skill == e.skill && p.version == e.version)
+                .find(|p| {
+                    p.action == Action::Promote && p.skill == e.skill && p.version == e.version
+                })
                 .ok_or_else(|| format!("rolls back to `{}`, which was never promoted", e.id()))?;
             if promoted.implementation_digest != e.implementation_digest
                 || promoted.approval != e.approval

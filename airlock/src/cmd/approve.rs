@@ -27,7 +27,12 @@ pub struct ApproveArgs {
     #[arg(long = "risk-class", value_name = "C")]
     pub risk_class: Vec<String>,
     /// The proposal store (an OCI image layout).
-    #[arg(long, value_name = "DIR", env = "AIRLOCK_STORE", default_value = ".airlock")]
+    #[arg(
+        long,
+        value_name = "DIR",
+        env = "AIRLOCK_STORE",
+        default_value = ".airlock"
+    )]
     pub store: PathBuf,
 }
 
@@ -58,12 +63,20 @@ pub fn run(g: &Global, a: &ApproveArgs) -> anyhow::Result<Verdict> {
             } else {
                 let ap = &done.approval;
                 println!("approved  {} {}", ap.skill, ap.implementation_digest);
-                println!("          {} by {} for [{}] until {}", ap.approval_id, ap.reviewer, ap.risk_classes.join(", "), ap.expires_at);
+                println!(
+                    "          {} by {} for [{}] until {}",
+                    ap.approval_id,
+                    ap.reviewer,
+                    ap.risk_classes.join(", "),
+                    ap.expires_at
+                );
                 println!("          artifact {}", done.manifest);
             }
             Ok(Verdict::Pass)
         }
-        Err(promotion::approval::ReviewError::Refused(r)) => super::promote::refused(g, "approved", &r),
+        Err(promotion::approval::ReviewError::Refused(r)) => {
+            super::promote::refused(g, "approved", &r)
+        }
         Err(promotion::approval::ReviewError::Host(e)) => Err(e.into()),
     }
 }

@@ -14,7 +14,12 @@ pub struct PromoteArgs {
     #[arg(value_name = "DIGEST")]
     pub digest: String,
     /// The proposal store (an OCI image layout).
-    #[arg(long, value_name = "DIR", env = "AIRLOCK_STORE", default_value = ".airlock")]
+    #[arg(
+        long,
+        value_name = "DIR",
+        env = "AIRLOCK_STORE",
+        default_value = ".airlock"
+    )]
     pub store: PathBuf,
 }
 
@@ -26,10 +31,12 @@ pub fn run(g: &Global, a: &PromoteArgs) -> anyhow::Result<Verdict> {
     let actor = promotion::default_actor();
     match promotion::registry::promote(&store, &policies, &a.digest, &actor, now) {
         Ok(done) => {
-            super::promote::report(g, "promoted", &done)?;
+            report(g, "promoted", &done)?;
             Ok(Verdict::Pass)
         }
-        Err(promotion::approval::ReviewError::Refused(r)) => super::promote::refused(g, "promoted", &r),
+        Err(promotion::approval::ReviewError::Refused(r)) => {
+            refused(g, "promoted", &r)
+        }
         Err(promotion::approval::ReviewError::Host(e)) => Err(e.into()),
     }
 }
@@ -45,11 +52,7 @@ pub fn report(g: &Global, what: &str, done: &promotion::registry::Appended) -> a
         }))?;
     } else {
         println!("{what:<9} {} {}", e.id(), e.implementation_digest);
-        println!(
-            "          registry line {} hash {}",
-            e.seq + 1,
-            done.hash
-        );
+        println!("          registry line {} hash {}", e.seq + 1, done.hash);
         println!(
             "          approval {} by {}; replaces {}; rollback target {}",
             e.approval.approval_id,

@@ -11,7 +11,12 @@ use crate::{Global, Verdict};
 #[derive(Debug, Args)]
 pub struct RegistryArgs {
     /// The proposal store (an OCI image layout).
-    #[arg(long, value_name = "DIR", env = "AIRLOCK_STORE", default_value = ".airlock")]
+    #[arg(
+        long,
+        value_name = "DIR",
+        env = "AIRLOCK_STORE",
+        default_value = ".airlock"
+    )]
     pub store: PathBuf,
 }
 
@@ -20,7 +25,9 @@ pub fn run(g: &Global, a: &RegistryArgs) -> anyhow::Result<Verdict> {
     let store = promotion::Store::open(&a.store)?;
     let skills = match promotion::registry::list(&store) {
         Ok(s) => s,
-        Err(promotion::approval::ReviewError::Refused(r)) => return super::promote::refused(g, "listed", &r),
+        Err(promotion::approval::ReviewError::Refused(r)) => {
+            return super::promote::refused(g, "listed", &r);
+        }
         Err(promotion::approval::ReviewError::Host(e)) => return Err(e.into()),
     };
     if g.json {
@@ -28,7 +35,10 @@ pub fn run(g: &Global, a: &RegistryArgs) -> anyhow::Result<Verdict> {
         return Ok(Verdict::Pass);
     }
     if skills.is_empty() {
-        println!("registry  empty (nothing promoted in `{}`)", a.store.display());
+        println!(
+            "registry  empty (nothing promoted in `{}`)",
+            a.store.display()
+        );
     }
     for s in &skills {
         println!(
@@ -40,7 +50,12 @@ pub fn run(g: &Global, a: &RegistryArgs) -> anyhow::Result<Verdict> {
         for v in &s.versions {
             println!(
                 "  {:<10} {:<10} {} approved by {} ({}), promoted {}",
-                v.version, v.status, v.implementation_digest, v.reviewer, v.approval_id, v.promoted_at
+                v.version,
+                v.status,
+                v.implementation_digest,
+                v.reviewer,
+                v.approval_id,
+                v.promoted_at
             );
         }
     }

@@ -17,7 +17,12 @@ pub struct RollbackArgs {
     #[arg(long, value_name = "VERSION")]
     pub to: Option<String>,
     /// The proposal store (an OCI image layout).
-    #[arg(long, value_name = "DIR", env = "AIRLOCK_STORE", default_value = ".airlock")]
+    #[arg(
+        long,
+        value_name = "DIR",
+        env = "AIRLOCK_STORE",
+        default_value = ".airlock"
+    )]
     pub store: PathBuf,
 }
 
@@ -31,7 +36,9 @@ pub fn run(g: &Global, a: &RollbackArgs) -> anyhow::Result<Verdict> {
             super::promote::report(g, "rolled_back", &done)?;
             Ok(Verdict::Pass)
         }
-        Err(promotion::approval::ReviewError::Refused(r)) => super::promote::refused(g, "rolled_back", &r),
+        Err(promotion::approval::ReviewError::Refused(r)) => {
+            super::promote::refused(g, "rolled_back", &r)
+        }
         Err(promotion::approval::ReviewError::Host(e)) => Err(e.into()),
     }
 }

@@ -11,7 +11,12 @@ use crate::{Global, Verdict};
 #[derive(Debug, Args)]
 pub struct VerifyArgs {
     /// The proposal store (an OCI image layout).
-    #[arg(long, value_name = "DIR", env = "AIRLOCK_STORE", default_value = ".airlock")]
+    #[arg(
+        long,
+        value_name = "DIR",
+        env = "AIRLOCK_STORE",
+        default_value = ".airlock"
+    )]
     pub store: PathBuf,
 }
 

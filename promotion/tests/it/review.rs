@@ -70,7 +70,13 @@ fn fixture() -> Fixture {
     }
 }
 
-fn receipt(module: &[u8], skill: &str, gate: &str, finding: Option<GateFinding>, actor: &str) -> Receipt {
+fn receipt(
+    module: &[u8],
+    skill: &str,
+    gate: &str,
+    finding: Option<GateFinding>,
+    actor: &str,
+) -> Receipt {
     let subject = ReceiptSubject {
         skill: skill.to_owned(),
         digest: Some(sha256(module)),
@@ -144,8 +150,17 @@ fn approve_as(
 }
 
 fn approve(f: &Fixture, digest: &str) -> approval::Approved {
-    approve_as(f, &policies(), digest, "demo-reviewer", &demo_key(), &[], t0(), t0() + hours(8))
-        .unwrap()
+    approve_as(
+        f,
+        &policies(),
+        digest,
+        "demo-reviewer",
+        &demo_key(),
+        &[],
+        t0(),
+        t0() + hours(8),
+    )
+    .unwrap()
 }
 
 fn refusal(r: Result<impl std::fmt::Debug, ReviewError>) -> Refusal {
@@ -155,7 +170,11 @@ fn refusal(r: Result<impl std::fmt::Debug, ReviewError>) -> Refusal {
     }
 }
 
-fn promote(f: &Fixture, digest: &str, at: OffsetDateTime) -> Result<registry::Appended, ReviewError> {
+fn promote(
+    f: &Fixture,
+    digest: &str,
+    at: OffsetDateTime,
+) -> Result<registry::Appended, ReviewError> {
     registry::promote(&f.store, &policies(), digest, "promoter", at)
 }
 
@@ -175,12 +194,16 @@ fn assert_bad(f: &Fixture, kind: &str, needle: &str) -> promotion::verify::Probl
 }
 
 fn blob_path(f: &Fixture, digest: &str) -> PathBuf {
-    f.path.join("blobs/sha256").join(digest.strip_prefix("sha256:").unwrap())
+    f.path
+        .join("blobs/sha256")
+        .join(digest.strip_prefix("sha256:").unwrap())
 }
 
 fn receipt_blob(f: &Fixture, digest: &str) -> String {
     let c = f.store.find_candidate(digest).unwrap().unwrap();
-    attest::stored_receipts(&f.store, &c.manifest_digest).unwrap()[0].blob.clone()
+    attest::stored_receipts(&f.store, &c.manifest_digest).unwrap()[0]
+        .blob
+        .clone()
 }
 
 // ---- signed receipts ----
@@ -214,7 +237,9 @@ fn every_receipt_is_a_signed_in_toto_statement_about_the_module() {
     // Idempotent: signing again adds nothing.
     attest::attest_candidate(&f.store, &c.manifest_digest).unwrap();
     assert_eq!(
-        attest::stored_envelopes(&f.store, &c.manifest_digest, KIND_ATTESTATION).unwrap().len(),
+        attest::stored_envelopes(&f.store, &c.manifest_digest, KIND_ATTESTATION)
+            .unwrap()
+            .len(),
         2
     );
     // The pipeline key is made once per store and kept there, private.
@@ -248,7 +273,10 @@ fn approval_is_bound_to_digest_skill_classes_and_expiry() {
     assert_eq!(a.approval.submitter, SUBMITTER);
     // Default: every risk class of the cell registry.
     let b = approve(&f, &d);
-    assert_eq!(b.approval.risk_classes, ["observe", "free_motion", "contact_bounded"]);
+    assert_eq!(
+        b.approval.risk_classes,
+        ["observe", "free_motion", "contact_bounded"]
+    );
 }
 
 #[test]
@@ -260,25 +288,79 @@ fn approval_refusals_name_the_reason() {
     let other_key = SigningKey::from_bytes(&[3; 32]);
     let (now, later) = (t0(), t0() + hours(1));
 
-    let r = refusal(approve_as(&f, &p, &good, "mallory", &other_key, &[], now, later));
+    let r = refusal(approve_as(
+        &f,
+        &p,
+        &good,
+        "mallory",
+        &other_key,
+        &[],
+        now,
+        later,
+    ));
     assert_eq!(r.code, "reviewer-unknown");
     assert!(r.message.contains("`mallory`"), "{r}");
 
-    let r = refusal(approve_as(&f, &p, &good, "demo-reviewer", &other_key, &[], now, later));
+    let r = refusal(approve_as(
+        &f,
+        &p,
+        &good,
+        "demo-reviewer",
+        &other_key,
+        &[],
+        now,
+        later,
+    ));
     assert_eq!(r.code, "key-mismatch");
 
-    let r = refusal(approve_as(&f, &p, &good, "demo-reviewer", &key, &[], now, now - hours(1)));
+    let r = refusal(approve_as(
+        &f,
+        &p,
+        &good,
+        "demo-reviewer",
+        &key,
+        &[],
+        now,
+        now - hours(1),
+    ));
     assert_eq!(r.code, "approval-expired");
 
-    let r = refusal(approve_as(&f, &p, &good, "demo-reviewer", &key, &["teleport"], now, later));
+    let r = refusal(approve_as(
+        &f,
+        &p,
+        &good,
+        "demo-reviewer",
+        &key,
+        &["teleport"],
+        now,
+        later,
+    ));
     assert_eq!(r.code, "unknown-risk-class");
 
-    let r = refusal(approve_as(&f, &p, "sha256:00", "demo-reviewer", &key, &[], now, later));
+    let r = refusal(approve_as(
+        &f,
+        &p,
+        "sha256:00",
+        "demo-reviewer",
+        &key,
+        &[],
+        now,
+        later,
+    ));
     assert_eq!(r.code, "unknown-candidate");
 
     // Self-approval: the reviewer submitted it.
     let own = candidate_with(&f, b"own", "planner@1.1.0", None, "demo-reviewer", true);
-    let r = refusal(approve_as(&f, &p, &own, "demo-reviewer", &key, &[], now, later));
+    let r = refusal(approve_as(
+        &f,
+        &p,
+        &own,
+        "demo-reviewer",
+        &key,
+        &[],
+        now,
+        later,
+    ));
     assert_eq!(r.code, "self-approval");
 
     // Any non-pass gate, not_measured included.
@@ -286,17 +368,38 @@ fn approval_refusals_name_the_reason() {
         &f,
         b"nm",
         "planner@1.2.0",
-        Some(GateFinding::not_measured("cargo-deny-missing", "cargo-deny not installed")),
+        Some(GateFinding::not_measured(
+            "cargo-deny-missing",
+            "cargo-deny not installed",
+        )),
         SUBMITTER,
         true,
     );
-    let r = refusal(approve_as(&f, &p, &nm, "demo-reviewer", &key, &[], now, later));
+    let r = refusal(approve_as(
+        &f,
+        &p,
+        &nm,
+        "demo-reviewer",
+        &key,
+        &[],
+        now,
+        later,
+    ));
     assert_eq!(r.code, "gate-not-passed");
     assert!(r.message.contains("not_measured"), "{r}");
 
     // Unsigned receipts.
     let unsigned = candidate_with(&f, b"unsigned", "planner@1.3.0", None, SUBMITTER, false);
-    let r = refusal(approve_as(&f, &p, &unsigned, "demo-reviewer", &key, &[], now, later));
+    let r = refusal(approve_as(
+        &f,
+        &p,
+        &unsigned,
+        "demo-reviewer",
+        &key,
+        &[],
+        now,
+        later,
+    ));
     assert_eq!(r.code, "unsigned-receipt");
 
     // A reviewer outside the authority table for a risk class.
@@ -305,8 +408,27 @@ fn approval_refusals_name_the_reason() {
         "[[reviewer]]\nname = \"observer\"\npublic_key = \"{}\"\nrisk_classes = [\"observe\"]\n",
         attest::key_hex(&observer.verifying_key())
     ));
-    approve_as(&f, &scoped, &good, "observer", &observer, &["observe"], now, later).unwrap();
-    let r = refusal(approve_as(&f, &scoped, &good, "observer", &observer, &["contact_bounded"], now, later));
+    approve_as(
+        &f,
+        &scoped,
+        &good,
+        "observer",
+        &observer,
+        &["observe"],
+        now,
+        later,
+    )
+    .unwrap();
+    let r = refusal(approve_as(
+        &f,
+        &scoped,
+        &good,
+        "observer",
+        &observer,
+        &["contact_bounded"],
+        now,
+        later,
+    ));
     assert_eq!(r.code, "reviewer-scope");
     assert!(r.message.contains("contact_bounded"), "{r}");
 }
@@ -317,9 +439,20 @@ fn reviewer_table_is_validated() {
         let read = |n: &str| std::fs::read_to_string(repo().join("policies").join(n)).unwrap();
         let sources: Vec<(&str, String)> = policy::FILES
             .iter()
-            .map(|n| (*n, if *n == "authority.toml" { format!("{}\n{extra}", read(n)) } else { read(n) }))
+            .map(|n| {
+                (
+                    *n,
+                    if *n == "authority.toml" {
+                        format!("{}\n{extra}", read(n))
+                    } else {
+                        read(n)
+                    },
+                )
+            })
             .collect();
-        policy::Policies::from_sources("test", &sources).unwrap_err().to_string()
+        policy::Policies::from_sources("test", &sources)
+            .unwrap_err()
+            .to_string()
     };
     let e = bad("[[reviewer]]\nname = \"x\"\npublic_key = \"abc\"\nrisk_classes = [\"observe\"]\n");
     assert!(e.contains("public_key"), "{e}");
@@ -390,7 +523,17 @@ fn a_version_is_immutable() {
 fn expired_approval_is_refused_at_promote() {
     let f = fixture();
     let d = candidate(&f, b"module-a", "planner@1.0.0");
-    approve_as(&f, &policies(), &d, "demo-reviewer", &demo_key(), &[], t0(), t0() + hours(1)).unwrap();
+    approve_as(
+        &f,
+        &policies(),
+        &d,
+        "demo-reviewer",
+        &demo_key(),
+        &[],
+        t0(),
+        t0() + hours(1),
+    )
+    .unwrap();
     let r = refusal(promote(&f, &d, t0() + hours(2)));
     assert_eq!(r.code, "approval-expired");
     // The same approval was fine in time.
@@ -409,7 +552,12 @@ fn an_approval_for_another_digest_does_not_count() {
     let ca = f.store.find_candidate(&a).unwrap().unwrap();
     let moved = f
         .store
-        .attach(&ca.manifest_digest, approval::KIND_APPROVAL, DSSE_MEDIA_TYPE, &bytes)
+        .attach(
+            &ca.manifest_digest,
+            approval::KIND_APPROVAL,
+            DSSE_MEDIA_TYPE,
+            &bytes,
+        )
         .unwrap();
     let r = refusal(promote(&f, &a, t0() + hours(1)));
     assert_eq!(r.code, "approval-scope");
@@ -425,7 +573,8 @@ fn forged_approvals_are_detected() {
     let good = approve(&f, &d);
     let c = f.store.find_candidate(&d).unwrap().unwrap();
     // Same signature, widened payload (a later expiry).
-    let env: Envelope = serde_json::from_slice(&std::fs::read(blob_path(&f, &good.envelope)).unwrap()).unwrap();
+    let env: Envelope =
+        serde_json::from_slice(&std::fs::read(blob_path(&f, &good.envelope)).unwrap()).unwrap();
     let payload = String::from_utf8(env.payload_bytes().unwrap()).unwrap();
     let widened = payload.replace(&good.approval.expires_at, "2099-01-01T00:00:00Z");
     assert_ne!(widened, payload);
@@ -435,7 +584,12 @@ fn forged_approvals_are_detected() {
     };
     let forged_m = f
         .store
-        .attach(&c.manifest_digest, approval::KIND_APPROVAL, DSSE_MEDIA_TYPE, &forged.to_bytes().unwrap())
+        .attach(
+            &c.manifest_digest,
+            approval::KIND_APPROVAL,
+            DSSE_MEDIA_TYPE,
+            &forged.to_bytes().unwrap(),
+        )
         .unwrap();
     let p = assert_bad(&f, "approval", &forged_m);
     assert!(p.message.contains("does not verify"), "{p}");
@@ -449,11 +603,26 @@ fn forged_approvals_are_detected() {
     ap.candidate = c2.manifest_digest.clone();
     ap.implementation_digest = d2.clone();
     ap.reviewer_key = attest::key_hex(&mallory.verifying_key());
-    let st = attest::Statement::about("planner@1.0.0", &d2, approval::APPROVAL_PREDICATE, serde_json::to_value(&ap).unwrap()).unwrap();
-    let env = attest::sign_envelope(&mallory, attest::IN_TOTO_PAYLOAD_TYPE, &promotion::store::canonical_json(&st).unwrap());
+    let st = attest::Statement::about(
+        "planner@1.0.0",
+        &d2,
+        approval::APPROVAL_PREDICATE,
+        serde_json::to_value(&ap).unwrap(),
+    )
+    .unwrap();
+    let env = attest::sign_envelope(
+        &mallory,
+        attest::IN_TOTO_PAYLOAD_TYPE,
+        &promotion::store::canonical_json(&st).unwrap(),
+    );
     let m = f2
         .store
-        .attach(&c2.manifest_digest, approval::KIND_APPROVAL, DSSE_MEDIA_TYPE, &env.to_bytes().unwrap())
+        .attach(
+            &c2.manifest_digest,
+            approval::KIND_APPROVAL,
+            DSSE_MEDIA_TYPE,
+            &env.to_bytes().unwrap(),
+        )
         .unwrap();
     let r = refusal(promote(&f2, &d2, t0() + hours(1)));
     assert_eq!(r.code, "key-mismatch");
@@ -470,7 +639,13 @@ fn rollback_appends_and_never_returns_to_a_bad_version() {
     let d1 = candidate(&f, b"v1", "planner@1.0.0");
     approve(&f, &d1);
     promote(&f, &d1, t0() + hours(1)).unwrap();
-    let r = refusal(registry::rollback(&f.store, "planner", None, "ops", t0() + hours(2)));
+    let r = refusal(registry::rollback(
+        &f.store,
+        "planner",
+        None,
+        "ops",
+        t0() + hours(2),
+    ));
     assert_eq!(r.code, "no-rollback-target");
     let d2 = candidate(&f, b"v2", "planner@1.1.0");
     approve(&f, &d2);
@@ -480,13 +655,23 @@ fn rollback_appends_and_never_returns_to_a_bad_version() {
     assert_eq!(back.entry.implementation_digest, d1);
     assert_eq!(back.entry.marked_bad.as_deref(), Some("1.1.0"));
     assert_eq!(back.entry.seq, 2);
-    let r = refusal(registry::rollback(&f.store, "planner", Some("1.1.0"), "ops", t0() + hours(3)));
+    let r = refusal(registry::rollback(
+        &f.store,
+        "planner",
+        Some("1.1.0"),
+        "ops",
+        t0() + hours(3),
+    ));
     assert_eq!(r.code, "marked-bad");
     let r = refusal(promote(&f, &d2, t0() + hours(3)));
     assert_eq!(r.code, "marked-bad");
     let list = registry::list(&f.store).unwrap();
     assert_eq!(list[0].current.as_deref(), Some("1.0.0"));
-    let statuses: Vec<_> = list[0].versions.iter().map(|v| (v.version.as_str(), v.status)).collect();
+    let statuses: Vec<_> = list[0]
+        .versions
+        .iter()
+        .map(|v| (v.version.as_str(), v.status))
+        .collect();
     assert_eq!(statuses, [("1.1.0", "bad"), ("1.0.0", "current")]);
     // Roll forward with a new version, then back to 1.0.0 explicitly.
     let d3 = candidate(&f, b"v3", "planner@1.2.0");
@@ -539,7 +724,12 @@ fn changed_receipt_is_named() {
     let forged = receipt(b"v1", "planner@1.0.0", "held-out-replay", None, SUBMITTER);
     let m = f
         .store
-        .attach(&c.manifest_digest, "receipt", RECEIPT_MEDIA_TYPE, &forged.to_bytes().unwrap())
+        .attach(
+            &c.manifest_digest,
+            "receipt",
+            RECEIPT_MEDIA_TYPE,
+            &forged.to_bytes().unwrap(),
+        )
         .unwrap();
     let p = assert_bad(&f, "receipt", &m);
     assert!(p.message.contains("no valid pipeline signature"), "{p}");
@@ -554,7 +744,12 @@ fn forged_attestation_signature_is_named() {
     forged.signatures[0].sig = attest::b64_encode(&[0u8; 64]);
     let m = f
         .store
-        .attach(&c.manifest_digest, KIND_ATTESTATION, DSSE_MEDIA_TYPE, &forged.to_bytes().unwrap())
+        .attach(
+            &c.manifest_digest,
+            KIND_ATTESTATION,
+            DSSE_MEDIA_TYPE,
+            &forged.to_bytes().unwrap(),
+        )
         .unwrap();
     let p = assert_bad(&f, "attestation", &m);
     assert!(p.message.contains("does not verify"), "{p}");
@@ -569,7 +764,11 @@ fn log_lines(f: &Fixture) -> Vec<String> {
 }
 
 fn write_log(f: &Fixture, lines: &[String]) {
-    std::fs::write(f.path.join(registry::LOG_FILE), lines.iter().map(|l| format!("{l}\n")).collect::<String>()).unwrap();
+    std::fs::write(
+        f.path.join(registry::LOG_FILE),
+        lines.iter().map(|l| format!("{l}\n")).collect::<String>(),
+    )
+    .unwrap();
 }
 
 #[test]
@@ -601,7 +800,10 @@ fn deleted_registry_lines_are_named() {
     // And nothing is appended to a registry that does not verify.
     let d = candidate(&f, b"v9", "planner@9.0.0");
     approve(&f, &d);
-    assert_eq!(refusal(promote(&f, &d, t0() + hours(4))).code, "registry-tampered");
+    assert_eq!(
+        refusal(promote(&f, &d, t0() + hours(4))).code,
+        "registry-tampered"
+    );
 }
 
 #[test]
@@ -620,10 +822,17 @@ fn edited_registry_line_is_named() {
     let mut e: registry::Entry = serde_json::from_str(&last).unwrap();
     e.approval.reviewer = "someone-else".to_owned();
     let line = String::from_utf8(promotion::store::canonical_json(&e).unwrap()).unwrap();
-    let head = registry::Head { seq: e.seq, hash: sha256(line.as_bytes()) };
+    let head = registry::Head {
+        seq: e.seq,
+        hash: sha256(line.as_bytes()),
+    };
     lines.push(line);
     write_log(&f, &lines);
-    std::fs::write(f.path.join(registry::HEAD_FILE), serde_json::to_vec(&head).unwrap()).unwrap();
+    std::fs::write(
+        f.path.join(registry::HEAD_FILE),
+        serde_json::to_vec(&head).unwrap(),
+    )
+    .unwrap();
     let p = assert_bad(&f, "registry", "registry.jsonl:3");
     assert!(p.message.contains("someone-else"), "{p}");
 }
@@ -636,20 +845,34 @@ fn an_interrupted_promote_leaves_a_registry_that_verifies() {
     // Crash after the log was renamed into place but before the head: head one behind.
     let lines = log_lines(&f);
     let prev = lines.get(lines.len() - 2).unwrap();
-    let head = registry::Head { seq: (lines.len() - 2) as u64, hash: sha256(prev.as_bytes()) };
-    std::fs::write(f.path.join(registry::HEAD_FILE), promotion::store::canonical_json(&head).unwrap()).unwrap();
+    let head = registry::Head {
+        seq: (lines.len() - 2) as u64,
+        hash: sha256(prev.as_bytes()),
+    };
+    std::fs::write(
+        f.path.join(registry::HEAD_FILE),
+        promotion::store::canonical_json(&head).unwrap(),
+    )
+    .unwrap();
     // Crash while writing a temporary file (log, head or a blob).
     std::fs::write(f.path.join(".tmp-1-0-registry.jsonl"), b"{\"partial").unwrap();
     std::fs::write(f.path.join("blobs/sha256/.tmp-1-1-abc"), b"partial").unwrap();
     let r = verified(&f);
     assert!(r.ok, "{:#?}", r.problems);
-    assert!(r.notes.iter().any(|n| n.contains("interrupted")), "{:?}", r.notes);
+    assert!(
+        r.notes.iter().any(|n| n.contains("interrupted")),
+        "{:?}",
+        r.notes
+    );
     // The next promote repairs the head.
     let d = candidate(&f, b"v4", "planner@1.3.0");
     approve(&f, &d);
     promote(&f, &d, t0() + hours(4)).unwrap();
     let r = verified(&f);
-    assert!(r.ok && r.notes.iter().all(|n| !n.contains("registry.head")), "{r:#?}");
+    assert!(
+        r.ok && r.notes.iter().all(|n| !n.contains("registry.head")),
+        "{r:#?}"
+    );
     // Crash after approval/attestation blobs were written but before the entry: nothing lost.
     let d = candidate(&f, b"v5", "planner@1.4.0");
     approve(&f, &d);
@@ -661,7 +884,11 @@ fn concurrent_promotes_are_serialized() {
     let f = fixture();
     let digests: Vec<String> = (0..4)
         .map(|i| {
-            let d = candidate(&f, format!("module-{i}").as_bytes(), &format!("planner@1.{i}.0"));
+            let d = candidate(
+                &f,
+                format!("module-{i}").as_bytes(),
+                &format!("planner@1.{i}.0"),
+            );
             approve(&f, &d);
             d
         })
@@ -681,7 +908,10 @@ fn concurrent_promotes_are_serialized() {
     assert_eq!(r.entries, 4);
     let (entries, lags) = registry::check_chain(&registry::read_log(&f.store).unwrap()).unwrap();
     assert!(!lags);
-    let mut promoted: Vec<_> = entries.iter().map(|e| e.implementation_digest.clone()).collect();
+    let mut promoted: Vec<_> = entries
+        .iter()
+        .map(|e| e.implementation_digest.clone())
+        .collect();
     promoted.sort();
     let mut want = digests.clone();
     want.sort();
@@ -718,7 +948,10 @@ fn dsse_fixture_store() {
         &f,
         b"rejected",
         "planner@3.0.0",
-        Some(GateFinding::reject("non-reproducible-build", "two builds differ")),
+        Some(GateFinding::reject(
+            "non-reproducible-build",
+            "two builds differ",
+        )),
         SUBMITTER,
         true,
     );

@@ -1,7 +1,7 @@
 //! Crash-freedom: seeded random bytes and random valid modules (wasm-smith) through the
 //! static checks and the runner never panic; every result is an outcome code or a refusal.
 
-use rand::{Rng, SeedableRng};
+use rand::{Rng, RngExt, SeedableRng};
 use runner::{Outcome, Runner};
 
 use crate::support;
