@@ -176,6 +176,24 @@ pub(crate) fn inspect(wasm: &[u8], policy: &policy::RunnerPolicy) -> Result<Modu
             "module declares {tables} tables (at most one)"
         )));
     }
+    if facts.initial_memory_bytes > policy.limits.memory_bytes {
+        return Err(Refusal::new(
+            Outcome::MemoryLimit,
+            format!(
+                "memory growth from 0 to {} bytes refused (limit {} bytes): the declared initial memory",
+                facts.initial_memory_bytes, policy.limits.memory_bytes
+            ),
+        ));
+    }
+    if facts.initial_table_elements > policy.limits.table_elements {
+        return Err(Refusal::new(
+            Outcome::MemoryLimit,
+            format!(
+                "table growth from 0 to {} elements refused (limit {}): the declared initial table",
+                facts.initial_table_elements, policy.limits.table_elements
+            ),
+        ));
+    }
     if let Some(first) = forbidden.first() {
         let more = match forbidden.len() {
             1 => String::new(),

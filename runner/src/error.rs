@@ -3,7 +3,8 @@
 use crate::Outcome;
 
 /// A module refused before instantiation: `forbidden-import`, `invalid-module` or
-/// `missing-export`, with the reason.
+/// `missing-export` (or `memory-limit` when its declared initial memory or table is already
+/// past the limit), with the reason.
 #[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
 #[error("{outcome}: {detail}")]
 pub struct Refusal {

@@ -426,23 +426,6 @@ impl Runner {
         let now = u64::try_from(parsed.now.unix_nanos())
             .map_err(|_| RunnerError::TimeBeforeEpoch(parsed.now.as_str().to_owned()))?;
         let request_digest = digest(request);
-        if let Some(why) = declared_too_big(&module.inner.facts, &limits) {
-            return Ok(RunReport {
-                outcome: Outcome::MemoryLimit,
-                fuel_used: 0,
-                peak_memory_bytes: 0,
-                wall_us: u64::try_from(started.elapsed().as_micros()).unwrap_or(u64::MAX),
-                output: None,
-                stdout: Vec::new(),
-                stderr: String::new(),
-                detail: why,
-                module_digest: module.digest().to_owned(),
-                request_digest,
-                limits,
-                exit_code: None,
-                snapshot_digest: options.snapshot.map(|s| s.digest().to_owned()),
-            });
-        }
         let seed = {
             let mut h = Sha256::new();
             h.update(b"airlock-random/v1\n");
@@ -552,23 +535,6 @@ impl Runner {
             snapshot_digest: options.snapshot.map(|s| s.digest().to_owned()),
         })
     }
-}
-
-/// Why the module's declared initial memory or table is already past the limits.
-fn declared_too_big(facts: &check::ModuleFacts, limits: &policy::RunLimits) -> Option<String> {
-    if facts.initial_memory_bytes > limits.memory_bytes {
-        return Some(format!(
-            "memory growth from 0 to {} bytes refused (limit {} bytes): the declared initial memory",
-            facts.initial_memory_bytes, limits.memory_bytes
-        ));
-    }
-    if facts.initial_table_elements > limits.table_elements {
-        return Some(format!(
-            "table growth from 0 to {} elements refused (limit {}): the declared initial table",
-            facts.initial_table_elements, limits.table_elements
-        ));
-    }
-    None
 }
 
 /// How the guest stopped.

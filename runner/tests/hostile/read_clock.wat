@@ -19,7 +19,10 @@
     (i32.store (i32.const 512) (i32.const 2048)) (i32.store (i32.const 516) (i32.const 46))
     (i32.store (i32.const 520) (i32.const 4352)) (i32.store (i32.const 524) (i32.const 32))
     (i32.store (i32.const 528) (i32.const 3072)) (i32.store (i32.const 532) (i32.const 93))
-    (drop (call $fd_write (i32.const 1) (i32.const 512) (i32.const 3) (i32.const 600))))
+    ;; One iovec per call: preview 1 `fd_write` may write only the first buffer of several.
+    (drop (call $fd_write (i32.const 1) (i32.const 512) (i32.const 1) (i32.const 600)))
+    (drop (call $fd_write (i32.const 1) (i32.const 520) (i32.const 1) (i32.const 600)))
+    (drop (call $fd_write (i32.const 1) (i32.const 528) (i32.const 1) (i32.const 600))))
   (func (export "_start")
     (drop (call $clock_time_get (i32.const 0) (i64.const 1) (i32.const 4096)))
     (drop (call $clock_time_get (i32.const 1) (i64.const 1) (i32.const 4104)))

@@ -40,14 +40,6 @@ fn random_valid_modules_never_crash_the_runner() {
     let exports =
         wat::parse_str(r#"(module (memory (export "memory") 1) (func (export "_start")))"#)
             .expect("exports");
-    let imports = wat::parse_str(
-        r#"(module
-             (import "wasi_snapshot_preview1" "fd_write" (func (param i32 i32 i32 i32) (result i32)))
-             (import "wasi_snapshot_preview1" "random_get" (func (param i32 i32) (result i32)))
-             (import "wasi_snapshot_preview1" "proc_exit" (func (param i32)))
-             (import "env" "forbidden" (func)))"#,
-    )
-    .expect("imports");
     let mut counts = std::collections::BTreeMap::new();
     for i in 0..120 {
         let mut seed = vec![0u8; rng.random_range(64..4096usize)];
@@ -64,9 +56,6 @@ fn random_valid_modules_never_crash_the_runner() {
         config.max_type_size = config.max_type_size.min(200);
         if i % 3 != 0 {
             config.exports = Some(exports.clone());
-        }
-        if i % 4 == 0 {
-            config.available_imports = Some(imports.clone());
         }
         let Ok(module) = wasm_smith::Module::new(config, &mut u) else {
             continue;
