@@ -34,9 +34,7 @@ pub fn run(g: &Global, a: &PromoteArgs) -> anyhow::Result<Verdict> {
             report(g, "promoted", &done)?;
             Ok(Verdict::Pass)
         }
-        Err(promotion::approval::ReviewError::Refused(r)) => {
-            refused(g, "promoted", &r)
-        }
+        Err(promotion::approval::ReviewError::Refused(r)) => refused(g, "promoted", &r),
         Err(promotion::approval::ReviewError::Host(e)) => Err(e.into()),
     }
 }
