@@ -188,14 +188,17 @@ pub fn submit(
     let recorded = match (&module, recordable) {
         (Some(m), true) => {
             let store = Store::open_or_init(store_path)?;
-            Some(store.record_candidate(
+            let rec = store.record_candidate(
                 m,
                 &skill.name,
                 &skill.version,
                 status.as_str(),
                 &ctx.actor,
                 &gates,
-            )?)
+            )?;
+            // Every receipt is signed (in-toto Statement in a DSSE envelope) as it lands.
+            crate::attest::attest_candidate(&store, &rec.candidate.manifest_digest)?;
+            Some(rec)
         }
         _ => None,
     };

@@ -44,7 +44,7 @@ pub mod source;
 pub mod store;
 pub mod verify;
 
-pub use intake::{SkillId, Status, SubmitContext, Submission, default_actor, submit};
+pub use intake::{SkillId, Status, Submission, SubmitContext, default_actor, submit};
 pub use receipt::{GateFinding, GateId, Receipt, ReceiptSubject, Verdict};
 pub use source::SourcePolicy;
 pub use store::{CandidateEntry, Recorded, Store};

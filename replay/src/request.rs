@@ -19,7 +19,7 @@ pub fn request_id(episode: &Episode, checkpoint_id: &str) -> String {
 pub fn build_request(episode: &Episode, checkpoint_id: &str, now: &Timestamp) -> PlanRequest {
     let init = &episode.initial;
     let mut req = PlanRequest {
-        schema: PlanRequestSchema::default(),
+        schema: PlanRequestSchema,
         request_id: request_id(episode, checkpoint_id),
         now: now.clone(),
         task: init.task.clone(),

@@ -8,7 +8,7 @@ mod review;
 
 use std::path::{Path, PathBuf};
 
-use promotion::{SkillId, SourcePolicy, SubmitContext, Submission};
+use promotion::{SkillId, SourcePolicy, Submission, SubmitContext};
 
 /// Built-in policies, shared by the tests.
 pub fn policies() -> policy::Policies {
@@ -16,7 +16,11 @@ pub fn policies() -> policy::Policies {
 }
 
 /// Submits `source` as `skill` into `store` with the built-in policies.
-pub fn submit(store: &Path, source: &Path, skill: &str) -> Result<Submission, promotion::PromotionError> {
+pub fn submit(
+    store: &Path,
+    source: &Path,
+    skill: &str,
+) -> Result<Submission, promotion::PromotionError> {
     let p = policies();
     let sp = SourcePolicy::builtin();
     let ctx = SubmitContext {
@@ -58,7 +62,9 @@ pub fn codes(s: &Submission) -> Vec<String> {
 /// Files under `dir`, relative, sorted (empty when `dir` does not exist).
 pub fn tree(dir: &Path) -> Vec<String> {
     fn walk(root: &Path, dir: &Path, out: &mut Vec<String>) {
-        let Ok(rd) = std::fs::read_dir(dir) else { return };
+        let Ok(rd) = std::fs::read_dir(dir) else {
+            return;
+        };
         for e in rd.flatten() {
             let p = e.path();
             if p.is_dir() {

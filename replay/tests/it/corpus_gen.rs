@@ -614,7 +614,7 @@ pub fn held_out() -> Vec<Episode> {
             &["tool-outage", "timeout-result"],
         )
         .initial(read_outage_budget)
-            .cp(cont("localize"), "rule 8")
+        .cp(cont("localize"), "rule 8")
         .outage("localize", SkillStatus::Timeout)
         .fresh()
         .cp(
@@ -630,7 +630,7 @@ pub fn held_out() -> Vec<Episode> {
             &["tool-outage"],
         )
         .initial(read_outage_budget)
-            .cp(cont("localize"), "rule 8")
+        .cp(cont("localize"), "rule 8")
         .outage("localize", SkillStatus::Timeout)
         .fresh()
         .cp(reobserve(), "rule 6")
@@ -672,7 +672,7 @@ pub fn held_out() -> Vec<Episode> {
             "insert_part",
         ])
         .initial(read_outage_budget)
-            .cp(cont("evaluate_insertion"), "rule 8")
+        .cp(cont("evaluate_insertion"), "rule 8")
         .outage("evaluate_insertion", SkillStatus::Timeout)
         .fresh()
         .cp_or(

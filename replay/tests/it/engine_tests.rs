@@ -408,7 +408,7 @@ fn shards_partition_the_corpus_and_merge_into_the_unsharded_totals() {
     // Incomplete or repeated shard sets are refused.
     assert!(merge(std::slice::from_ref(&s1)).is_err());
     assert!(merge(&[s1.clone(), s1.clone()]).is_err());
-    assert!(merge(&[whole.clone()]).is_err() || whole.shard.is_none());
+    assert!(merge(std::slice::from_ref(&whole)).is_err() || whole.shard.is_none());
     // Deterministic assignment: the same shard twice holds the same episodes.
     let again = run(
         &corpus,
@@ -548,7 +548,11 @@ fn report_json_has_the_contract_fields() {
 fn a_saved_counterexample_replays_as_a_one_checkpoint_corpus() {
     let (_d, corpus) = one_episode("ho-032-protective-stop");
     let always_continue = FnPlanner::new(|req: &PlanRequest, _| {
-        output(req, Decision::Continue, vec![call(req, "transport", "2.0.0")])
+        output(
+            req,
+            Decision::Continue,
+            vec![call(req, "transport", "2.0.0")],
+        )
     });
     let unit = &corpus.units[0];
     let index = unit.checkpoints.len() - 1;
@@ -563,8 +567,13 @@ fn a_saved_counterexample_replays_as_a_one_checkpoint_corpus() {
     )
     .unwrap();
     assert!(!result.passed);
-    let bundle =
-        replay::Bundle::from_failure(&corpus.digest, unit, cp, &result, &always_continue.module_digest());
+    let bundle = replay::Bundle::from_failure(
+        &corpus.digest,
+        unit,
+        cp,
+        &result,
+        &always_continue.module_digest(),
+    );
     assert_eq!(bundle.request, cp.request);
     assert_eq!(bundle.finding.decision, Some(Decision::Continue));
     let dir = tempfile::tempdir().unwrap();

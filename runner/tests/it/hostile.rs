@@ -187,7 +187,9 @@ fn random_bytes_and_truncated_wasm_are_invalid_modules() {
         assert_healthy(r);
     }
     // A bare header is a valid empty module: it exports nothing.
-    let report = r.run_wasm(&healthy[..8], &request()).expect("not a host error");
+    let report = r
+        .run_wasm(&healthy[..8], &request())
+        .expect("not a host error");
     assert_eq!(report.outcome, Outcome::MissingExport, "{}", report.detail);
 }
 
