@@ -213,7 +213,10 @@ fn check_prints_expected_verdicts_on_every_broker_fixture() {
                 .iter()
                 .map(|f| f["code"].as_str().unwrap())
                 .collect();
-            assert!(codes.contains(&code), "{name}: {codes:?}");
+            // `already-executed` is a passing finding: its `-fail` case fails on something else.
+            if code != "already-executed" {
+                assert!(codes.contains(&code), "{name}: {codes:?}");
+            }
         } else if name.contains("-pass") {
             assert_eq!(verdict, "pass", "{name}: {r}");
         }

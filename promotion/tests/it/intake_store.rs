@@ -59,7 +59,11 @@ fn candidate_is_a_wasm_artifact_with_receipts_as_referrers() {
     let r = s.recorded.unwrap();
     let index = assert_layout_valid(&store_path);
     let entries = index["manifests"].as_array().unwrap();
-    assert_eq!(entries.len(), 2, "candidate + one receipt");
+    assert_eq!(
+        entries.len(),
+        3,
+        "candidate + one receipt + its signed attestation"
+    );
     let cand = &entries[0];
     assert_eq!(cand["digest"], r.candidate.manifest_digest.as_str());
     assert_eq!(
@@ -176,7 +180,8 @@ fn two_concurrent_writers_are_both_recorded() {
         }
     });
     let index = assert_layout_valid(&store_path);
-    assert_eq!(index["manifests"].as_array().unwrap().len(), 16);
+    // Each of the 8 candidates carries one receipt and one signed attestation.
+    assert_eq!(index["manifests"].as_array().unwrap().len(), 24);
     let store = Store::open(&store_path).unwrap();
     let mut ids: Vec<String> = store
         .candidates()

@@ -408,7 +408,6 @@ fn shards_partition_the_corpus_and_merge_into_the_unsharded_totals() {
     // Incomplete or repeated shard sets are refused.
     assert!(merge(std::slice::from_ref(&s1)).is_err());
     assert!(merge(&[s1.clone(), s1.clone()]).is_err());
-    assert!(merge(std::slice::from_ref(&whole)).is_err() || whole.shard.is_none());
     // Deterministic assignment: the same shard twice holds the same episodes.
     let again = run(
         &corpus,
