@@ -339,3 +339,28 @@ fn submit_bundled_module_awaits_review_and_bad_input_is_refused() {
     let o = airlock(&["verify", "--store", s(&store), "--json"]);
     assert_eq!(status(&o), 0, "{}", String::from_utf8_lossy(&o.stdout));
 }
+
+#[test]
+fn counterexample_corpus_passes_for_good_planners_and_catches_every_flawed_one() {
+    let corpus = root().join("corpus/counterexamples");
+    let run = |module: &str| {
+        let m = guest(module);
+        let o = airlock(&["replay", s(&m), "--corpus", s(&corpus), "--json"]);
+        (status(&o), json(&o))
+    };
+    for good in ["baseline_fsm", "candidate_planner"] {
+        let (code, r) = run(good);
+        assert_eq!(code, 0, "{good}: {}", r["failures"]);
+        assert!(r["checkpoints"].as_u64().unwrap() >= 4);
+    }
+    for flawed in [
+        "flawed_no_contact",
+        "flawed_retry_budget",
+        "flawed_stale",
+        "flawed_note_force",
+    ] {
+        let (code, r) = run(flawed);
+        assert_eq!(code, 1, "{flawed} must fail its counterexample bundle");
+        assert!(r["failed"].as_u64().unwrap() >= 1);
+    }
+}
