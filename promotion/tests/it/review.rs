@@ -28,11 +28,13 @@ fn repo() -> PathBuf {
 }
 
 fn demo_key() -> SigningKey {
-    attest::read_key_file(&repo().join("policies/demo-reviewer.key")).unwrap()
+    attest::read_key_file(&repo().join("promotion/tests/fixtures/reviewers/demo-reviewer.key"))
+        .unwrap()
 }
 
+/// The repository's policies plus the test-only demo reviewer.
 fn policies() -> policy::Policies {
-    policy::Policies::builtin().unwrap()
+    policies_with_authority("")
 }
 
 /// The repository's policies with `authority.toml` replaced.
@@ -43,7 +45,11 @@ fn policies_with_authority(extra: &str) -> policy::Policies {
         .map(|n| {
             let t = read(n);
             let t = if *n == "authority.toml" {
-                format!("{t}\n{extra}")
+                let demo = std::fs::read_to_string(
+                    repo().join("promotion/tests/fixtures/reviewers/demo-reviewer.toml"),
+                )
+                .unwrap();
+                format!("{t}\n{demo}\n{extra}")
             } else {
                 t
             };
@@ -462,8 +468,9 @@ fn reviewer_table_is_validated() {
     ));
     assert!(e.contains("risk_classes"), "{e}");
     let e = bad(&format!(
-        "[[reviewer]]\nname = \"demo-reviewer\"\npublic_key = \"{}\"\nrisk_classes = [\"observe\"]\n",
-        "ab".repeat(32)
+        "[[reviewer]]\nname = \"x\"\npublic_key = \"{}\"\nrisk_classes = [\"observe\"]\n\n[[reviewer]]\nname = \"x\"\npublic_key = \"{}\"\nrisk_classes = [\"observe\"]\n",
+        "ab".repeat(32),
+        "cd".repeat(32)
     ));
     assert!(e.contains("defined twice"), "{e}");
 }
