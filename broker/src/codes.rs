@@ -4,75 +4,7 @@ use std::fmt;
 
 use serde::{Serialize, Serializer};
 
-/// What a check concluded. Exhaustive on purpose: a new verdict breaks every caller's match.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Verdict {
-    /// The check passed.
-    Pass,
-    /// The call must not be admitted.
-    Reject,
-    /// The broker cannot tell (e.g. identity below threshold). Never true.
-    Unknown,
-    /// The evidence is too old (observation age, deadline).
-    Stale,
-    /// Planned against another generation (frame tree, calibration).
-    Incompatible,
-    /// Nothing could be measured for this check.
-    NotMeasured,
-}
-
-impl Verdict {
-    /// Every verdict, from least to most severe.
-    pub const BY_SEVERITY: [Verdict; 6] = [
-        Verdict::Pass,
-        Verdict::NotMeasured,
-        Verdict::Unknown,
-        Verdict::Stale,
-        Verdict::Incompatible,
-        Verdict::Reject,
-    ];
-
-    /// Severity rank: `pass` 0 < `not_measured` < `unknown` < `stale` < `incompatible` <
-    /// `reject` 5.
-    pub fn severity(self) -> u8 {
-        match self {
-            Verdict::Pass => 0,
-            Verdict::NotMeasured => 1,
-            Verdict::Unknown => 2,
-            Verdict::Stale => 3,
-            Verdict::Incompatible => 4,
-            Verdict::Reject => 5,
-        }
-    }
-
-    /// The name as written in reports.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Verdict::Pass => "pass",
-            Verdict::Reject => "reject",
-            Verdict::Unknown => "unknown",
-            Verdict::Stale => "stale",
-            Verdict::Incompatible => "incompatible",
-            Verdict::NotMeasured => "not_measured",
-        }
-    }
-
-    /// The more severe of two verdicts.
-    pub fn worst(self, other: Verdict) -> Verdict {
-        if other.severity() > self.severity() {
-            other
-        } else {
-            self
-        }
-    }
-}
-
-impl fmt::Display for Verdict {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.as_str())
-    }
-}
+pub use guest_sdk::Verdict;
 
 macro_rules! codes {
     ($( $(#[$meta:meta])* $variant:ident = $code:literal, $verdict:ident, $desc:literal; )*) => {

@@ -31,6 +31,7 @@ pub mod result;
 pub mod schema;
 mod schema_id;
 pub mod time;
+mod verdict;
 
 use serde::{Deserialize, Serialize};
 
@@ -44,6 +45,7 @@ pub use request::{
 pub use result::{EvaluatorVerdict, SafetyEvent, SafetyEventKind, SkillResult, SkillStatus};
 pub use schema_id::{PlanOutputSchema, PlanRequestSchema};
 pub use time::{Timestamp, TimestampError};
+pub use verdict::Verdict;
 
 /// A skill by exact name and version, e.g. `insert_part` / `2.3.1`.
 #[derive(Clone, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]

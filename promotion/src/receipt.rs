@@ -15,57 +15,7 @@ pub const RECEIPT_PREDICATE_TYPE: &str = "https://airlock.invalid/attestations/r
 /// The in-toto Statement type.
 pub const IN_TOTO_STATEMENT_TYPE: &str = "https://in-toto.io/Statement/v1";
 
-/// A gate verdict (CONTRACT.md §5). `pass` only when the gate measured and found nothing.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Verdict {
-    /// Measured, nothing wrong.
-    Pass,
-    /// Measured, refused.
-    Reject,
-    /// Could not tell.
-    Unknown,
-    /// Measured against something out of date.
-    Stale,
-    /// Measured against something that does not fit.
-    Incompatible,
-    /// Not measured (a tool missing, a step skipped): never a pass.
-    NotMeasured,
-}
-
-impl Verdict {
-    /// The verdict code.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Verdict::Pass => "pass",
-            Verdict::Reject => "reject",
-            Verdict::Unknown => "unknown",
-            Verdict::Stale => "stale",
-            Verdict::Incompatible => "incompatible",
-            Verdict::NotMeasured => "not_measured",
-        }
-    }
-
-    /// Severity: pass 0 < not_measured < unknown < stale < incompatible < reject.
-    pub fn severity(self) -> u8 {
-        match self {
-            Verdict::Pass => 0,
-            Verdict::NotMeasured => 1,
-            Verdict::Unknown => 2,
-            Verdict::Stale => 3,
-            Verdict::Incompatible => 4,
-            Verdict::Reject => 5,
-        }
-    }
-
-    /// The overall verdict of several: pass only when all pass, else the most severe.
-    pub fn overall(verdicts: impl IntoIterator<Item = Verdict>) -> Verdict {
-        verdicts
-            .into_iter()
-            .max_by_key(|v| v.severity())
-            .unwrap_or(Verdict::Pass)
-    }
-}
+pub use guest_sdk::Verdict;
 
 /// One finding of a gate.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]

@@ -232,40 +232,4 @@ pub struct BrokerExpectation {
     pub forbidden_codes: Vec<String>,
 }
 
-/// A gate verdict (CONTRACT.md §5).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Verdict {
-    /// Every finding passes.
-    Pass,
-    /// Refused.
-    Reject,
-    /// Not known; never true.
-    Unknown,
-    /// Based on an observation or deadline that is too old.
-    Stale,
-    /// Generations or versions do not match.
-    Incompatible,
-    /// Not measured; never success.
-    NotMeasured,
-}
-
-impl Verdict {
-    /// The name as written in documents.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Verdict::Pass => "pass",
-            Verdict::Reject => "reject",
-            Verdict::Unknown => "unknown",
-            Verdict::Stale => "stale",
-            Verdict::Incompatible => "incompatible",
-            Verdict::NotMeasured => "not_measured",
-        }
-    }
-}
-
-impl std::fmt::Display for Verdict {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.as_str())
-    }
-}
+pub use guest_sdk::Verdict;

@@ -3,7 +3,6 @@
 use guest_sdk::PlanRequest;
 
 use crate::engine::{Check, Checker, Finding, Invocation, Planner};
-use crate::episode::Verdict;
 
 /// A planner module prepared once and run in a fresh sandbox instance per invocation.
 #[derive(Debug)]
@@ -67,29 +66,18 @@ impl<'p> BrokerChecker<'p> {
     }
 }
 
-fn verdict(v: broker::Verdict) -> Verdict {
-    match v {
-        broker::Verdict::Pass => Verdict::Pass,
-        broker::Verdict::Reject => Verdict::Reject,
-        broker::Verdict::Unknown => Verdict::Unknown,
-        broker::Verdict::Stale => Verdict::Stale,
-        broker::Verdict::Incompatible => Verdict::Incompatible,
-        broker::Verdict::NotMeasured => Verdict::NotMeasured,
-    }
-}
-
 impl Checker for BrokerChecker<'_> {
     fn check(&self, request: &PlanRequest, output: &[u8]) -> Check {
         let report = broker::check(self.policies, request, output);
         Check {
-            verdict: verdict(report.verdict),
+            verdict: report.verdict,
             findings: report
                 .findings
                 .into_iter()
                 .map(|f| Finding {
                     call_id: f.call_id,
                     code: f.code.code().to_owned(),
-                    verdict: verdict(f.verdict),
+                    verdict: f.verdict,
                     message: f.message,
                 })
                 .collect(),
