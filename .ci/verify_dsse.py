@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Independent check of every DSSE envelope in an airlock store, with securesystemslib.
 
-Usage: python3 .ci/verify_dsse.py STORE [--authority policies/authority.toml]
+Usage: python3 .ci/verify_dsse.py STORE [--authority FILE]... [--self-test]
 
 This does not use any airlock code. It reads the OCI layout (index.json, blobs/sha256),
 recomputes the sha256 of every blob it reads, and for every artifact of kind `attestation`
@@ -96,7 +96,11 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("store")
     here = os.path.dirname(os.path.abspath(__file__))
-    ap.add_argument("--authority", default=os.path.join(here, "..", "policies", "authority.toml"))
+    ap.add_argument(
+        "--authority",
+        action="append",
+        help="TOML file(s) with [[reviewer]] tables (default: policies/authority.toml); repeatable",
+    )
     ap.add_argument(
         "--self-test",
         action="store_true",
@@ -112,8 +116,12 @@ def main():
             index = json.load(f)
         with open(os.path.join(args.store, "keys", "pipeline.pub")) as f:
             pipeline = key_for(f.read().strip())
-        with open(args.authority, "rb") as f:
-            reviewers = {r["name"]: r for r in tomllib.load(f).get("reviewer", [])}
+        if not args.authority:
+            args.authority = [os.path.join(here, "..", "policies", "authority.toml")]
+        reviewers = {}
+        for path in args.authority:
+            with open(path, "rb") as f:
+                reviewers.update({r["name"]: r for r in tomllib.load(f).get("reviewer", [])})
     except (OSError, ValueError, KeyError) as e:
         print(f"verify_dsse: cannot read store: {e}", file=sys.stderr)
         return 2
@@ -158,7 +166,7 @@ def main():
                 pred = json.loads(Envelope.from_dict(json.loads(data)).payload)["predicate"]
                 r = reviewers.get(pred["reviewer"])
                 if r is None:
-                    raise ValueError(f"reviewer {pred['reviewer']} is not in {args.authority}")
+                    raise ValueError(f"reviewer {pred['reviewer']} is not in {', '.join(args.authority)}")
                 if r["public_key"] != pred["reviewer_key"]:
                     raise ValueError(f"signed with {pred['reviewer_key']}, not {pred['reviewer']}'s registered key")
                 st = verify(data, key_for(r["public_key"]))
