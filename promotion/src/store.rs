@@ -7,9 +7,8 @@
 //! Writers hold an exclusive lock on `airlock.lock` while they read and rewrite `index.json`.
 
 use std::collections::HashMap;
-use std::io::{Read, Write};
+use std::io::Read;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicU64, Ordering};
 
 use cap_std::ambient_authority;
 use cap_std::fs::{Dir, OpenOptions};
@@ -53,8 +52,6 @@ const LOCK_FILE: &str = "airlock.lock";
 const INDEX: &str = "index.json";
 const LAYOUT: &str = "oci-layout";
 const BLOBS: &str = "blobs/sha256";
-
-static TEMP_COUNTER: AtomicU64 = AtomicU64::new(0);
 
 /// An open proposal store.
 #[derive(Debug)]
@@ -234,35 +231,7 @@ impl Store {
 
     /// Writes `bytes` to `name` atomically: temp file, fsync, rename, fsync of the directory.
     fn write_atomic(&self, name: &str, bytes: &[u8]) -> Result<(), PromotionError> {
-        let (dir_name, file_name) = match name.rsplit_once('/') {
-            Some((d, f)) => (d, f),
-            None => (".", name),
-        };
-        let dir = self
-            .root
-            .open_dir(dir_name)
-            .map_err(io(format!("cannot open `{dir_name}`")))?;
-        let tmp = format!(
-            ".tmp-{}-{}-{}",
-            std::process::id(),
-            TEMP_COUNTER.fetch_add(1, Ordering::Relaxed),
-            file_name
-        );
-        let mut opts = OpenOptions::new();
-        opts.write(true).create_new(true);
-        let result = (|| {
-            let mut f = dir.open_with(&tmp, &opts)?;
-            f.write_all(bytes)?;
-            f.sync_all()?;
-            drop(f);
-            dir.rename(&tmp, &dir, file_name)?;
-            // The directory entry itself must reach the disk: fsync the directory.
-            dir.open(".")?.sync_all()
-        })();
-        if result.is_err() {
-            let _ = dir.remove_file(&tmp);
-        }
-        result.map_err(io(format!("cannot write `{name}`")))
+        crate::attest::write_atomic(&self.root, name, bytes, 0o644)
     }
 
     /// Stores a blob (idempotent) and returns its descriptor.
