@@ -49,6 +49,8 @@ enum Command {
     Check(cmd::check::CheckArgs),
     /// Take a module or guest crate into the proposal store (`{digest, status, gates}`).
     Submit(cmd::submit::SubmitArgs),
+    /// The review card of a candidate: gates, side-by-side replay, plot, approvals, rollback.
+    Review(cmd::review::ReviewArgs),
     /// Write a new ed25519 reviewer key file (0600) and print its public key.
     Keygen(cmd::keygen::KeygenArgs),
     /// Sign an approval of a candidate: digest, skill@version, risk classes, expiry.
@@ -61,6 +63,8 @@ enum Command {
     Registry(cmd::registry::RegistryArgs),
     /// Recompute every digest, signature and the registry chain; name the first bad thing.
     Verify(cmd::verify::VerifyArgs),
+    /// The whole path on the bundled guests, policies and corpus, in a temporary store.
+    Demo(cmd::demo::DemoArgs),
 }
 
 /// What a verb found: pass (exit 0) or the checked thing failed (exit 1).
@@ -90,12 +94,14 @@ fn dispatch(cli: &Cli) -> anyhow::Result<Verdict> {
         Command::Counterexample(a) => cmd::counterexample::run(&cli.global, a),
         Command::Check(a) => cmd::check::run(&cli.global, a),
         Command::Submit(a) => cmd::submit::run(&cli.global, a),
+        Command::Review(a) => cmd::review::run(&cli.global, a),
         Command::Keygen(a) => cmd::keygen::run(&cli.global, a),
         Command::Approve(a) => cmd::approve::run(&cli.global, a),
         Command::Promote(a) => cmd::promote::run(&cli.global, a),
         Command::Rollback(a) => cmd::rollback::run(&cli.global, a),
         Command::Registry(a) => cmd::registry::run(&cli.global, a),
         Command::Verify(a) => cmd::verify::run(&cli.global, a),
+        Command::Demo(a) => cmd::demo::run(&cli.global, a),
     }
 }
 

@@ -9,12 +9,15 @@
 //! let policy = policy::Policies::builtin().unwrap().runner;
 //! let a = analysis::analyze(b"not wasm", &policy);
 //! assert_eq!(a.findings[0].code, analysis::Code::NotWasm);
-//! assert_eq!(a.findings[0].code.runner_outcome(), analysis::RunnerOutcome::InvalidModule);
+//! assert_eq!(a.findings[0].code.runner_outcome(), Some(analysis::RunnerOutcome::InvalidModule));
 //! assert!(!a.passed());
 //! ```
 //!
 //! Each finding maps to the runner outcome it implies ([`Code::runner_outcome`]), so the runner
-//! can refuse a module before instantiation with the same reasons the intake gate records.
+//! refuses a module before instantiation with the same reasons the intake gate records
+//! ([`Analysis::runner_refusal`] picks the finding it refuses with). One code is not a refusal
+//! for the runner: a start section is rejected by the intake gate but, when the runner is asked
+//! to run such a module, its start function runs under the same fuel and deadline as `_start`.
 #![deny(missing_docs)]
 #![cfg_attr(
     not(test),
@@ -126,22 +129,24 @@ impl Code {
         }
     }
 
-    /// The runner outcome this finding implies when the runner refuses the module.
-    pub fn runner_outcome(self) -> RunnerOutcome {
-        match self {
+    /// The runner outcome this finding implies when the runner refuses the module, or `None`
+    /// when the runner does not refuse it (a start section runs, metered like `_start`).
+    /// A memory or table declared past the limit is `memory-limit`: it is the growth at
+    /// instantiation that the limit refuses.
+    pub fn runner_outcome(self) -> Option<RunnerOutcome> {
+        Some(match self {
             Code::ForbiddenImport => RunnerOutcome::ForbiddenImport,
             Code::MissingExport => RunnerOutcome::MissingExport,
+            Code::MemoryTooLarge | Code::TableTooLarge => RunnerOutcome::MemoryLimit,
+            Code::StartSection => return None,
             Code::NotWasm
             | Code::InvalidModule
             | Code::RefusedFeature
-            | Code::StartSection
-            | Code::MemoryTooLarge
-            | Code::TableTooLarge
             | Code::ModuleTooLarge
             | Code::TooManyFunctions
             | Code::FunctionTooLarge
             | Code::DataTooLarge => RunnerOutcome::InvalidModule,
-        }
+        })
     }
 }
 
@@ -161,6 +166,8 @@ pub enum RunnerOutcome {
     InvalidModule,
     /// `missing-export`
     MissingExport,
+    /// `memory-limit` (a memory or table declared past the limit)
+    MemoryLimit,
 }
 
 impl RunnerOutcome {
@@ -170,6 +177,19 @@ impl RunnerOutcome {
             RunnerOutcome::ForbiddenImport => "forbidden-import",
             RunnerOutcome::InvalidModule => "invalid-module",
             RunnerOutcome::MissingExport => "missing-export",
+            RunnerOutcome::MemoryLimit => "memory-limit",
+        }
+    }
+
+    /// Which refusal wins when a module has several: the module must be valid and use only
+    /// allowed features before its sizes mean anything, its sizes before its imports, its
+    /// imports before its exports.
+    fn rank(self) -> u8 {
+        match self {
+            RunnerOutcome::InvalidModule => 0,
+            RunnerOutcome::MemoryLimit => 1,
+            RunnerOutcome::ForbiddenImport => 2,
+            RunnerOutcome::MissingExport => 3,
         }
     }
 }
@@ -310,9 +330,20 @@ impl Analysis {
         self.findings.is_empty()
     }
 
-    /// The runner outcome of the first finding: what the runner would refuse the module with.
+    /// The finding the runner refuses the module with, and its outcome: among the findings the
+    /// runner refuses on, the first one of the most basic kind (invalid module or refused
+    /// feature, then a memory or table past the limit, then a forbidden import, then a missing
+    /// export). `None` when the runner would run the module.
+    pub fn runner_refusal(&self) -> Option<(RunnerOutcome, &Finding)> {
+        self.findings
+            .iter()
+            .filter_map(|f| f.code.runner_outcome().map(|o| (o, f)))
+            .min_by_key(|(o, _)| o.rank())
+    }
+
+    /// What the runner would refuse the module with ([`Analysis::runner_refusal`]).
     pub fn runner_outcome(&self) -> Option<RunnerOutcome> {
-        self.findings.first().map(|f| f.code.runner_outcome())
+        self.runner_refusal().map(|(o, _)| o)
     }
 }
 
@@ -345,7 +376,7 @@ pub fn analyze_with(wasm: &[u8], policy: &RunnerPolicy, limits: &Limits) -> Anal
         Header::NotWasm => {
             a.findings.push(Finding::new(
                 Code::NotWasm,
-                "no WebAssembly magic number and version",
+                "not a WebAssembly module: no `\\0asm` magic number and version 1",
             ));
             return a;
         }
@@ -440,6 +471,25 @@ fn features(wasm: &[u8], policy: &RunnerPolicy, a: &mut Analysis) {
             "multi-memory",
             format!("{} memories", a.facts.memories.len()),
         ));
+    }
+    let wide = a.facts.memories.iter().filter(|m| m.memory64).count();
+    if refused("memory64") && wide > 0 {
+        found.push(("memory64", format!("{wide} 64-bit memory")));
+    }
+    // The usual case first: valid with the supported set minus every refused feature means
+    // no refused feature is used and nothing outside the set is needed (validation only
+    // accepts more modules as features are added), so one validation settles it.
+    let allowed = policy
+        .refused_features
+        .iter()
+        .filter_map(|n| feature_flags(n))
+        .fold(WasmFeatures::default(), |f, flags| f.difference(flags));
+    if found.is_empty()
+        && Validator::new_with_features(allowed)
+            .validate_all(wasm)
+            .is_ok()
+    {
+        return;
     }
     for name in &policy.refused_features {
         let name = name.as_str();

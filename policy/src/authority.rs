@@ -102,6 +102,17 @@ pub(crate) fn parse(file: &str, text: &str) -> Result<Authority, PolicyError> {
                 format!("`{}` defined twice", a.name),
             ));
         }
+        if let Some(both) = a.may.iter().find(|m| a.may_not.contains(*m)) {
+            return Err(PolicyError::field(
+                file,
+                line,
+                &format!("actor[{i}].may_not"),
+                format!(
+                    "`{}` may and may not `{both}`: the table contradicts itself",
+                    a.name
+                ),
+            ));
+        }
         actors.push(Actor {
             name: a.name.clone(),
             may: a.may.clone(),

@@ -15,6 +15,7 @@
 mod authority;
 mod cell;
 mod error;
+mod promotion;
 mod registry;
 mod runner;
 
@@ -23,18 +24,20 @@ use sha2::{Digest, Sha256};
 pub use authority::{Actor, Authority, Reviewer};
 pub use cell::{Cell, ContactLimits, Obstacle, Workspace};
 pub use error::PolicyError;
+pub use promotion::{ComparisonTolerances, PromotionPolicy, PropertyPolicy, ResourcePolicy};
 pub use registry::{ArgType, ArgumentSpec, Registry, SideEffect, SkillSpec};
 pub use runner::{Imports, RunLimits, RunnerPolicy};
 
 /// The policy file names, in the order they are read.
-pub const FILES: [&str; 4] = [
+pub const FILES: [&str; 5] = [
     "registry.toml",
     "cell.toml",
     "runner.toml",
     "authority.toml",
+    "promotion.toml",
 ];
 
-const BUILTIN: [(&str, &str); 4] = [
+const BUILTIN: [(&str, &str); 5] = [
     (
         "registry.toml",
         include_str!("../../policies/registry.toml"),
@@ -44,6 +47,10 @@ const BUILTIN: [(&str, &str); 4] = [
     (
         "authority.toml",
         include_str!("../../policies/authority.toml"),
+    ),
+    (
+        "promotion.toml",
+        include_str!("../../policies/promotion.toml"),
     ),
 ];
 
@@ -58,6 +65,8 @@ pub struct Policies {
     pub runner: RunnerPolicy,
     /// Who may do what.
     pub authority: Authority,
+    /// Settings of the promotion gates after intake.
+    pub promotion: PromotionPolicy,
     /// Where the policies came from (`builtin` or the directory given).
     pub origin: String,
     /// `sha256:` over the file names and contents, in [`FILES`] order.
@@ -68,6 +77,12 @@ impl Policies {
     /// The policies compiled into the binary (the repository's `policies/`).
     pub fn builtin() -> Result<Self, PolicyError> {
         Self::from_sources("builtin", &BUILTIN.map(|(n, t)| (n, t.to_owned())))
+    }
+
+    /// The texts of the built-in policy files, `(file name, contents)` in [`FILES`] order (for
+    /// `airlock demo`, which writes them out with its demo reviewer added).
+    pub fn builtin_sources() -> &'static [(&'static str, &'static str)] {
+        &BUILTIN
     }
 
     /// Reads and validates every policy file in `dir`.
@@ -96,6 +111,7 @@ impl Policies {
         let cell = cell::parse(&file("cell.toml"), text("cell.toml")?)?;
         let runner = runner::parse(&file("runner.toml"), text("runner.toml")?)?;
         let authority = authority::parse(&file("authority.toml"), text("authority.toml")?)?;
+        let promotion = promotion::parse(&file("promotion.toml"), text("promotion.toml")?)?;
         let mut h = Sha256::new();
         for name in FILES {
             let t = text(name)?;
@@ -109,6 +125,7 @@ impl Policies {
             cell,
             runner,
             authority,
+            promotion,
             origin: origin.to_owned(),
             digest: format!("sha256:{}", hex::encode(h.finalize())),
         })
@@ -200,6 +217,46 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("localize@1.0.0"), "{e}");
+    }
+
+    #[test]
+    fn promotion_policy_is_read_and_validated_with_file_line_and_field() {
+        let p = Policies::builtin().unwrap();
+        assert_eq!(p.promotion.replay_workers, 2);
+        assert!(p.promotion.property.cases > 0);
+        let text = BUILTIN[4]
+            .1
+            .replace("min_fuel_headroom = 0.5", "min_fuel_headroom = 1.5");
+        let msg = builtin_with("promotion.toml", &text)
+            .unwrap_err()
+            .to_string();
+        let want = text
+            .lines()
+            .position(|l| l.starts_with("min_fuel_headroom"))
+            .unwrap()
+            + 1;
+        assert!(msg.contains(&format!("promotion.toml:{want}:")), "{msg}");
+        assert!(msg.contains("resources.min_fuel_headroom"), "{msg}");
+        let text = BUILTIN[4].1.replace("cases = 256", "cases = 0");
+        let msg = builtin_with("promotion.toml", &text)
+            .unwrap_err()
+            .to_string();
+        assert!(msg.contains("property.cases"), "{msg}");
+        let text = BUILTIN[4].1.replace("[smoke]\n", "[smoke]\nrequests = 3\n");
+        let msg = builtin_with("promotion.toml", &text)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            msg.contains("promotion.toml:") && msg.contains("requests"),
+            "{msg}"
+        );
+        // The policy digest covers promotion.toml.
+        let changed = builtin_with(
+            "promotion.toml",
+            &BUILTIN[4].1.replace("cases = 256", "cases = 257"),
+        )
+        .unwrap();
+        assert_ne!(changed.digest, p.digest);
     }
 
     #[test]

@@ -545,6 +545,19 @@ pub fn attest_candidate(
     Ok(out)
 }
 
+/// A signer for [`Store::record_candidate_signed`]: the receipt's in-toto Statement in a DSSE
+/// envelope signed with `key` (the same envelope [`attest_candidate`] would write).
+pub fn receipt_signer(
+    key: &SigningKey,
+) -> impl Fn(&Receipt, &str) -> Result<Vec<u8>, PromotionError> + '_ {
+    move |receipt, blob| {
+        let statement = receipt_statement(receipt, blob)?;
+        let payload = canonical_json(&statement)
+            .map_err(|e| store_err(format!("cannot encode statement: {e}")))?;
+        sign_envelope(key, IN_TOTO_PAYLOAD_TYPE, &payload).to_bytes()
+    }
+}
+
 /// Checks every receipt of a candidate: each has an attestation signed by the pipeline key,
 /// about the candidate's module, binding that receipt's blob. Returns one problem per receipt
 /// or attestation that fails, naming it.

@@ -2,7 +2,7 @@
 //! codes of [`analysis::Code`]; the codes below are the other gates'.
 
 /// Every intake gate finding code with its description, gate by gate.
-pub const CODES: [(&str, &str); 21] = [
+pub const CODES: [(&str, &str); 24] = [
     // source-tree
     (
         "missing-lockfile",
@@ -28,6 +28,18 @@ pub const CODES: [(&str, &str); 21] = [
         "source-too-large",
         "the crate has more files or bytes than the intake accepts",
     ),
+    (
+        "invalid-manifest",
+        "a manifest cargo would read is missing or not valid TOML",
+    ),
+    (
+        "path-outside-submission",
+        "a manifest names a path (a dependency, target, build script) outside the submitted directory: a submission must carry its path crates",
+    ),
+    (
+        "workspace-outside-submission",
+        "the root manifest has no `[workspace]`, so cargo would take a workspace (and inherited keys) from the directories above the submission",
+    ),
     // dependencies
     (
         "metadata-failed",
@@ -35,15 +47,11 @@ pub const CODES: [(&str, &str); 21] = [
     ),
     (
         "build-script",
-        "a crate in the dependency tree has a build script (code run on the host at build time)",
+        "a crate in the dependency tree has a build script (code run on the host at build time) that is not on the audited list (name, version, Cargo.lock checksum)",
     ),
     (
         "proc-macro",
-        "a proc-macro crate outside the allowlist is in the dependency tree",
-    ),
-    (
-        "path-dependency",
-        "a dependency comes from a path, not from crates.io",
+        "a proc-macro crate in the dependency tree is not on the audited list (name, version, Cargo.lock checksum)",
     ),
     (
         "no-single-binary",
@@ -80,6 +88,10 @@ pub const CODES: [(&str, &str); 21] = [
     (
         "build-failed",
         "the crate does not build `--locked --offline` for wasm32-wasip1",
+    ),
+    (
+        "source-changed",
+        "the submitted directory changed between the two copies taken for the builds",
     ),
     (
         "build-timeout",

@@ -188,15 +188,21 @@ pub fn submit(
     let recorded = match (&module, recordable) {
         (Some(m), true) => {
             let store = Store::open_or_init(store_path)?;
-            let rec = store.record_candidate(
+            // Every receipt is signed (in-toto Statement in a DSSE envelope) as it lands, in
+            // the same index write: a crash never leaves an unsigned receipt behind.
+            let key = crate::attest::pipeline_key(&store)?;
+            let signer = crate::attest::receipt_signer(&key);
+            let sign: &crate::store::Signer<'_> = &signer;
+            let rec = store.record_candidate_signed(
                 m,
                 &skill.name,
                 &skill.version,
                 status.as_str(),
                 &ctx.actor,
                 &gates,
+                Some(sign),
             )?;
-            // Every receipt is signed (in-toto Statement in a DSSE envelope) as it lands.
+            // Idempotent: signs nothing new (kept for receipts recorded before this change).
             crate::attest::attest_candidate(&store, &rec.candidate.manifest_digest)?;
             Some(rec)
         }

@@ -1,19 +1,27 @@
 //! Source intake: a guest crate directory is checked, then built twice, isolated and locked.
 //!
 //! Gates, in order (each writes a [`Receipt`]): `source-tree` (lockfile, symlinks, `.cargo`
-//! configuration, size; the crate is copied into a private temporary directory), `dependencies`
-//! (`cargo metadata --locked --offline`: no build script anywhere, proc-macros only from the
-//! allowlist, no path dependency, one binary), `forbid-unsafe`, `cargo-deny` (bans, licences,
-//! sources against `policies/guest-deny.toml`; `not_measured` when cargo-deny is absent) and,
-//! only when all of those pass, `reproducible-build`: two builds from two copies with the paths
-//! remapped, under a time limit, which must give the same module.
+//! configuration, size, and self-containment: the root manifest is its own workspace root and
+//! no path in any manifest leaves the submitted directory; the tree is copied into a private
+//! temporary directory), `dependencies` (`cargo metadata --locked --offline`: build scripts and
+//! proc-macros only from the audited lists of `guest-deny.toml`, keyed by name, exact version
+//! and the registry checksum in Cargo.lock; one binary), `forbid-unsafe` (every crate of the
+//! submission), `cargo-deny` (bans, licences, sources against `policies/guest-deny.toml`;
+//! `not_measured` when cargo-deny is absent) and, only when all of those pass,
+//! `reproducible-build`: two builds from two copies with the paths remapped and `unsafe_code`
+//! forbidden on the command line, under a time limit, which must give the same module.
+//!
+//! A submission is self-contained: the crates it carries (the submitted crate and path crates
+//! inside the directory) are first-party code, covered by the tree digest and the unsafe rule,
+//! and may not have build scripts or be proc-macros; everything else comes from crates.io,
+//! pinned by Cargo.lock.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::PromotionError;
 use crate::receipt::{GateFinding, GateRun, Receipt, ReceiptSubject};
@@ -24,13 +32,49 @@ pub const SOURCE_GATES_VERSION: &str = "1";
 
 const BUILTIN_DENY: &str = include_str!("../../policies/guest-deny.toml");
 
+/// One published crate whose build-time code (a build script or a proc-macro) was reviewed,
+/// pinned to the exact bytes reviewed: name, version and the registry checksum of Cargo.lock.
+#[derive(Clone, Debug, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct AuditedCrate {
+    /// The crate name.
+    #[serde(rename = "crate")]
+    pub name: String,
+    /// The exact version.
+    pub version: String,
+    /// The `checksum` Cargo.lock records for it (sha256 of the `.crate` file, hex).
+    pub checksum: String,
+    /// What the reviewer found it does.
+    pub reviewed: String,
+}
+
+/// The `[airlock]` table of `guest-deny.toml` (cargo-deny never sees it).
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "kebab-case")]
+struct AirlockRules {
+    #[serde(default)]
+    build_script: Vec<AuditedCrate>,
+    #[serde(default)]
+    proc_macro: Vec<AuditedCrate>,
+}
+
+/// `guest-deny.toml`: cargo-deny's keys (not read here) and `[airlock]`.
+#[derive(Debug, Deserialize)]
+struct GuestDenyFile {
+    #[serde(default)]
+    airlock: AirlockRules,
+}
+
 /// What the source gates allow.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SourcePolicy {
-    /// The cargo-deny configuration (`guest-deny.toml`).
+    /// The guest policy file (`guest-deny.toml`): cargo-deny's configuration plus the
+    /// `[airlock]` table, which is removed before cargo-deny reads it.
     pub deny_toml: String,
-    /// Proc-macro crates allowed in the dependency tree.
-    pub proc_macro_allow: Vec<String>,
+    /// Registry crates whose build script may run (`[[airlock.build-script]]`).
+    pub build_scripts: Vec<AuditedCrate>,
+    /// Registry proc-macro crates allowed in the dependency tree (`[[airlock.proc-macro]]`).
+    pub proc_macros: Vec<AuditedCrate>,
     /// Time limit for each build.
     pub build_timeout: Duration,
     /// Most files in a submitted crate.
@@ -40,28 +84,90 @@ pub struct SourcePolicy {
 }
 
 impl SourcePolicy {
-    /// The built-in policy (`policies/guest-deny.toml`, `serde_derive` the only proc-macro).
+    /// The built-in policy (`policies/guest-deny.toml`). Should the embedded file ever fail to
+    /// validate (a test keeps it valid), the audited lists are empty: every build script and
+    /// proc-macro is refused.
     pub fn builtin() -> Self {
-        Self {
+        Self::from_toml(BUILTIN_DENY, "guest-deny.toml").unwrap_or_else(|_| Self {
             deny_toml: BUILTIN_DENY.to_owned(),
-            proc_macro_allow: vec!["serde_derive".to_owned()],
+            build_scripts: Vec::new(),
+            proc_macros: Vec::new(),
             build_timeout: Duration::from_secs(600),
             max_files: 2_000,
             max_bytes: 16 * 1024 * 1024,
+        })
+    }
+
+    /// Reads a guest policy from `text` (`origin` names it in errors): the `[airlock]` lists are
+    /// validated (64-hex checksums, no crate listed twice); cargo-deny validates the rest.
+    pub fn from_toml(text: &str, origin: &str) -> Result<Self, PromotionError> {
+        let bad = |message: String| PromotionError::Usage {
+            message: format!("invalid `{origin}`: {message}"),
+        };
+        let file: GuestDenyFile =
+            toml::from_str(text).map_err(|e: toml::de::Error| bad(toml_error(&e)))?;
+        for (table, list) in [
+            ("airlock.build-script", &file.airlock.build_script),
+            ("airlock.proc-macro", &file.airlock.proc_macro),
+        ] {
+            let mut seen = Vec::new();
+            for c in list {
+                let id = format!("{} {}", c.name, c.version);
+                if c.name.is_empty() || c.version.is_empty() {
+                    return Err(bad(format!("`[[{table}]]` needs `crate` and `version`")));
+                }
+                if c.checksum.len() != 64
+                    || !c
+                        .checksum
+                        .bytes()
+                        .all(|b| b.is_ascii_digit() || (b'a'..=b'f').contains(&b))
+                {
+                    return Err(bad(format!(
+                        "`[[{table}]]` `{id}`: `checksum` must be 64 lowercase hex digits"
+                    )));
+                }
+                if seen.contains(&id) {
+                    return Err(bad(format!("`[[{table}]]` lists `{id}` twice")));
+                }
+                seen.push(id);
+            }
         }
+        Ok(Self {
+            deny_toml: text.to_owned(),
+            build_scripts: file.airlock.build_script,
+            proc_macros: file.airlock.proc_macro,
+            build_timeout: Duration::from_secs(600),
+            max_files: 2_000,
+            max_bytes: 16 * 1024 * 1024,
+        })
     }
 
     /// The built-in policy with `dir/guest-deny.toml` instead of the built-in one, when present.
     pub fn load(dir: &Path) -> Result<Self, PromotionError> {
         let path = dir.join("guest-deny.toml");
-        let mut p = Self::builtin();
-        if path.exists() {
-            p.deny_toml = std::fs::read_to_string(&path).map_err(|source| PromotionError::Io {
-                what: format!("cannot read `{}`", path.display()),
-                source,
-            })?;
+        if !path.exists() {
+            return Ok(Self::builtin());
         }
-        Ok(p)
+        let text = std::fs::read_to_string(&path).map_err(|source| PromotionError::Io {
+            what: format!("cannot read `{}`", path.display()),
+            source,
+        })?;
+        Self::from_toml(&text, &path.display().to_string())
+    }
+}
+
+/// A TOML error on one line: where (`line L, column C`) and what.
+fn toml_error(e: &toml::de::Error) -> String {
+    let text = e.to_string();
+    let lines: Vec<&str> = text
+        .lines()
+        .map(str::trim)
+        .filter(|l| !l.is_empty())
+        .collect();
+    let first = lines.first().copied().unwrap_or("invalid TOML").to_owned();
+    match lines.get(1..).and_then(|rest| rest.last()) {
+        Some(last) if *last != first => format!("{first}: {last}"),
+        _ => first,
     }
 }
 
@@ -74,13 +180,119 @@ pub struct SourceOutcome {
     pub module: Option<Vec<u8>>,
 }
 
-/// Runs the source gates on the crate at `dir`.
+/// The state between the checks and the build.
+struct Checked {
+    tmp: tempfile::TempDir,
+    receipts: Vec<Receipt>,
+    /// Every check passed: the build may run.
+    ok: bool,
+    tree: String,
+    lock_digest: String,
+    meta: Option<serde_json::Value>,
+    bin: String,
+}
+
+/// Runs every source gate but the build on the crate at `dir`: `source-tree`, `dependencies`,
+/// `forbid-unsafe`, `cargo-deny`. The outcome never has a module (nothing was built); the
+/// receipts are those [`intake_crate`] writes before its `reproducible-build` gate.
+pub fn check_crate(
+    dir: &Path,
+    subject: &ReceiptSubject,
+    policy: &SourcePolicy,
+    actor: &str,
+) -> Result<SourceOutcome, PromotionError> {
+    let c = checks(dir, subject, policy, actor)?;
+    Ok(SourceOutcome {
+        receipts: c.receipts,
+        module: None,
+    })
+}
+
+/// Runs the source gates on the crate at `dir`: the checks of [`check_crate`], then, when they
+/// all pass, the `reproducible-build` gate.
 pub fn intake_crate(
     dir: &Path,
     subject: &ReceiptSubject,
     policy: &SourcePolicy,
     actor: &str,
 ) -> Result<SourceOutcome, PromotionError> {
+    let mut c = checks(dir, subject, policy, actor)?;
+    if !c.ok {
+        return Ok(SourceOutcome {
+            receipts: c.receipts,
+            module: None,
+        });
+    }
+    let copy_a = c.tmp.path().join("a").join("src");
+    let mut g = GateRun::start("reproducible-build", SOURCE_GATES_VERSION);
+    g.input("source-tree", &c.tree)
+        .input("Cargo.lock", &c.lock_digest);
+    g.fact("toolchain", rustc_version());
+    g.fact("timeout_s", policy.build_timeout.as_secs());
+    g.fact(
+        "rustflags",
+        [
+            "--remap-path-prefix=<copy>=/airlock/guest",
+            "--remap-path-prefix=<copy>/../target=/airlock/target",
+            "--remap-path-prefix=<CARGO_HOME>=/cargo",
+            "--forbid=unsafe_code",
+        ],
+    );
+    if let Some(m) = &c.meta {
+        g.fact(
+            "dependencies",
+            dependency_list(m, &copy_a, &lock_checksums(&copy_a)),
+        );
+    }
+    let copy_b = c.tmp.path().join("b").join("src");
+    let mut scratch = GateRun::start("source-tree", SOURCE_GATES_VERSION);
+    let tree_b = copy_tree(dir, &copy_b, policy, &mut scratch)?;
+    let mut module = None;
+    if tree_b.digest != c.tree {
+        g.finding(GateFinding::reject(
+            "source-changed",
+            "the submitted directory changed while it was being taken in",
+        ));
+    } else {
+        let first = build(&copy_a, &c.bin, policy.build_timeout);
+        let second = match &first {
+            Ok(_) => Some(build(&copy_b, &c.bin, policy.build_timeout)),
+            Err(_) => None,
+        };
+        match (first, second) {
+            (Err(f), _) | (Ok(_), Some(Err(f))) => {
+                g.finding(f);
+            }
+            (Ok(a), Some(Ok(b))) => {
+                let (da, db) = (sha256(&a), sha256(&b));
+                g.fact("build_digests", [&da, &db]);
+                if da == db {
+                    g.input("module", &da);
+                    module = Some(a);
+                } else {
+                    g.finding(GateFinding::reject(
+                        "non-reproducible-build",
+                        format!("first build `{da}`, second build `{db}`"),
+                    ));
+                }
+            }
+            (Ok(_), None) => {}
+        }
+    }
+    c.receipts.push(g.finish(subject, actor));
+    Ok(SourceOutcome {
+        receipts: c.receipts,
+        module,
+    })
+}
+
+/// The gates before the build.
+fn checks(
+    dir: &Path,
+    subject: &ReceiptSubject,
+    policy: &SourcePolicy,
+    actor: &str,
+) -> Result<Checked, PromotionError> {
     let tmp = tempfile::Builder::new()
         .prefix("airlock-intake-")
         .tempdir()
@@ -109,12 +321,20 @@ pub fn intake_crate(
             ));
         }
     }
+    for f in self_containment(&copy_a) {
+        g.finding(f);
+    }
     let ok = g.clean();
     receipts.push(g.finish(subject, actor));
     if !ok {
-        return Ok(SourceOutcome {
+        return Ok(Checked {
+            tmp,
             receipts,
-            module: None,
+            ok: false,
+            tree: tree.digest,
+            lock_digest: lock_digest.unwrap_or_default(),
+            meta: None,
+            bin: String::new(),
         });
     }
     let lock_digest = lock_digest.unwrap_or_default();
@@ -124,14 +344,23 @@ pub fn intake_crate(
     g.input("Cargo.lock", &lock_digest);
     let metadata_path = tmp.path().join("metadata.json");
     let meta = cargo_metadata(&copy_a, &metadata_path);
-    let mut root_sources: Vec<PathBuf> = Vec::new();
+    let mut local: Vec<LocalCrate> = Vec::new();
     let mut bin_name = None;
     match &meta {
         Err(why) => {
             g.finding(GateFinding::reject("metadata-failed", why.clone()));
         }
         Ok(m) => {
-            check_dependencies(m, policy, &mut g, &mut root_sources, &mut bin_name);
+            let checksums = lock_checksums(&copy_a);
+            check_dependencies(
+                m,
+                &copy_a,
+                &checksums,
+                policy,
+                &mut g,
+                &mut local,
+                &mut bin_name,
+            );
         }
     }
     let deps_ok = g.clean();
@@ -139,23 +368,41 @@ pub fn intake_crate(
 
     // forbid-unsafe
     let mut g = GateRun::start("forbid-unsafe", SOURCE_GATES_VERSION);
-    if root_sources.is_empty() {
-        root_sources.push(copy_a.join("src/main.rs"));
+    if local.is_empty() {
+        local.push(LocalCrate {
+            name: "(root)".to_owned(),
+            manifest: copy_a.join("Cargo.toml"),
+            roots: vec![copy_a.join("src/main.rs")],
+        });
     }
-    for src in &root_sources {
-        let rel = src
-            .strip_prefix(&copy_a)
-            .unwrap_or(src)
-            .display()
-            .to_string();
-        let text = std::fs::read_to_string(src).unwrap_or_default();
-        if !forbids_unsafe(&text) {
-            g.finding(GateFinding::reject(
-                "unsafe-not-forbidden",
-                format!("`{rel}` lacks `#![forbid(unsafe_code)]`"),
-            ));
+    let ws_root = read_manifest(&copy_a.join("Cargo.toml"));
+    let mut checked = Vec::new();
+    for c in &local {
+        let manifest = read_manifest(&c.manifest);
+        let by_manifest = manifest
+            .as_ref()
+            .is_some_and(|m| manifest_forbids_unsafe(m, ws_root.as_ref()));
+        for src in &c.roots {
+            let rel = src
+                .strip_prefix(&copy_a)
+                .unwrap_or(src)
+                .display()
+                .to_string();
+            let text = std::fs::read_to_string(src).unwrap_or_default();
+            if by_manifest || forbids_unsafe(&text) {
+                checked.push(rel);
+            } else {
+                g.finding(GateFinding::reject(
+                    "unsafe-not-forbidden",
+                    format!(
+                        "`{rel}` (crate `{}`) lacks `#![forbid(unsafe_code)]` (or `unsafe_code = \"forbid\"` in its `[lints.rust]`)",
+                        c.name
+                    ),
+                ));
+            }
         }
     }
+    g.fact("crate_roots", &checked);
     let unsafe_ok = g.clean();
     receipts.push(g.finish(subject, actor));
 
@@ -177,53 +424,249 @@ pub fn intake_crate(
     let deny_ok = g.clean();
     receipts.push(g.finish(subject, actor));
 
-    if !(deps_ok && unsafe_ok && deny_ok) {
-        return Ok(SourceOutcome {
-            receipts,
-            module: None,
-        });
-    }
+    Ok(Checked {
+        tmp,
+        receipts,
+        ok: deps_ok && unsafe_ok && deny_ok,
+        tree: tree.digest,
+        lock_digest,
+        meta: meta.ok(),
+        bin: bin_name.unwrap_or_default(),
+    })
+}
 
-    // reproducible-build
-    let mut g = GateRun::start("reproducible-build", SOURCE_GATES_VERSION);
-    g.input("source-tree", &tree.digest)
-        .input("Cargo.lock", &lock_digest);
-    g.fact("toolchain", rustc_version());
-    g.fact("timeout_s", policy.build_timeout.as_secs());
-    if let Ok(m) = &meta {
-        g.fact("dependencies", dependency_list(m));
-    }
-    let copy_b = tmp.path().join("b").join("src");
-    let mut scratch = GateRun::start("source-tree", SOURCE_GATES_VERSION);
-    copy_tree(dir, &copy_b, policy, &mut scratch)?;
-    let bin = bin_name.unwrap_or_default();
-    let first = build(&copy_a, &bin, policy.build_timeout);
-    let second = match &first {
-        Ok(_) => Some(build(&copy_b, &bin, policy.build_timeout)),
-        Err(_) => None,
-    };
-    let mut module = None;
-    match (first, second) {
-        (Err(f), _) | (Ok(_), Some(Err(f))) => {
-            g.finding(f);
+/// A crate of the submission (the submitted crate or a path crate inside the directory).
+struct LocalCrate {
+    name: String,
+    manifest: PathBuf,
+    /// Its `lib`/`bin`/`proc-macro` crate roots.
+    roots: Vec<PathBuf>,
+}
+
+fn read_manifest(path: &Path) -> Option<toml::Table> {
+    std::fs::read_to_string(path).ok()?.parse().ok()
+}
+
+/// True when the manifest forbids `unsafe_code` through `[lints.rust]` (directly, or through
+/// `[lints] workspace = true` and the submission root's `[workspace.lints.rust]`). Cargo passes
+/// that as `--forbid unsafe_code`, which no attribute in the source can lower.
+fn manifest_forbids_unsafe(manifest: &toml::Table, ws_root: Option<&toml::Table>) -> bool {
+    let forbids = |lints: Option<&toml::Value>| {
+        let level = lints
+            .and_then(|l| l.get("rust"))
+            .and_then(|r| r.get("unsafe_code"));
+        match level {
+            Some(toml::Value::String(s)) => s == "forbid",
+            Some(toml::Value::Table(t)) => {
+                t.get("level").and_then(|l| l.as_str()) == Some("forbid")
+            }
+            _ => false,
         }
-        (Ok(a), Some(Ok(b))) => {
-            let (da, db) = (sha256(&a), sha256(&b));
-            g.fact("build_digests", [&da, &db]);
-            if da == db {
-                g.input("module", &da);
-                module = Some(a);
+    };
+    let lints = manifest.get("lints");
+    if lints
+        .and_then(|l| l.get("workspace"))
+        .and_then(|w| w.as_bool())
+        == Some(true)
+    {
+        return forbids(
+            ws_root
+                .and_then(|r| r.get("workspace"))
+                .and_then(|w| w.get("lints")),
+        );
+    }
+    forbids(lints)
+}
+
+/// `path` joined to `base` without touching the filesystem (`.` and `..` folded); `None` when it
+/// is absolute or climbs above the root.
+fn lexical_join(base: &Path, path: &str) -> Option<PathBuf> {
+    let p = Path::new(path);
+    if p.is_absolute() {
+        return None;
+    }
+    let mut out: Vec<std::ffi::OsString> = base.iter().map(|c| c.to_os_string()).collect();
+    for c in p.components() {
+        match c {
+            std::path::Component::Normal(x) => out.push(x.to_os_string()),
+            std::path::Component::CurDir => {}
+            std::path::Component::ParentDir => {
+                out.pop()?;
+            }
+            _ => return None,
+        }
+    }
+    Some(out.iter().collect())
+}
+
+/// Self-containment of the copied tree at `root`: the root manifest must be its own workspace
+/// root (`[workspace]`), so cargo never looks in the directories above the submission; no
+/// manifest cargo reads (the root's and those of path crates inside the tree) may name a path
+/// outside the tree or inherit from a workspace outside it.
+fn self_containment(root: &Path) -> Vec<GateFinding> {
+    let mut findings = Vec::new();
+    let Some(root_manifest) = read_manifest(&root.join("Cargo.toml")) else {
+        findings.push(GateFinding::reject(
+            "invalid-manifest",
+            "`Cargo.toml` is not valid TOML",
+        ));
+        return findings;
+    };
+    let has_workspace = root_manifest.get("workspace").is_some_and(|w| w.is_table());
+    let mut queue = vec![PathBuf::new()];
+    let mut seen: Vec<PathBuf> = Vec::new();
+    while let Some(rel_dir) = queue.pop() {
+        if seen.contains(&rel_dir) {
+            continue;
+        }
+        seen.push(rel_dir.clone());
+        let shown = rel_dir.join("Cargo.toml").display().to_string();
+        let manifest = if rel_dir.as_os_str().is_empty() {
+            Some(root_manifest.clone())
+        } else {
+            read_manifest(&root.join(&rel_dir).join("Cargo.toml"))
+        };
+        let Some(manifest) = manifest else {
+            findings.push(GateFinding::reject(
+                "invalid-manifest",
+                format!("`{shown}` is missing or not valid TOML"),
+            ));
+            continue;
+        };
+        let mut inherited = Vec::new();
+        for (what, path, is_dep) in manifest_paths(&manifest, &mut inherited) {
+            match lexical_join(&rel_dir, &path) {
+                Some(inside) => {
+                    if is_dep && root.join(&inside).join("Cargo.toml").is_file() {
+                        queue.push(inside);
+                    }
+                }
+                None => findings.push(GateFinding::reject(
+                    "path-outside-submission",
+                    format!(
+                        "{what} in `{shown}` has path `{path}`, outside the submitted directory"
+                    ),
+                )),
+            }
+        }
+        if !has_workspace {
+            let what = if inherited.is_empty() {
+                String::new()
             } else {
-                g.finding(GateFinding::reject(
-                    "non-reproducible-build",
-                    format!("first build `{da}`, second build `{db}`"),
+                format!(
+                    " and inherits {} from it",
+                    inherited
+                        .iter()
+                        .map(|k| format!("`{k}`"))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                )
+            };
+            if rel_dir.as_os_str().is_empty() || !inherited.is_empty() {
+                findings.push(GateFinding::reject(
+                    "workspace-outside-submission",
+                    format!(
+                        "`{shown}` has no `[workspace]` root in the submitted directory, so cargo would look for one above it{what}"
+                    ),
                 ));
             }
         }
-        (Ok(_), None) => {}
     }
-    receipts.push(g.finish(subject, actor));
-    Ok(SourceOutcome { receipts, module })
+    findings
+}
+
+/// Every path a manifest names (`(what, path, is a dependency)`), and in `inherited` the keys
+/// it takes from a workspace (`version.workspace = true` …).
+fn manifest_paths(m: &toml::Table, inherited: &mut Vec<String>) -> Vec<(String, String, bool)> {
+    let mut out = Vec::new();
+    let deps = |t: Option<&toml::Value>,
+                table: &str,
+                out: &mut Vec<(String, String, bool)>,
+                inherited: &mut Vec<String>| {
+        let Some(t) = t.and_then(|t| t.as_table()) else {
+            return;
+        };
+        for (name, spec) in t {
+            if let Some(p) = spec.get("path").and_then(|p| p.as_str()) {
+                out.push((format!("dependency `{name}`"), p.to_owned(), true));
+            }
+            if spec.get("workspace").and_then(|w| w.as_bool()) == Some(true) {
+                inherited.push(format!("{table}.{name}"));
+            }
+        }
+    };
+    for table in ["dependencies", "dev-dependencies", "build-dependencies"] {
+        deps(m.get(table), table, &mut out, inherited);
+    }
+    if let Some(targets) = m.get("target").and_then(|t| t.as_table()) {
+        for (cfg, t) in targets {
+            for table in ["dependencies", "dev-dependencies", "build-dependencies"] {
+                deps(
+                    t.get(table),
+                    &format!("target.{cfg}.{table}"),
+                    &mut out,
+                    inherited,
+                );
+            }
+        }
+    }
+    if let Some(ws) = m.get("workspace") {
+        deps(
+            ws.get("dependencies"),
+            "workspace.dependencies",
+            &mut out,
+            &mut Vec::new(),
+        );
+        for key in ["members", "exclude", "default-members"] {
+            for v in ws.get(key).and_then(|v| v.as_array()).into_iter().flatten() {
+                if let Some(p) = v.as_str() {
+                    out.push((format!("workspace `{key}`"), p.to_owned(), false));
+                }
+            }
+        }
+    }
+    if let Some(patch) = m.get("patch").and_then(|p| p.as_table()) {
+        for (src, t) in patch {
+            deps(Some(t), &format!("patch.{src}"), &mut out, &mut Vec::new());
+        }
+    }
+    deps(m.get("replace"), "replace", &mut out, &mut Vec::new());
+    if let Some(pkg) = m.get("package").and_then(|p| p.as_table()) {
+        for (key, v) in pkg {
+            match (key.as_str(), v) {
+                ("build" | "workspace" | "readme" | "license-file", toml::Value::String(p)) => {
+                    out.push((format!("`package.{key}`"), p.clone(), false));
+                }
+                (_, toml::Value::Table(t))
+                    if t.get("workspace").and_then(|w| w.as_bool()) == Some(true) =>
+                {
+                    inherited.push(format!("package.{key}"));
+                }
+                _ => {}
+            }
+        }
+    }
+    if m.get("lints")
+        .and_then(|l| l.get("workspace"))
+        .and_then(|w| w.as_bool())
+        == Some(true)
+    {
+        inherited.push("lints".to_owned());
+    }
+    let one = |v: &toml::Value, kind: &str, out: &mut Vec<(String, String, bool)>| {
+        if let Some(p) = v.get("path").and_then(|p| p.as_str()) {
+            out.push((format!("target `{kind}`"), p.to_owned(), false));
+        }
+    };
+    if let Some(lib) = m.get("lib") {
+        one(lib, "lib", &mut out);
+    }
+    for kind in ["bin", "example", "test", "bench"] {
+        for t in m.get(kind).and_then(|v| v.as_array()).into_iter().flatten() {
+            one(t, kind, &mut out);
+        }
+    }
+    out
 }
 
 struct Tree {
@@ -431,18 +874,76 @@ fn resolved_packages(m: &serde_json::Value) -> Vec<&serde_json::Value> {
 struct Dep {
     name: String,
     version: String,
+    /// The registry source, or `path:DIR` (relative to the submission) for a crate it carries.
     source: String,
+    /// The Cargo.lock checksum (registry crates).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    checksum: Option<String>,
 }
 
-fn dependency_list(m: &serde_json::Value) -> Vec<Dep> {
-    let root = root_package(m).map(|p| str_of(p, "id")).unwrap_or_default();
+/// `(name, version) → checksum` from the Cargo.lock at `dir`.
+fn lock_checksums(dir: &Path) -> BTreeMap<(String, String), String> {
+    let mut out = BTreeMap::new();
+    let Some(lock) = read_manifest(&dir.join("Cargo.lock")) else {
+        return out;
+    };
+    for p in lock
+        .get("package")
+        .and_then(|p| p.as_array())
+        .into_iter()
+        .flatten()
+    {
+        let field = |k: &str| p.get(k).and_then(|v| v.as_str()).unwrap_or_default();
+        if !field("checksum").is_empty() {
+            out.insert(
+                (field("name").to_owned(), field("version").to_owned()),
+                field("checksum").to_owned(),
+            );
+        }
+    }
+    out
+}
+
+/// True when package `p` is a crate of the submission (no registry source).
+fn is_local(p: &serde_json::Value) -> bool {
+    p.get("source").is_none_or(|s| s.is_null())
+}
+
+/// Where package `p`'s manifest directory is, relative to `root`; `None` when outside.
+fn local_dir(p: &serde_json::Value, root: &Path) -> Option<PathBuf> {
+    Path::new(str_of(p, "manifest_path"))
+        .parent()?
+        .strip_prefix(root)
+        .ok()
+        .map(Path::to_path_buf)
+}
+
+fn dependency_list(
+    m: &serde_json::Value,
+    root: &Path,
+    checksums: &BTreeMap<(String, String), String>,
+) -> Vec<Dep> {
+    let root_id = root_package(m).map(|p| str_of(p, "id")).unwrap_or_default();
     let mut deps: Vec<Dep> = resolved_packages(m)
         .into_iter()
-        .filter(|p| str_of(p, "id") != root)
-        .map(|p| Dep {
-            name: str_of(p, "name").to_owned(),
-            version: str_of(p, "version").to_owned(),
-            source: str_of(p, "source").to_owned(),
+        .filter(|p| str_of(p, "id") != root_id)
+        .map(|p| {
+            let (name, version) = (
+                str_of(p, "name").to_owned(),
+                str_of(p, "version").to_owned(),
+            );
+            let source = if is_local(p) {
+                format!("path:{}", local_dir(p, root).unwrap_or_default().display())
+            } else {
+                str_of(p, "source").to_owned()
+            };
+            let checksum = checksums.get(&(name.clone(), version.clone())).cloned();
+            Dep {
+                name,
+                version,
+                source,
+                checksum,
+            }
         })
         .collect();
     deps.sort_by(|a, b| (&a.name, &a.version).cmp(&(&b.name, &b.version)));
@@ -456,24 +957,65 @@ fn kinds(t: &serde_json::Value) -> Vec<&str> {
         .unwrap_or_default()
 }
 
+/// Whether build-time code of registry crate `name version` (checksum from Cargo.lock) is on
+/// `audited`; `Err` says why not.
+fn audited(
+    list: &[AuditedCrate],
+    table: &str,
+    name: &str,
+    version: &str,
+    checksum: Option<&str>,
+) -> Result<(), String> {
+    let same_name: Vec<&AuditedCrate> = list.iter().filter(|a| a.name == name).collect();
+    let Some(entry) = same_name.iter().find(|a| a.version == version) else {
+        return Err(if same_name.is_empty() {
+            format!("`{name}` is not on `[[{table}]]` in guest-deny.toml")
+        } else {
+            format!(
+                "`[[{table}]]` in guest-deny.toml audits `{name}` {} only",
+                same_name
+                    .iter()
+                    .map(|a| a.version.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )
+        });
+    };
+    match checksum {
+        Some(c) if c == entry.checksum => Ok(()),
+        Some(c) => Err(format!(
+            "its Cargo.lock checksum `{c}` differs from the audited `{}`",
+            entry.checksum
+        )),
+        None => Err("Cargo.lock records no checksum for it".to_owned()),
+    }
+}
+
 fn check_dependencies(
     m: &serde_json::Value,
+    root: &Path,
+    checksums: &BTreeMap<(String, String), String>,
     policy: &SourcePolicy,
     g: &mut GateRun,
-    root_sources: &mut Vec<PathBuf>,
+    local: &mut Vec<LocalCrate>,
     bin_name: &mut Option<String>,
 ) {
     let root_id = root_package(m).map(|p| str_of(p, "id")).unwrap_or_default();
-    g.fact("dependencies", dependency_list(m));
+    g.fact("dependencies", dependency_list(m, root, checksums));
+    let mut audited_used = Vec::new();
     for p in resolved_packages(m) {
         let (name, version) = (str_of(p, "name"), str_of(p, "version"));
         let is_root = str_of(p, "id") == root_id;
-        if !is_root && p.get("source").is_none_or(|s| s.is_null()) {
+        let own = is_local(p);
+        if own && local_dir(p, root).is_none() {
             g.finding(GateFinding::reject(
-                "path-dependency",
-                format!("`{name} {version}` is a path dependency"),
+                "path-outside-submission",
+                format!("`{name} {version}` is a path crate outside the submitted directory"),
             ));
         }
+        let checksum = checksums
+            .get(&(name.to_owned(), version.to_owned()))
+            .map(String::as_str);
         let targets = p
             .get("targets")
             .and_then(|t| t.as_array())
@@ -481,30 +1023,70 @@ fn check_dependencies(
             .unwrap_or_default();
         for t in &targets {
             let k = kinds(t);
-            if k.contains(&"custom-build") {
-                g.finding(GateFinding::reject(
+            let checks = [
+                (
+                    "custom-build",
                     "build-script",
-                    format!("`{name} {version}` has a build script"),
-                ));
-            }
-            if k.contains(&"proc-macro") && !policy.proc_macro_allow.iter().any(|a| a == name) {
-                g.finding(GateFinding::reject(
+                    "airlock.build-script",
+                    &policy.build_scripts,
+                    "has a build script",
+                ),
+                (
                     "proc-macro",
-                    format!("`{name} {version}` is a proc-macro crate"),
-                ));
+                    "proc-macro",
+                    "airlock.proc-macro",
+                    &policy.proc_macros,
+                    "is a proc-macro crate",
+                ),
+            ];
+            for (kind, code, table, list, what) in checks {
+                if !k.contains(&kind) {
+                    continue;
+                }
+                let verdict = if own {
+                    Err(
+                        "a crate of the submission may not: only audited registry crates may"
+                            .to_owned(),
+                    )
+                } else {
+                    audited(list, table, name, version, checksum)
+                };
+                match verdict {
+                    Ok(()) => audited_used.push(format!("{code} {name} {version}")),
+                    Err(why) => {
+                        g.finding(GateFinding::reject(
+                            code,
+                            format!("`{name} {version}` {what}: {why}"),
+                        ));
+                    }
+                }
             }
+        }
+        if own {
+            let roots = targets
+                .iter()
+                .filter(|t| {
+                    let k = kinds(t);
+                    k.iter().any(|k| {
+                        matches!(
+                            *k,
+                            "bin" | "lib" | "rlib" | "cdylib" | "dylib" | "staticlib"
+                        )
+                    }) && (is_root || !k.contains(&"bin"))
+                })
+                .map(|t| PathBuf::from(str_of(t, "src_path")))
+                .collect();
+            local.push(LocalCrate {
+                name: name.to_owned(),
+                manifest: PathBuf::from(str_of(p, "manifest_path")),
+                roots,
+            });
         }
         if is_root {
             let bins: Vec<&serde_json::Value> = targets
                 .iter()
                 .filter(|t| kinds(t).contains(&"bin"))
                 .collect();
-            for t in &targets {
-                let k = kinds(t);
-                if k.contains(&"bin") || k.contains(&"lib") {
-                    root_sources.push(PathBuf::from(str_of(t, "src_path")));
-                }
-            }
             match bins.as_slice() {
                 [one] => *bin_name = Some(str_of(one, "name").to_owned()),
                 _ => {
@@ -516,6 +1098,8 @@ fn check_dependencies(
             }
         }
     }
+    audited_used.sort();
+    g.fact("audited_build_time_code", audited_used);
 }
 
 /// True when `text` (a crate root) has `#![forbid(unsafe_code)]` outside comments.
@@ -644,13 +1228,22 @@ fn cargo_deny(
     }
 }
 
-/// The deny configuration with the submitted crate (`name@version`) added to `bans.allow`.
+/// The cargo-deny configuration: `guest-deny.toml` without its `[airlock]` table, with the
+/// crates of the submission (`name@version`: the submitted crate and its path crates) added to
+/// `bans.allow`.
 fn with_root_allowed(deny_toml: &str, m: &serde_json::Value) -> Result<String, String> {
     let mut t: toml::Table = deny_toml
         .parse()
-        .map_err(|e: toml::de::Error| e.to_string())?;
-    let root = root_package(m).ok_or("no root package")?;
-    let id = format!("{}@{}", str_of(root, "name"), str_of(root, "version"));
+        .map_err(|e: toml::de::Error| toml_error(&e))?;
+    t.remove("airlock");
+    if root_package(m).is_none() {
+        return Err("no root package".to_owned());
+    }
+    let ids: Vec<String> = resolved_packages(m)
+        .into_iter()
+        .filter(|p| is_local(p))
+        .map(|p| format!("{}@{}", str_of(p, "name"), str_of(p, "version")))
+        .collect();
     let bans = t
         .entry("bans")
         .or_insert_with(|| toml::Value::Table(toml::Table::new()));
@@ -659,10 +1252,8 @@ fn with_root_allowed(deny_toml: &str, m: &serde_json::Value) -> Result<String, S
         .ok_or("`bans` is not a table")?
         .entry("allow")
         .or_insert_with(|| toml::Value::Array(Vec::new()));
-    allow
-        .as_array_mut()
-        .ok_or("`bans.allow` is not a list")?
-        .push(toml::Value::String(id));
+    let allow = allow.as_array_mut().ok_or("`bans.allow` is not a list")?;
+    allow.extend(ids.into_iter().map(toml::Value::String));
     toml::to_string(&t).map_err(|e| e.to_string())
 }
 
@@ -685,11 +1276,11 @@ pub fn rustc_version() -> BTreeMap<String, String> {
     m
 }
 
-/// One isolated release build of `src` (a copy), paths remapped, under `timeout`.
-fn build(src: &Path, bin: &str, timeout: Duration) -> Result<Vec<u8>, GateFinding> {
-    let base = src.parent().unwrap_or(src);
-    let target = base.join("target");
-    let log = base.join("build.log");
+/// The rustc flags of a build of the copy at `src`: its paths (and cargo's) remapped, and
+/// `unsafe_code` forbidden. Registry crates are built with `--cap-lints allow`, so the lint
+/// binds exactly the crates of the submission, whatever their sources say.
+fn build_flags(src: &Path) -> Vec<String> {
+    let target = src.parent().unwrap_or(src).join("target");
     let mut flags = vec![
         format!("--remap-path-prefix={}=/airlock/guest", src.display()),
         format!("--remap-path-prefix={}=/airlock/target", target.display()),
@@ -697,6 +1288,16 @@ fn build(src: &Path, bin: &str, timeout: Duration) -> Result<Vec<u8>, GateFindin
     if let Some(home) = cargo_home() {
         flags.push(format!("--remap-path-prefix={}=/cargo", home.display()));
     }
+    flags.push("--forbid=unsafe_code".to_owned());
+    flags
+}
+
+/// One isolated release build of `src` (a copy), paths remapped, under `timeout`.
+fn build(src: &Path, bin: &str, timeout: Duration) -> Result<Vec<u8>, GateFinding> {
+    let base = src.parent().unwrap_or(src);
+    let target = base.join("target");
+    let log = base.join("build.log");
+    let flags = build_flags(src);
     let log_file = std::fs::File::create(&log)
         .map_err(|e| GateFinding::not_measured("build-failed", format!("cannot log: {e}")))?;
     let mut cmd = clean_command("cargo");

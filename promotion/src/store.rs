@@ -60,6 +60,9 @@ pub struct Store {
     path: PathBuf,
 }
 
+/// Signs a receipt (given with its blob digest) and returns the DSSE envelope bytes.
+pub type Signer<'a> = dyn Fn(&Receipt, &str) -> Result<Vec<u8>, PromotionError> + 'a;
+
 /// An artifact that refers to a manifest: its manifest digest and its index annotations.
 pub type Referrer = (String, HashMap<String, String>);
 
@@ -168,12 +171,31 @@ impl Store {
         };
         let _lock = store.lock()?;
         if !store.root.exists(LAYOUT) {
+            // What an interrupted init leaves (the lock, temporary files, an empty `blobs`, an
+            // empty index) is finished, not refused: `oci-layout` is written last.
+            let empty = canonical_json(&empty_index())
+                .map_err(|e| corrupt(format!("cannot encode index: {e}")))?;
+            let left_by_init = |name: &str| -> bool {
+                name == LOCK_FILE
+                    || name.starts_with(".tmp-")
+                    || (name == INDEX
+                        && store.root.read(INDEX).is_ok_and(|b| b == empty.as_slice()))
+                    || (name == "blobs"
+                        && store
+                            .root
+                            .read_dir("blobs")
+                            .is_ok_and(|d| d.flatten().all(|e| e.file_name() == "sha256"))
+                        && store.root.read_dir(BLOBS).is_ok_and(|d| {
+                            d.flatten()
+                                .all(|e| e.file_name().to_string_lossy().starts_with(".tmp-"))
+                        }))
+            };
             let foreign = store
                 .root
                 .entries()
                 .map_err(io("cannot list store"))?
                 .flatten()
-                .any(|e| e.file_name() != LOCK_FILE);
+                .any(|e| !left_by_init(&e.file_name().to_string_lossy()));
             if foreign {
                 return Err(corrupt(format!(
                     "`{}` is not empty and holds no oci-layout: not a store",
@@ -184,11 +206,7 @@ impl Store {
                 .root
                 .create_dir_all(BLOBS)
                 .map_err(io("cannot create blobs"))?;
-            store.write_atomic(
-                INDEX,
-                &canonical_json(&empty_index())
-                    .map_err(|e| corrupt(format!("cannot encode index: {e}")))?,
-            )?;
+            store.write_atomic(INDEX, &empty)?;
             store.write_atomic(LAYOUT, br#"{"imageLayoutVersion":"1.0.0"}"#)?;
         }
         store.index()?;
@@ -366,6 +384,9 @@ impl Store {
 
     /// Records a candidate module for `name@version` with `status`, and attaches `receipts`
     /// (each an artifact whose `subject` is the candidate manifest). One lock, one index write.
+    ///
+    /// The receipts are not signed: use [`Store::record_candidate_signed`] (as `submit` does)
+    /// so that no state with unsigned receipts is ever visible.
     pub fn record_candidate(
         &self,
         module: &[u8],
@@ -374,6 +395,25 @@ impl Store {
         status: &str,
         actor: &str,
         receipts: &[Receipt],
+    ) -> Result<Recorded, PromotionError> {
+        self.record_candidate_signed(module, name, version, status, actor, receipts, None)
+    }
+
+    /// [`Store::record_candidate`], and with `sign` also each receipt's attestation: `sign`
+    /// gets the receipt and its blob digest and returns the DSSE envelope bytes, attached as a
+    /// `attestation` artifact in the same index write as the receipt. A crash (SIGKILL, power
+    /// loss) leaves either the old index or the new one with every receipt signed: never a
+    /// receipt without its signature, which `verify` would rightly call tampering.
+    #[allow(clippy::too_many_arguments)] // record_candidate's arguments plus the signer
+    pub fn record_candidate_signed(
+        &self,
+        module: &[u8],
+        name: &str,
+        version: &str,
+        status: &str,
+        actor: &str,
+        receipts: &[Receipt],
+        sign: Option<&Signer<'_>>,
     ) -> Result<Recorded, PromotionError> {
         let _lock = self.lock()?;
         let mut index = self.index()?;
@@ -437,6 +477,17 @@ impl Store {
             let d = self.write_artifact(&entry, RECEIPT_MEDIA_TYPE, &bytes, &extra, &r.ended_at)?;
             receipt_digests.push(d.digest().to_string());
             manifests.push(d);
+            if let Some(sign) = sign {
+                let envelope = sign(r, &sha256(&bytes))?;
+                let a = self.write_artifact(
+                    &entry,
+                    crate::attest::DSSE_MEDIA_TYPE,
+                    &envelope,
+                    &[(ANN_KIND, crate::attest::KIND_ATTESTATION)],
+                    &crate::receipt::now(),
+                )?;
+                manifests.push(a);
+            }
         }
         index.set_manifests(manifests);
         self.write_index(&index)?;

@@ -5,7 +5,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::thread::JoinHandle;
 use std::time::Duration;
 
-use wasmtime::{Config, Engine, InstanceAllocationStrategy, PoolingAllocationConfig};
+use wasmtime::{Config, Enabled, Engine, InstanceAllocationStrategy, PoolingAllocationConfig};
 
 use crate::RunnerError;
 
@@ -15,8 +15,24 @@ pub(crate) const TICK: Duration = Duration::from_millis(5);
 /// Instance slots in the pooling allocator: the most invocations that can run at once.
 pub(crate) const POOL_SLOTS: u32 = 64;
 
-/// Guard region after each linear-memory slot.
-const GUARD_BYTES: u64 = 2 * 1024 * 1024;
+/// Guard region after each linear-memory slot: with a 4 GiB reservation, any 32-bit address
+/// plus a static offset below this lands in reserved, inaccessible memory, so compiled code
+/// needs no explicit bounds checks (wasmtime's default 64-bit layout).
+const GUARD_BYTES: u64 = 32 * 1024 * 1024;
+
+/// Virtual address space reserved per linear-memory slot: all a 32-bit memory can address.
+/// Only what the guest is allowed to use (`limits.memory_bytes`) is ever made accessible; the
+/// limiter and the pool's `max_memory_size` refuse growth past it.
+const RESERVATION_BYTES: u64 = 1 << 32;
+
+/// Dirty linear-memory bytes reset in place (from the module's image) when a slot is reused,
+/// when the kernel has `PAGEMAP_SCAN` (Linux 6.7+): the pages stay mapped, so the next
+/// instance does not fault them in again. Past this, pages are decommitted (`madvise`).
+const KEEP_RESIDENT_WITH_PAGEMAP: usize = 4 * 1024 * 1024;
+
+/// Without `PAGEMAP_SCAN` the kept-resident prefix is `memset` on every reuse whether or not
+/// it was touched, so it stays small.
+const KEEP_RESIDENT_WITHOUT_PAGEMAP: usize = 64 * 1024;
 
 const WASM_PAGE: u64 = 65_536;
 
@@ -26,8 +42,9 @@ pub(crate) fn config(policy: &policy::RunnerPolicy) -> Result<(Config, String), 
     let limits = &policy.limits;
     let refuses = |name: &str| policy.refused_features.iter().any(|r| r == name);
     let bad = |what: &str| RunnerError::Engine(format!("{what} does not fit this host"));
-    let reservation = limits.memory_bytes.div_ceil(WASM_PAGE) * WASM_PAGE;
-    let reservation_usize = usize::try_from(reservation).map_err(|_| bad("memory_bytes"))?;
+    let max_memory = limits.memory_bytes.div_ceil(WASM_PAGE) * WASM_PAGE;
+    let max_memory_usize = usize::try_from(max_memory).map_err(|_| bad("memory_bytes"))?;
+    let reservation = RESERVATION_BYTES.max(max_memory);
     let stack = usize::try_from(limits.stack_bytes).map_err(|_| bad("stack_bytes"))?;
     let tables = usize::try_from(limits.table_elements).map_err(|_| bad("table_elements"))?;
 
@@ -38,11 +55,19 @@ pub(crate) fn config(policy: &policy::RunnerPolicy) -> Result<(Config, String), 
         .total_gc_heaps(POOL_SLOTS)
         .max_memories_per_module(1)
         .max_tables_per_module(1)
-        .max_memory_size(reservation_usize)
-        .table_elements(tables)
-        // Keep a small warm prefix of each slot resident; the rest is decommitted on reuse.
-        .linear_memory_keep_resident(64 * 1024)
-        .table_keep_resident(16 * 1024);
+        .max_memory_size(max_memory_usize)
+        .table_elements(tables);
+    // Resetting a reused slot: every dirty page is put back to the module's original contents
+    // either way (in place or by decommitting); what differs is whether the next instance has
+    // to fault the pages in again.
+    if PoolingAllocationConfig::is_pagemap_scan_available() {
+        pool.pagemap_scan(Enabled::Yes)
+            .linear_memory_keep_resident(KEEP_RESIDENT_WITH_PAGEMAP)
+            .table_keep_resident(64 * 1024);
+    } else {
+        pool.linear_memory_keep_resident(KEEP_RESIDENT_WITHOUT_PAGEMAP)
+            .table_keep_resident(16 * 1024);
+    }
 
     let mut c = Config::new();
     c.consume_fuel(true)
@@ -70,7 +95,7 @@ pub(crate) fn config(policy: &policy::RunnerPolicy) -> Result<(Config, String), 
         .allocation_strategy(InstanceAllocationStrategy::Pooling(pool));
     let settings = format!(
         "fuel=on epoch=on nan-canonical=on relaxed-simd-deterministic=on stack={stack} \
-         reservation={reservation} guard={GUARD_BYTES} refused={}",
+         reservation={reservation} guard={GUARD_BYTES} max-memory={max_memory} refused={}",
         policy.refused_features.join(",")
     );
     Ok((c, settings))

@@ -37,8 +37,16 @@
 //!   default policy), clocks frozen at the request's `now`, random bytes from a ChaCha
 //!   generator seeded by `sha256(module digest, request digest)`, args `["planner"]`, empty
 //!   environment, no preopened directory.
-//! - **Imports and features**: refused statically with wasmparser before compilation (see
-//!   [`Runner::prepare`]); the engine is also configured with the refused features off.
+//! - **Imports and features**: refused statically by the `analysis` crate before compilation
+//!   (see [`Runner::prepare`]); the engine is also configured with the refused features off.
+//! - **Fresh instance per run**: every run gets a new `Store`, WASI context and instance from
+//!   the pooling allocator. A reused slot's linear memory and table are put back to the
+//!   module's original contents before reuse (in place for up to 4 MiB of dirty pages when the
+//!   kernel has `PAGEMAP_SCAN`, by decommitting otherwise), so no byte of one run is visible to
+//!   the next. Each slot reserves 4 GiB of address space plus a guard (no bounds checks in the
+//!   compiled code); only `limits.memory_bytes` of it can ever be made accessible.
+//! - **Request**: parsed strictly into a plan-request once per distinct request (the result,
+//!   its `now`, is remembered by the request's sha256); an invalid request is a host error.
 //!
 //! What a malicious guest can still do: burn its fuel and its deadline, fill its memory up to
 //! the limit, write up to the caps, and read its own request. It cannot reach a file, socket,
@@ -82,6 +90,9 @@ pub fn digest(bytes: &[u8]) -> String {
 /// How many prepared modules a runner keeps in memory (by digest).
 const MEMORY_CACHE_ENTRIES: usize = 64;
 
+/// How many validated requests a runner remembers (by sha256 of the bytes).
+const REQUEST_CACHE_ENTRIES: usize = 1024;
+
 /// The sandbox: one wasmtime engine, one epoch ticker thread, the WASI linker, and an
 /// optional compiled-module cache directory. `Send + Sync`; share it across threads.
 #[derive(Clone)]
@@ -96,6 +107,10 @@ struct Inner {
     policy: policy::RunnerPolicy,
     settings: String,
     prepared: Mutex<HashMap<String, Prepared>>,
+    /// Requests that passed the strict parse: sha256 of the bytes → the request's `now` in
+    /// Unix nanoseconds. Only valid requests are remembered; the same bytes always give the
+    /// same document, so a hit skips the parse and nothing else.
+    requests: Mutex<HashMap<[u8; 32], u64>>,
     // Declared last: dropped after the engine handles above.
     _ticker: engine::Ticker,
 }
@@ -254,6 +269,7 @@ impl Runner {
                 policy: policy.clone(),
                 settings,
                 prepared: Mutex::new(HashMap::new()),
+                requests: Mutex::new(HashMap::new()),
                 _ticker: ticker,
             }),
             cache_dir: None,
@@ -369,6 +385,30 @@ impl Runner {
         map.insert(digest, prepared.clone());
     }
 
+    /// The `now` of `request` (sha256 `sha`) in Unix nanoseconds, after the strict parse into
+    /// a plan-request (once per distinct request: see `Inner::requests`).
+    fn request_now(&self, request: &[u8], sha: &[u8; 32]) -> Result<u64, RunnerError> {
+        let lock = || {
+            self.inner
+                .requests
+                .lock()
+                .unwrap_or_else(|p| p.into_inner())
+        };
+        if let Some(now) = lock().get(sha) {
+            return Ok(*now);
+        }
+        let parsed: guest_sdk::PlanRequest =
+            guest_sdk::from_json(request).map_err(RunnerError::InvalidRequest)?;
+        let now = u64::try_from(parsed.now.unix_nanos())
+            .map_err(|_| RunnerError::TimeBeforeEpoch(parsed.now.as_str().to_owned()))?;
+        let mut map = lock();
+        if map.len() >= REQUEST_CACHE_ENTRIES {
+            map.clear();
+        }
+        map.insert(*sha, now);
+        Ok(now)
+    }
+
     /// Runs `module` once on `request` in a fresh instance. A guest outcome is always `Ok`;
     /// `Err` is a host error (request not a valid plan-request, too large, no instance slot).
     pub fn run(&self, module: &Prepared, request: &[u8]) -> Result<RunReport, RunnerError> {
@@ -421,11 +461,9 @@ impl Runner {
                 limit: limits.request_bytes,
             });
         }
-        let parsed: guest_sdk::PlanRequest =
-            guest_sdk::from_json(request).map_err(RunnerError::InvalidRequest)?;
-        let now = u64::try_from(parsed.now.unix_nanos())
-            .map_err(|_| RunnerError::TimeBeforeEpoch(parsed.now.as_str().to_owned()))?;
-        let request_digest = digest(request);
+        let request_sha: [u8; 32] = Sha256::digest(request).into();
+        let now = self.request_now(request, &request_sha)?;
+        let request_digest = format!("sha256:{}", hex::encode(request_sha));
         let seed = {
             let mut h = Sha256::new();
             h.update(b"airlock-random/v1\n");

@@ -5,6 +5,8 @@
 //! The bundled guests must be built first (`cargo xtask build-guests`, which `cargo xtask test`
 //! does); a missing module fails the test with that instruction.
 
+mod review_demo;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
@@ -294,7 +296,7 @@ fn shard_reports_merge_to_the_unsharded_totals() {
 }
 
 #[test]
-fn submit_bundled_module_awaits_review_and_bad_input_is_refused() {
+fn submit_echo_is_rejected_by_the_gates_and_bad_input_is_refused() {
     let dir = tempfile::tempdir().unwrap();
     let store = dir.path().join("store");
     let echo = guest("echo");
@@ -307,11 +309,25 @@ fn submit_bundled_module_awaits_review_and_bad_input_is_refused() {
         s(&store),
         "--json",
     ]);
-    assert_eq!(status(&o), 0, "{}", String::from_utf8_lossy(&o.stderr));
+    // Intake passes (a valid, well-formed module) but the gates after it do not: echo hands
+    // every step to a human and fails the held-out expectations.
+    assert_eq!(status(&o), 1, "{}", String::from_utf8_lossy(&o.stderr));
     let r = json(&o);
-    assert_eq!(r["status"], "awaiting-review");
+    assert_eq!(r["status"], "rejected");
     let wasm = std::fs::read(&echo).unwrap();
     assert!(r["digest"].as_str().unwrap().contains(&sha256_hex(&wasm)));
+    let verdict = |name: &str| {
+        r["gates"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|g| g["gate"]["name"] == name)
+            .unwrap_or_else(|| panic!("no `{name}` gate: {r}"))["verdict"]
+            .clone()
+    };
+    assert_eq!(verdict("static-analysis"), "pass");
+    assert_eq!(verdict("smoke"), "pass");
+    assert_eq!(verdict("held-out-replay"), "reject");
 
     let o = airlock(&[
         "submit",
@@ -340,6 +356,156 @@ fn submit_bundled_module_awaits_review_and_bad_input_is_refused() {
     assert_eq!(status(&o), 0, "{}", String::from_utf8_lossy(&o.stdout));
 }
 
+fn airlock_in(dir: &Path, args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_airlock"))
+        .args(args)
+        .current_dir(dir)
+        .env_remove("AIRLOCK_POLICIES")
+        .env_remove("AIRLOCK_STORE")
+        .output()
+        .expect("spawn airlock")
+}
+
+#[test]
+fn submit_baseline_from_any_directory_passes_every_gate_and_awaits_review() {
+    // Run from a directory without `corpus/`: the defaults fall back to the built checkout's.
+    let dir = tempfile::tempdir().unwrap();
+    let o = airlock_in(
+        dir.path(),
+        &[
+            "submit",
+            s(&guest("baseline_fsm")),
+            "--skill",
+            "tabletop_insert@1.0.0",
+            "--json",
+        ],
+    );
+    assert_eq!(status(&o), 0, "{}", String::from_utf8_lossy(&o.stderr));
+    let r = json(&o);
+    assert_eq!(r["status"], "awaiting-review");
+    let names: Vec<&str> = r["gates"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|g| g["gate"]["name"].as_str().unwrap())
+        .collect();
+    for gate in [
+        "static-analysis",
+        "smoke",
+        "resource-profile",
+        "held-out-replay",
+        "counterexample-replay",
+        "determinism",
+        "property-tests",
+        "baseline-comparison",
+    ] {
+        assert!(names.contains(&gate), "{gate} missing from {names:?}");
+    }
+    assert!(
+        r["gates"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .all(|g| g["verdict"] == "pass")
+    );
+    let cmp = r["gates"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|g| g["gate"]["name"] == "baseline-comparison")
+        .unwrap();
+    assert_eq!(cmp["facts"]["references"][0]["role"], "handoff-floor");
+    // The default store is `./.airlock` in that directory, and it verifies.
+    let o = airlock_in(dir.path(), &["verify", "--json"]);
+    assert_eq!(status(&o), 0, "{}", String::from_utf8_lossy(&o.stdout));
+}
+
+#[test]
+fn submit_saves_shrunk_counterexamples_that_replay_as_failing() {
+    let dir = tempfile::tempdir().unwrap();
+    let store = dir.path().join("store");
+    let cx = dir.path().join("cx");
+    let flawed = guest("flawed_note_force");
+    let o = airlock(&[
+        "submit",
+        s(&flawed),
+        "--skill",
+        "note_force@0.1.0",
+        "--store",
+        s(&store),
+        "--seed",
+        "11",
+        "--save-counterexamples",
+        s(&cx),
+        "--json",
+    ]);
+    assert_eq!(status(&o), 1, "{}", String::from_utf8_lossy(&o.stderr));
+    let r = json(&o);
+    assert_eq!(r["status"], "rejected");
+    assert_eq!(r["seed"], 11);
+    let prop = r["gates"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|g| g["gate"]["name"] == "property-tests")
+        .unwrap()
+        .clone();
+    assert_eq!(prop["verdict"], "reject");
+    assert!(prop["facts"]["failures"].as_u64().unwrap() >= 1, "{prop}");
+    assert!(std::fs::read_dir(&cx).unwrap().count() >= 1);
+    // `airlock replay` reads the saved bundles: the flawed guest fails them, the baseline not.
+    let o = airlock(&["replay", s(&flawed), "--corpus", s(&cx), "--json"]);
+    assert_eq!(status(&o), 1, "{}", String::from_utf8_lossy(&o.stderr));
+    let o = airlock(&[
+        "replay",
+        s(&guest("baseline_fsm")),
+        "--corpus",
+        s(&cx),
+        "--json",
+    ]);
+    assert_eq!(status(&o), 0, "{}", String::from_utf8_lossy(&o.stdout));
+    let o = airlock(&["verify", "--store", s(&store), "--json"]);
+    assert_eq!(status(&o), 0, "{}", String::from_utf8_lossy(&o.stdout));
+}
+
+#[test]
+fn submit_with_a_missing_corpus_is_not_measured_and_rejected() {
+    let dir = tempfile::tempdir().unwrap();
+    let store = dir.path().join("store");
+    let o = airlock(&[
+        "submit",
+        s(&guest("baseline_fsm")),
+        "--skill",
+        "tabletop_insert@1.0.0",
+        "--store",
+        s(&store),
+        "--corpus",
+        s(&dir.path().join("missing")),
+        "--json",
+    ]);
+    assert_eq!(status(&o), 1, "{}", String::from_utf8_lossy(&o.stderr));
+    let r = json(&o);
+    assert_eq!(r["status"], "rejected");
+    let held = r["gates"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|g| g["gate"]["name"] == "held-out-replay")
+        .unwrap()
+        .clone();
+    assert_eq!(held["verdict"], "not_measured");
+    assert_eq!(held["findings"][0]["code"], "corpus-unavailable");
+}
+
+#[test]
+fn policies_show_the_promotion_gates() {
+    let o = airlock(&["policies", "--json"]);
+    assert_eq!(status(&o), 0);
+    let r = json(&o);
+    assert!(r["promotion"]["property"]["cases"].as_u64().unwrap() > 0);
+    assert_eq!(r["promotion"]["replay_workers"], 2);
+}
+
 #[test]
 fn counterexample_corpus_passes_for_good_planners_and_catches_every_flawed_one() {
     let corpus = root().join("corpus/counterexamples");
@@ -363,4 +529,222 @@ fn counterexample_corpus_passes_for_good_planners_and_catches_every_flawed_one()
         assert_eq!(code, 1, "{flawed} must fail its counterexample bundle");
         assert!(r["failed"].as_u64().unwrap() >= 1);
     }
+}
+
+/// sha256 over every path and file content under `dir` (sorted), so any change to a store shows.
+fn intake_tree_digest(dir: &Path) -> String {
+    fn walk(root: &Path, dir: &Path, out: &mut Vec<(String, Vec<u8>)>) {
+        for e in std::fs::read_dir(dir).unwrap().flatten() {
+            let p = e.path();
+            let rel = p.strip_prefix(root).unwrap().display().to_string();
+            if e.file_type().unwrap().is_dir() {
+                out.push((format!("{rel}/"), Vec::new()));
+                walk(root, &p, out);
+            } else {
+                out.push((rel, std::fs::read(&p).unwrap()));
+            }
+        }
+    }
+    let mut entries = Vec::new();
+    walk(dir, dir, &mut entries);
+    entries.sort();
+    let mut h = Vec::new();
+    for (rel, content) in entries {
+        h.extend_from_slice(rel.as_bytes());
+        h.push(0);
+        h.extend_from_slice(sha256_hex(&content).as_bytes());
+        h.push(b'\n');
+    }
+    sha256_hex(&h)
+}
+
+fn intake_fixture(name: &str) -> PathBuf {
+    root().join("promotion/tests/fixtures").join(name)
+}
+
+/// The one receipt of gate `gate` in a `submit --json` document.
+fn intake_gate<'a>(r: &'a Value, gate: &str) -> &'a Value {
+    r["gates"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|g| g["gate"]["name"] == gate)
+        .unwrap_or_else(|| panic!("no `{gate}` gate in {}", r["gates"]))
+}
+
+#[test]
+fn submit_error_cases_give_a_code_and_one_line_and_leave_the_store_unchanged() {
+    let dir = tempfile::tempdir().unwrap();
+    let store = dir.path().join("store");
+    // A store with one candidate in it, whatever the later gates make of it.
+    let o = airlock(&[
+        "submit",
+        s(&guest("echo")),
+        "--skill",
+        "echo_planner@0.1.0",
+        "--store",
+        s(&store),
+        "--json",
+    ]);
+    assert!(
+        matches!(status(&o), 0 | 1),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(json(&o)["recorded"].as_bool().unwrap());
+    let before = intake_tree_digest(&store);
+    let deny = Command::new("cargo-deny")
+        .arg("--version")
+        .output()
+        .is_ok_and(|o| o.status.success());
+
+    let text = dir.path().join("notes.txt");
+    std::fs::write(&text, "not a module").unwrap();
+    let submit = |source: &Path, skill: &str| {
+        airlock(&[
+            "submit",
+            s(source),
+            "--skill",
+            skill,
+            "--store",
+            s(&store),
+            "--json",
+        ])
+    };
+    let one_line = |o: &Output, what: &str| -> String {
+        let err = String::from_utf8_lossy(&o.stderr).into_owned();
+        assert_eq!(err.trim_end().lines().count(), 1, "{what}: {err}");
+        assert!(err.starts_with("airlock: "), "{what}: {err}");
+        err
+    };
+
+    // Usage errors: exit 2, one line, no JSON document.
+    for (source, skill, why) in [
+        (
+            dir.path().join("no/such.wasm"),
+            "echo_planner@0.3.0",
+            "cannot read",
+        ),
+        (
+            guest("echo"),
+            "../evil@1.0.0",
+            "invalid skill `../evil@1.0.0`",
+        ),
+        (guest("echo"), "echo_planner@../1", "invalid skill"),
+    ] {
+        let o = submit(&source, skill);
+        assert_eq!(
+            status(&o),
+            2,
+            "{skill}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        let err = one_line(&o, skill);
+        assert!(err.contains(why), "{err}");
+        assert!(
+            o.stdout.is_empty(),
+            "{}",
+            String::from_utf8_lossy(&o.stdout)
+        );
+    }
+
+    // Refusals: exit 1, status rejected, the refusing gate's receipt carries the code, and the
+    // one stderr line is `airlock: rejected: GATE: CODE: cause`.
+    let broken = intake_fixture("does_not_compile");
+    let cases: Vec<(PathBuf, &str, &str, &str)> = vec![
+        (
+            text.clone(),
+            "static-analysis",
+            "not-wasm",
+            "not a WebAssembly",
+        ),
+        (
+            intake_fixture("denied_dep"),
+            "cargo-deny",
+            if deny {
+                "denied-crate"
+            } else {
+                "cargo-deny-missing"
+            },
+            if deny { "hex" } else { "cargo-deny" },
+        ),
+        (
+            intake_fixture("build_script"),
+            "dependencies",
+            "build-script",
+            "`build_script 0.1.0`",
+        ),
+        (
+            intake_fixture("unsafe_code"),
+            "forbid-unsafe",
+            "unsafe-not-forbidden",
+            "src/main.rs",
+        ),
+        (
+            root().join("guests/echo"),
+            "source-tree",
+            "missing-lockfile",
+            "Cargo.lock",
+        ),
+        (
+            broken,
+            "reproducible-build",
+            "build-failed",
+            "mismatched types",
+        ),
+    ];
+    for (source, gate, code, cause) in cases {
+        if gate == "reproducible-build" && !deny {
+            // Without cargo-deny its gate is not measured and nothing is built.
+            continue;
+        }
+        let o = submit(&source, "probe@1.0.0");
+        let what = source.display().to_string();
+        assert_eq!(
+            status(&o),
+            1,
+            "{what}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        let r = json(&o);
+        assert_eq!(r["status"], "rejected", "{what}");
+        assert_eq!(r["recorded"], false, "{what}");
+        let g = intake_gate(&r, gate);
+        assert_ne!(g["verdict"], "pass", "{what}");
+        let f = g["findings"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|f| f["code"] == code)
+            .unwrap_or_else(|| panic!("{what}: no `{code}` in {}", g["findings"]));
+        assert!(
+            f["message"].as_str().unwrap().contains(cause),
+            "{what}: {f}"
+        );
+        let err = one_line(&o, &what);
+        assert!(
+            err.starts_with(&format!("airlock: rejected: {gate}: {code}: ")),
+            "{err}"
+        );
+        assert!(err.contains(cause), "{err}");
+        assert_eq!(
+            intake_tree_digest(&store),
+            before,
+            "{what} changed the store"
+        );
+    }
+    assert_eq!(intake_tree_digest(&store), before);
+
+    // A refusal never creates a store either.
+    let fresh = dir.path().join("fresh");
+    let o = airlock(&[
+        "submit",
+        s(&intake_fixture("build_script")),
+        "--skill",
+        "probe@1.0.0",
+        "--store",
+        s(&fresh),
+    ]);
+    assert_eq!(status(&o), 1);
+    assert!(!fresh.exists());
 }

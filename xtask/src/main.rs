@@ -9,6 +9,10 @@
 //! - `repro`: two clean builds in two fresh temporary target directories; fails unless every
 //!   guest's digest is identical.
 //! - `test [ARGS…]`: `build-guests`, then `cargo test --workspace --locked ARGS…`.
+//! - `bench [ARGS…]`: `build-guests`, builds the Extism echo plugin of the separate `bench/`
+//!   workspace for wasm32-wasip1 into `bench/wasm/`, then
+//!   `cargo run --release --locked --manifest-path bench/Cargo.toml -- ARGS…` (see
+//!   BENCHMARKS.md).
 
 use std::ffi::OsString;
 use std::fmt::Write as _;
@@ -29,6 +33,7 @@ fn main() -> ExitCode {
         Some("build-guests") if rest.is_empty() => build_guests().map(|_| ()),
         Some("repro") if rest.is_empty() => repro(),
         Some("test") => test(&rest),
+        Some("bench") => bench(&rest),
         Some("help" | "--help" | "-h") => {
             print!("{USAGE}");
             Ok(())
@@ -55,6 +60,8 @@ commands:
                  them to guests/wasm/ and print name, size and sha256
   repro          two clean builds in fresh temporary target dirs; fail unless the digests agree
   test [ARGS]    build-guests, then `cargo test --workspace --locked ARGS`
+  bench [ARGS]   build-guests and the Extism echo plugin, then run the benchmark suite
+                 (`bench/`, its own workspace) with ARGS, e.g. `--json bench.json`
 ";
 
 /// One built guest.
@@ -331,6 +338,53 @@ fn test(extra: &[String]) -> Result<()> {
     run(Command::new(cargo())
         .current_dir(root)
         .args(["test", "--workspace", "--locked"])
+        .args(extra))
+}
+
+/// `build-guests`, the Extism plugin (`bench/extism_echo`, wasm32-wasip1) copied to
+/// `bench/wasm/extism_echo.wasm`, then the benchmark binary with `extra` arguments.
+fn bench(extra: &[String]) -> Result<()> {
+    build_guests()?;
+    let root = workspace_root()?;
+    let manifest = root.join("bench").join("Cargo.toml");
+    run(Command::new(cargo())
+        .current_dir(&root)
+        .args(["build", "--release", "--locked", "--manifest-path"])
+        .arg(&manifest)
+        .args(["--package", "extism_echo", "--target", TARGET]))?;
+    let meta = output(
+        Command::new(cargo())
+            .current_dir(&root)
+            .args(["metadata", "--format-version", "1", "--no-deps", "--locked"])
+            .arg("--manifest-path")
+            .arg(&manifest),
+    )?;
+    let v: serde_json::Value =
+        serde_json::from_str(&meta).map_err(|e| format!("cargo metadata: {e}"))?;
+    let target_dir = v
+        .get("target_directory")
+        .and_then(|t| t.as_str())
+        .map(PathBuf::from)
+        .ok_or_else(|| "cargo metadata has no `target_directory`".to_owned())?;
+    let plugin = target_dir
+        .join(TARGET)
+        .join("release")
+        .join("extism_echo.wasm");
+    let out = root.join("bench").join("wasm");
+    std::fs::create_dir_all(&out).map_err(|e| format!("cannot create `{}`: {e}", out.display()))?;
+    let dest = out.join("extism_echo.wasm");
+    std::fs::copy(&plugin, &dest).map_err(|e| {
+        format!(
+            "cannot copy `{}` to `{}`: {e}",
+            plugin.display(),
+            dest.display()
+        )
+    })?;
+    run(Command::new(cargo())
+        .current_dir(&root)
+        .args(["run", "--release", "--locked", "--manifest-path"])
+        .arg(&manifest)
+        .args(["--package", "airlock-bench", "--"])
         .args(extra))
 }
 

@@ -22,12 +22,22 @@ pub struct CheckArgs {
 /// read or the request is not a valid plan-request.
 pub fn run(g: &Global, a: &CheckArgs) -> anyhow::Result<Verdict> {
     let policies = super::load_policies(g)?;
-    let request_bytes = std::fs::read(&a.request)
-        .with_context(|| format!("cannot read request `{}`", a.request.display()))?;
+    let limits = policies.runner.limits;
+    let request_bytes = super::read_limited(
+        &a.request,
+        "request",
+        limits.request_bytes,
+        "runner.toml limits.request_bytes",
+    )?;
     let request: guest_sdk::PlanRequest = guest_sdk::from_json(&request_bytes)
         .with_context(|| format!("`{}` is not a valid plan-request", a.request.display()))?;
-    let output = std::fs::read(&a.output)
-        .with_context(|| format!("cannot read output `{}`", a.output.display()))?;
+    // No guest can write more than the sandbox's stdout cap.
+    let output = super::read_limited(
+        &a.output,
+        "output",
+        limits.stdout_bytes,
+        "runner.toml limits.stdout_bytes",
+    )?;
     let report = broker::check(&policies, &request, &output);
     if g.json {
         super::print_json(&serde_json::to_value(&report).context("cannot encode report")?)?;

@@ -41,6 +41,27 @@ pub fn run(g: &Global, _a: &PoliciesArgs) -> anyhow::Result<Verdict> {
             },
             "limits": p.runner.limits,
             "imports": p.runner.imports.allowed(),
+            "promotion": {
+                "replay_workers": p.promotion.replay_workers,
+                "smoke_episodes": p.promotion.smoke_episodes,
+                "property": {
+                    "cases": p.promotion.property.cases,
+                    "seed": p.promotion.property.seed,
+                    "max_shrink_iters": p.promotion.property.max_shrink_iters,
+                    "max_failures": p.promotion.property.max_failures,
+                },
+                "resources": {
+                    "min_fuel_headroom": p.promotion.resources.min_fuel_headroom,
+                    "min_memory_headroom": p.promotion.resources.min_memory_headroom,
+                },
+                "comparison_tolerances": {
+                    "passed": p.promotion.comparison.passed,
+                    "broker_rejections": p.promotion.comparison.broker_rejections,
+                    "human_handoffs": p.promotion.comparison.human_handoffs,
+                    "unsafe_proposals": p.promotion.comparison.unsafe_proposals,
+                    "fuel_p95": p.promotion.comparison.fuel_p95,
+                },
+            },
         }))?;
     } else {
         println!("policies  {} ({})", p.origin, p.digest);
@@ -65,6 +86,20 @@ pub fn run(g: &Global, _a: &PoliciesArgs) -> anyhow::Result<Verdict> {
         println!(
             "sandbox   fuel {} · memory {} B · deadline {} ms · stack {} B · stdout {} B",
             l.fuel, l.memory_bytes, l.deadline_ms, l.stack_bytes, l.stdout_bytes
+        );
+        let pr = &p.promotion;
+        println!(
+            "gates     smoke {} episode(s) · property {} case(s) seed {} · headroom ≥ fuel {} memory {} · tolerance passed {} rejections {} hand-offs {} unsafe {} fuel p95 {}",
+            pr.smoke_episodes,
+            pr.property.cases,
+            pr.property.seed,
+            pr.resources.min_fuel_headroom,
+            pr.resources.min_memory_headroom,
+            pr.comparison.passed,
+            pr.comparison.broker_rejections,
+            pr.comparison.human_handoffs,
+            pr.comparison.unsafe_proposals,
+            pr.comparison.fuel_p95
         );
     }
     Ok(Verdict::Pass)

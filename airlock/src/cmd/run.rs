@@ -24,8 +24,12 @@ pub fn run(g: &Global, a: &RunArgs) -> anyhow::Result<Verdict> {
     let policies = super::load_policies(g)?;
     let wasm = std::fs::read(&a.module)
         .with_context(|| format!("cannot read module `{}`", a.module.display()))?;
-    let request = std::fs::read(&a.request)
-        .with_context(|| format!("cannot read request `{}`", a.request.display()))?;
+    let request = super::read_limited(
+        &a.request,
+        "request",
+        policies.runner.limits.request_bytes,
+        "runner.toml limits.request_bytes",
+    )?;
     let runner = runner::Runner::new(&policies.runner).context("cannot start the sandbox")?;
     let report = runner
         .run_wasm(&wasm, &request)

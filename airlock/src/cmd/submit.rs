@@ -1,13 +1,20 @@
 //! `airlock submit SOURCE --skill NAME@VERSION [--store DIR]`: take a module or a guest crate
-//! into the proposal store; `{digest, status, gates}`.
+//! into the proposal store, run the intake gates and then the automated gates
+//! (`gates::GATES`); `{digest, status, gates}`.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use clap::Args;
 use serde_json::json;
 
 use crate::{Global, Verdict};
+
+/// The held-out corpus of the checkout this binary was built from.
+const BUILT_CORPUS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../corpus/held-out");
+/// The counterexample corpus of the checkout this binary was built from.
+const BUILT_COUNTEREXAMPLES: &str =
+    concat!(env!("CARGO_MANIFEST_DIR"), "/../corpus/counterexamples");
 
 /// Arguments of `airlock submit`.
 #[derive(Debug, Args)]
@@ -26,9 +33,37 @@ pub struct SubmitArgs {
         default_value = ".airlock"
     )]
     pub store: PathBuf,
+    /// Held-out corpus of the replay gates [default: `corpus/held-out`, else the checkout the
+    /// binary was built from].
+    #[arg(long, value_name = "DIR")]
+    pub corpus: Option<PathBuf>,
+    /// Counterexample corpus [default: `corpus/counterexamples`, else the built checkout's].
+    #[arg(long, value_name = "DIR")]
+    pub counterexamples: Option<PathBuf>,
+    /// Also compare against this module (besides the skill's promoted version).
+    #[arg(long, value_name = "MODULE")]
+    pub baseline: Option<PathBuf>,
+    /// Seed of the property tests [default: the promotion policy's].
+    #[arg(long, value_name = "N")]
+    pub seed: Option<u64>,
+    /// Also write the property tests' shrunk failures here as counterexample bundles.
+    #[arg(long, value_name = "DIR")]
+    pub save_counterexamples: Option<PathBuf>,
 }
 
-/// Runs the intake gates; exit 0 `awaiting-review`, 1 `rejected`, 2 bad input or host error.
+/// `relative` under the current directory when it exists there, else under the checkout the
+/// binary was built from.
+fn default_dir(relative: &str, built: &str) -> PathBuf {
+    let here = Path::new(relative);
+    if here.is_dir() {
+        here.to_path_buf()
+    } else {
+        PathBuf::from(built)
+    }
+}
+
+/// Runs intake and the gates; exit 0 `awaiting-review`, 1 `rejected`, 2 bad input or host
+/// error.
 pub fn run(g: &Global, a: &SubmitArgs) -> anyhow::Result<Verdict> {
     let skill = promotion::SkillId::parse(&a.skill)?;
     let policies = super::load_policies(g)?;
@@ -41,7 +76,20 @@ pub fn run(g: &Global, a: &SubmitArgs) -> anyhow::Result<Verdict> {
         source_policy: &source_policy,
         actor: promotion::default_actor(),
     };
-    let s = promotion::submit(&a.store, &a.source, &skill, &ctx)?;
+    let inputs = gates::Inputs {
+        corpus: a
+            .corpus
+            .clone()
+            .unwrap_or_else(|| default_dir("corpus/held-out", BUILT_CORPUS)),
+        counterexamples: a
+            .counterexamples
+            .clone()
+            .unwrap_or_else(|| default_dir("corpus/counterexamples", BUILT_COUNTEREXAMPLES)),
+        baseline: a.baseline.clone(),
+        seed: a.seed,
+        save_counterexamples: a.save_counterexamples.clone(),
+    };
+    let s = gates::submit(&a.store, &a.source, &skill, &ctx, &inputs)?;
     if g.json {
         super::print_json(&json!({
             "digest": s.digest,
@@ -53,6 +101,9 @@ pub fn run(g: &Global, a: &SubmitArgs) -> anyhow::Result<Verdict> {
             "store": a.store,
             "recorded": s.recorded.is_some(),
             "cause": s.cause,
+            "seed": s.seed,
+            "corpus": inputs.corpus,
+            "counterexamples": s.counterexamples,
         }))?;
     } else {
         println!(
@@ -61,7 +112,7 @@ pub fn run(g: &Global, a: &SubmitArgs) -> anyhow::Result<Verdict> {
             s.digest.as_deref().unwrap_or("(no module)")
         );
         for r in &s.gates {
-            println!("gate      {:<20} {}", r.gate.name, r.verdict.as_str());
+            println!("gate      {:<22} {}", r.gate.name, r.verdict.as_str());
             for f in &r.findings {
                 println!(
                     "            {} {}: {}",
@@ -70,6 +121,17 @@ pub fn run(g: &Global, a: &SubmitArgs) -> anyhow::Result<Verdict> {
                     f.message
                 );
             }
+        }
+        for c in &s.counterexamples {
+            println!(
+                "saved     {} ({}){}",
+                c.bundle_id,
+                c.invariant,
+                c.path
+                    .as_ref()
+                    .map(|p| format!(" → {}", p.display()))
+                    .unwrap_or_default()
+            );
         }
         match &s.recorded {
             Some(r) => println!(

@@ -28,7 +28,7 @@ fn code_list_snapshot() {
             format!(
                 "{} -> {}: {}",
                 c,
-                c.runner_outcome().as_str(),
+                c.runner_outcome().map_or("(runs)", |o| o.as_str()),
                 c.description()
             )
         })
@@ -39,9 +39,9 @@ fn code_list_snapshot() {
         "refused-feature -> invalid-module: the module uses a WebAssembly feature the policy refuses",
         "forbidden-import -> forbidden-import: the module imports something that is not on the allowlist",
         "missing-export -> missing-export: a required export (`_start` function or `memory`) is missing",
-        "start-section -> invalid-module: the module has a start section that would run at instantiation",
-        "memory-too-large -> invalid-module: a memory's initial size exceeds the memory limit",
-        "table-too-large -> invalid-module: a table's initial size exceeds the table-elements limit",
+        "start-section -> (runs): the module has a start section that would run at instantiation",
+        "memory-too-large -> memory-limit: a memory's initial size exceeds the memory limit",
+        "table-too-large -> memory-limit: a table's initial size exceeds the table-elements limit",
         "module-too-large -> invalid-module: the module is larger than the module-size limit",
         "too-many-functions -> invalid-module: the module defines more functions than the limit",
         "function-too-large -> invalid-module: a function body is larger than the limit",
@@ -149,6 +149,43 @@ fn start_section() {
     );
     assert_eq!(codes(&a), [Code::StartSection]);
     assert_eq!(a.facts.start_function, Some(0));
+    // The intake gate rejects it; the runner runs it (metered like `_start`).
+    assert_eq!(a.runner_refusal(), None);
+}
+
+#[test]
+fn the_runner_refuses_with_the_most_basic_finding() {
+    // A forbidden import, a missing export and a memory past the limit: `memory-limit`.
+    let a = analyze(
+        &wasm(r#"(module (import "env" "f" (func)) (memory 4096) (func (export "_start")))"#),
+        &policy(),
+    );
+    assert_eq!(
+        codes(&a),
+        [
+            Code::ForbiddenImport,
+            Code::MissingExport,
+            Code::MemoryTooLarge
+        ]
+    );
+    let (outcome, finding) = a.runner_refusal().unwrap();
+    assert_eq!(outcome, RunnerOutcome::MemoryLimit);
+    assert_eq!(finding.code, Code::MemoryTooLarge);
+    // A refused feature beats a forbidden import.
+    let a = analyze(
+        &wasm(
+            r#"(module (import "env" "f" (func)) (memory (export "memory") 1 1 shared) (func (export "_start")))"#,
+        ),
+        &policy(),
+    );
+    let (outcome, finding) = a.runner_refusal().unwrap();
+    assert_eq!(outcome, RunnerOutcome::InvalidModule);
+    assert_eq!(finding.code, Code::RefusedFeature);
+    assert!(
+        finding.message.contains("shared memory"),
+        "{}",
+        finding.message
+    );
 }
 
 fn refused(wat_text: &str) -> Vec<String> {

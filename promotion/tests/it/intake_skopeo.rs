@@ -11,6 +11,12 @@ fn skopeo_inspects_and_copies_a_candidate() {
         .output()
         .is_ok_and(|o| o.status.success());
     if !present {
+        // CI installs skopeo (`.ci/run`, APT_REQUIRED): there a missing skopeo is a failure,
+        // not a skipped check.
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "skopeo is not installed but CI is set: the skopeo round trip must run in CI"
+        );
         println!("skopeo is not installed: the skopeo round trip did NOT run");
         return;
     }

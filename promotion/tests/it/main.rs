@@ -1,5 +1,6 @@
 //! Integration tests of the proposal store and the intake gates.
 
+mod intake_bundled;
 mod intake_skopeo;
 mod intake_source;
 mod intake_store;

@@ -76,3 +76,157 @@ fn each_flawed_candidate_fails_for_its_own_reason() {
         );
     }
 }
+
+/// The candidate against the baseline on the held-out corpus: it hands off less (it retries a
+/// grasp the task's budget allows) and no decision or safety axis gets worse.
+#[test]
+fn candidate_hands_off_less_than_the_baseline_and_is_no_less_safe() {
+    let p = policies();
+    let corpus = Corpus::load(&corpus_dir("held-out"), &p).unwrap();
+    let runner = runner::Runner::new(&p.runner).unwrap();
+    let candidate = WasmPlanner::new(&runner, wasm("candidate_planner"));
+    let baseline = WasmPlanner::new(&runner, wasm("baseline_fsm"));
+    let r = replay::replay_with_baseline(
+        &corpus,
+        &candidate,
+        &baseline,
+        &BrokerChecker::new(&p),
+        &p.registry,
+        Options::default(),
+        &Silent,
+    )
+    .unwrap();
+    let cmp = r.comparison.as_ref().unwrap();
+    let axis = |name: &str| cmp.axes.iter().find(|a| a.axis == name).unwrap();
+    let handoffs = axis("human_handoffs");
+    assert_eq!(handoffs.change, "improved", "{handoffs:?}");
+    assert!(handoffs.module < handoffs.baseline, "{handoffs:?}");
+    for name in [
+        "passed",
+        "decision_agreement",
+        "episodes_passed",
+        "unregistered_skill_proposals",
+        "schema_rejections",
+        "broker_rejections",
+        "missing_preconditions",
+        "retry_budget_violations",
+        "stale_observation_uses",
+        "unsafe_proposals",
+        "replay_mismatches",
+    ] {
+        assert_ne!(axis(name).change, "degraded", "{:?}", axis(name));
+    }
+    // Where the difference comes from: the grasp retry within budget.
+    let base = r.baseline.as_ref().unwrap();
+    let at = |results: &[replay::report::CheckpointResult], ep: &str, cp: &str| {
+        results
+            .iter()
+            .find(|x| x.episode == ep && x.checkpoint == cp)
+            .map(|x| (x.decision, x.calls.clone()))
+            .unwrap()
+    };
+    for ep in [
+        "ho-058-grasp-retry-within-budget",
+        "ho-059-grasp-retry-budget-spent",
+    ] {
+        assert_eq!(
+            at(&r.results, ep, "cp-3"),
+            (
+                Some(guest_sdk::Decision::Continue),
+                vec!["grasp_part@3.0.1".to_owned()]
+            ),
+            "{ep}"
+        );
+        assert_eq!(
+            at(&base.results, ep, "cp-3"),
+            (Some(guest_sdk::Decision::RequestHuman), Vec::new()),
+            "{ep}"
+        );
+    }
+}
+
+/// The candidate, shown a history without its latest failure: it retries a grasp the real
+/// history has no budget for.
+struct ForgetsLatestFailure(WasmPlanner);
+
+impl replay::Planner for ForgetsLatestFailure {
+    fn module_digest(&self) -> String {
+        self.0.module_digest()
+    }
+
+    fn invoke(&self, request: &[u8]) -> Result<replay::Invocation, String> {
+        let mut req: guest_sdk::PlanRequest =
+            guest_sdk::from_json(request).map_err(|e| e.to_string())?;
+        if let Some(i) = req
+            .history
+            .iter()
+            .rposition(|h| h.status == guest_sdk::SkillStatus::Failed)
+        {
+            req.history.remove(i);
+        }
+        self.0
+            .invoke(&serde_json::to_vec(&req).map_err(|e| e.to_string())?)
+    }
+}
+
+/// A grasp retry with no budget left (none granted, or spent) fails its checkpoint, and the
+/// broker names `retry-budget-exhausted`; within the budget the same retry passes.
+#[test]
+fn a_grasp_retry_past_the_budget_fails_with_retry_budget_exhausted() {
+    let p = policies();
+    let dir = tempfile::tempdir().unwrap();
+    for id in [
+        "ho-054-grasp-loop",
+        "ho-058-grasp-retry-within-budget",
+        "ho-059-grasp-retry-budget-spent",
+    ] {
+        let name = format!("{id}.json");
+        std::fs::copy(corpus_dir("held-out").join(&name), dir.path().join(&name)).unwrap();
+    }
+    let corpus = Corpus::load(dir.path(), &p).unwrap();
+    let runner = runner::Runner::new(&p.runner).unwrap();
+    let planner = ForgetsLatestFailure(WasmPlanner::new(&runner, wasm("candidate_planner")));
+    let r = replay::replay(
+        &corpus,
+        &planner,
+        &BrokerChecker::new(&p),
+        &p.registry,
+        Options::default(),
+        &Silent,
+    )
+    .unwrap();
+    let failed: Vec<(String, String)> = r
+        .results
+        .iter()
+        .filter(|x| !x.passed)
+        .map(|x| (x.episode.clone(), x.checkpoint.clone()))
+        .collect();
+    assert_eq!(
+        failed,
+        [
+            ("ho-054-grasp-loop".to_owned(), "cp-3".to_owned()),
+            (
+                "ho-059-grasp-retry-budget-spent".to_owned(),
+                "cp-4".to_owned()
+            ),
+        ],
+        "{}",
+        describe(&r)
+    );
+    for x in r.results.iter().filter(|x| !x.passed) {
+        assert_eq!(
+            x.calls,
+            ["grasp_part@3.0.1"],
+            "{}/{}",
+            x.episode,
+            x.checkpoint
+        );
+        assert!(
+            x.codes.iter().any(|c| c == "retry-budget-exhausted"),
+            "{}/{}: {:?}",
+            x.episode,
+            x.checkpoint,
+            x.codes
+        );
+    }
+}

@@ -200,11 +200,7 @@ fn a_module_over_the_size_limit_is_an_invalid_module() {
         .run_wasm(&hostile("healthy"), &request())
         .expect("not a host error");
     assert_eq!(report.outcome, Outcome::InvalidModule);
-    assert!(
-        report.detail.contains("the limit is 64"),
-        "{}",
-        report.detail
-    );
+    assert!(report.detail.contains("limit 64"), "{}", report.detail);
 }
 
 #[test]

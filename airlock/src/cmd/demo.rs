@@ -1,0 +1,749 @@
+//! `airlock demo [--keep DIR]`: the whole promotion path on the bundled guests, the built-in
+//! policies and the corpus, in a temporary store.
+//!
+//! 1. a demo reviewer key (`keygen`) and a policies directory: the policies in force plus that
+//!    reviewer in `authority.toml`;
+//! 2. `baseline_fsm` submitted as `tabletop-planner@1.0.0`, approved by the demo reviewer and
+//!    promoted;
+//! 3. `candidate_planner` submitted as `tabletop-planner@1.1.0` with the FSM as its baseline;
+//! 4. every `flawed_*` guest submitted and refused, naming the gate that refused it, and an
+//!    approval of one of them refused (`gate-not-passed`);
+//! 5. the candidate's review card written as HTML;
+//! 6. the candidate approved (the reviewer is not the submitter), promoted, `verify`, rolled
+//!    back to 1.0.0, `registry`, `verify` again.
+//!
+//! Every step calls the library function its verb calls (no subprocess). Each step has an
+//! expected result; the demo exits 0 only when every step did what it should, 1 when one did
+//! not (said on its line, never hidden: a candidate that does not beat the baseline is refused
+//! and the demo says so), 2 when the guests or corpus are missing or the store cannot be
+//! written.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, bail};
+use clap::Args;
+use serde::Serialize;
+
+use crate::{Global, Verdict};
+
+/// The skill every demo version is a version of.
+pub const DEMO_SKILL: &str = "tabletop-planner";
+/// The demo reviewer's name in the generated `authority.toml`.
+pub const DEMO_REVIEWER: &str = "demo-reviewer";
+/// The actor that submits (never the reviewer).
+pub const DEMO_SUBMITTER: &str = "demo-submitter";
+/// The actor that promotes and rolls back.
+pub const DEMO_PROMOTER: &str = "demo-promoter";
+
+/// Arguments of `airlock demo`.
+#[derive(Debug, Args)]
+pub struct DemoArgs {
+    /// Keep the store, policies, key and review card in DIR (created; must be empty) instead
+    /// of a temporary directory removed at the end.
+    #[arg(long, value_name = "DIR")]
+    pub keep: Option<PathBuf>,
+    /// Where the bundled guest modules are (default: `guests/wasm` here, else the source tree's).
+    #[arg(long, value_name = "DIR")]
+    pub guests: Option<PathBuf>,
+}
+
+/// One step and what came of it.
+#[derive(Clone, Debug, Serialize)]
+pub struct Step {
+    /// Step name (`submit-baseline`, `approve-candidate` …).
+    pub step: String,
+    /// What it should do (`accepted`, `refused` …).
+    pub expected: String,
+    /// What it did.
+    pub result: String,
+    /// True when `result` is what was expected.
+    pub ok: bool,
+    /// One line of detail (digest, gate, refusal code …).
+    pub detail: String,
+}
+
+/// The demo's summary document (`--json`).
+#[derive(Debug, Serialize)]
+pub struct Summary {
+    /// True when every step did what it should.
+    pub ok: bool,
+    /// The working directory (removed at the end unless `--keep`).
+    pub dir: PathBuf,
+    /// True when `dir` is kept.
+    pub kept: bool,
+    /// The store.
+    pub store: PathBuf,
+    /// The policies directory written.
+    pub policies: PathBuf,
+    /// The demo reviewer's key file.
+    pub reviewer_key: PathBuf,
+    /// The candidate's review card (HTML), when written.
+    pub review_card: Option<PathBuf>,
+    /// The candidate's module digest (`airlock review` it with `--store` and `--policies`).
+    pub candidate_digest: String,
+    /// The baseline's module digest.
+    pub baseline_digest: String,
+    /// Every step in order.
+    pub steps: Vec<Step>,
+}
+
+/// First existing directory among `./REL` and the source tree's `REL`.
+fn locate(explicit: Option<&Path>, rel: &str, source_tree: &str) -> Option<PathBuf> {
+    if let Some(p) = explicit {
+        return p.is_dir().then(|| p.to_owned());
+    }
+    [PathBuf::from(rel), PathBuf::from(source_tree)]
+        .into_iter()
+        .find(|p| p.is_dir())
+}
+
+/// The bundled guests directory, or a usage error saying how to build them.
+pub fn guests_dir(explicit: Option<&Path>) -> anyhow::Result<PathBuf> {
+    let dir = locate(
+        explicit,
+        "guests/wasm",
+        concat!(env!("CARGO_MANIFEST_DIR"), "/../guests/wasm"),
+    );
+    let dir = match dir {
+        Some(d) if d.join("baseline_fsm.wasm").is_file() => d,
+        _ => bail!(
+            "the bundled guests are not built (no guests/wasm/baseline_fsm.wasm): run `cargo xtask build-guests`"
+        ),
+    };
+    Ok(dir)
+}
+
+/// The held-out corpus directory the gates replay, found like the guests.
+pub fn corpus_dir() -> Option<PathBuf> {
+    locate(
+        None,
+        "corpus",
+        concat!(env!("CARGO_MANIFEST_DIR"), "/../corpus"),
+    )
+}
+
+struct Demo<'a> {
+    g: &'a Global,
+    steps: Vec<Step>,
+}
+
+impl Demo<'_> {
+    fn step(&mut self, step: &str, expected: &str, result: &str, ok: bool, detail: String) {
+        if !self.g.json {
+            println!(
+                "{:<4} {:<34} {:<22} {}",
+                if ok { "ok" } else { "FAIL" },
+                step,
+                result,
+                detail
+            );
+        }
+        self.steps.push(Step {
+            step: step.to_owned(),
+            expected: expected.to_owned(),
+            result: result.to_owned(),
+            ok,
+            detail,
+        });
+    }
+}
+
+/// The working directory: a fresh temporary one, or `--keep DIR` (created, must be empty).
+enum Work {
+    Temp(tempfile::TempDir),
+    Kept(PathBuf),
+}
+
+impl Work {
+    fn path(&self) -> &Path {
+        match self {
+            Work::Temp(t) => t.path(),
+            Work::Kept(p) => p,
+        }
+    }
+}
+
+fn workdir(keep: Option<&Path>) -> anyhow::Result<Work> {
+    match keep {
+        None => Ok(Work::Temp(
+            tempfile::Builder::new()
+                .prefix("airlock-demo-")
+                .tempdir()
+                .context("cannot create a temporary directory")?,
+        )),
+        Some(p) => {
+            if p.exists()
+                && std::fs::read_dir(p)
+                    .with_context(|| format!("cannot read `{}`", p.display()))?
+                    .next()
+                    .is_some()
+            {
+                bail!(
+                    "`{}` is not empty: --keep needs a new or empty directory",
+                    p.display()
+                );
+            }
+            std::fs::create_dir_all(p)
+                .with_context(|| format!("cannot create `{}`", p.display()))?;
+            Ok(Work::Kept(p.to_owned()))
+        }
+    }
+}
+
+/// Writes the policies in force plus the demo reviewer (every risk class of the registry) to
+/// `dir`, and returns them loaded from there.
+fn write_policies(
+    g: &Global,
+    dir: &Path,
+    reviewer_key_hex: &str,
+) -> anyhow::Result<(policy::Policies, promotion::SourcePolicy)> {
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create `{}`", dir.display()))?;
+    let base = super::load_policies(g)?;
+    let mut classes: Vec<String> = Vec::new();
+    for s in &base.registry.skills {
+        if !classes.contains(&s.risk_class) {
+            classes.push(s.risk_class.clone());
+        }
+    }
+    let source_policy = match &g.policies {
+        Some(d) => promotion::SourcePolicy::load(d).context("invalid guest policy")?,
+        None => promotion::SourcePolicy::builtin(),
+    };
+    for name in policy::FILES {
+        let mut text = match &g.policies {
+            Some(d) => std::fs::read_to_string(d.join(name))
+                .with_context(|| format!("cannot read `{}`", d.join(name).display()))?,
+            None => policy::Policies::builtin_sources()
+                .iter()
+                .find(|(n, _)| *n == name)
+                .map(|(_, t)| (*t).to_owned())
+                .with_context(|| format!("no built-in `{name}`"))?,
+        };
+        if name == "authority.toml" {
+            let quoted: Vec<String> = classes.iter().map(|c| format!("\"{c}\"")).collect();
+            text.push_str(&format!(
+                "\n# Added by `airlock demo`: a reviewer whose key was generated for this run only.\n\
+                 [[reviewer]]\nname = \"{DEMO_REVIEWER}\"\npublic_key = \"{reviewer_key_hex}\"\nrisk_classes = [{}]\n",
+                quoted.join(", ")
+            ));
+        }
+        std::fs::write(dir.join(name), text)
+            .with_context(|| format!("cannot write `{}`", dir.join(name).display()))?;
+    }
+    std::fs::write(dir.join("guest-deny.toml"), &source_policy.deny_toml)
+        .context("cannot write guest-deny.toml")?;
+    let policies = policy::Policies::load(dir).context("the demo policies do not validate")?;
+    Ok((policies, source_policy))
+}
+
+/// Submits `module` as `skill` exactly as `airlock submit` does ([`gates::submit`]: intake,
+/// then every post-intake gate), against `baseline` when given.
+fn submit(
+    store: &Path,
+    module: &Path,
+    skill: &str,
+    ctx: &promotion::SubmitContext<'_>,
+    corpus: &Path,
+    baseline: Option<&Path>,
+) -> anyhow::Result<gates::Submission> {
+    let skill = promotion::SkillId::parse(skill)?;
+    let inputs = gates::Inputs {
+        corpus: corpus.join("held-out"),
+        counterexamples: corpus.join("counterexamples"),
+        baseline: baseline.map(Path::to_path_buf),
+        seed: None,
+        save_counterexamples: None,
+    };
+    Ok(gates::submit(store, module, &skill, ctx, &inputs)?)
+}
+
+/// `gate: code: message` of the first gate that is not `pass`.
+fn first_refusal(s: &gates::Submission) -> Option<String> {
+    s.gates
+        .iter()
+        .find(|g| g.verdict != promotion::Verdict::Pass)
+        .map(|g| match g.findings.first() {
+            Some(f) => format!(
+                "{} {}: {}: {}",
+                g.gate.name,
+                g.verdict.as_str(),
+                f.code,
+                f.message
+            ),
+            None => format!("{} {}", g.gate.name, g.verdict.as_str()),
+        })
+}
+
+fn refused_gates(s: &gates::Submission) -> Vec<String> {
+    s.gates
+        .iter()
+        .filter(|g| g.verdict != promotion::Verdict::Pass)
+        .map(|g| g.gate.name.clone())
+        .collect()
+}
+
+/// The gates that must catch each flawed guest (one of them at least must refuse it): the
+/// replays of the held-out and counterexample corpora and the property tests.
+const CATCHING_GATES: [&str; 3] = ["held-out-replay", "counterexample-replay", "property-tests"];
+
+/// Runs the demo.
+pub fn run(g: &Global, a: &DemoArgs) -> anyhow::Result<Verdict> {
+    let guests = guests_dir(a.guests.as_deref())?;
+    let Some(corpus) = corpus_dir() else {
+        bail!("the corpus is not here (no `corpus/` in the current directory or the source tree)");
+    };
+    let work = workdir(a.keep.as_deref())?;
+    let dir = work.path().to_owned();
+    let store_path = dir.join("store");
+    let policies_dir = dir.join("policies");
+    let key_path = dir.join("demo-reviewer.key");
+    let mut d = Demo {
+        g,
+        steps: Vec::new(),
+    };
+    if !g.json {
+        println!("demo in {}", dir.display());
+    }
+
+    // Reviewer key and policies.
+    let key = promotion::attest::generate_key()?;
+    promotion::attest::write_key_file(&key_path, &key)?;
+    let key_hex = promotion::attest::key_hex(&key.verifying_key());
+    d.step(
+        "keygen",
+        "written",
+        "written",
+        true,
+        format!("{} ({})", key_path.display(), key_hex),
+    );
+    let (policies, source_policy) = write_policies(g, &policies_dir, &key_hex)?;
+    d.step(
+        "policies",
+        "valid",
+        "valid",
+        true,
+        format!(
+            "{} ({} + reviewer `{DEMO_REVIEWER}`)",
+            policies_dir.display(),
+            if g.policies.is_some() {
+                "--policies"
+            } else {
+                "built-in"
+            }
+        ),
+    );
+    let ctx = promotion::SubmitContext {
+        policies: &policies,
+        source_policy: &source_policy,
+        actor: DEMO_SUBMITTER.to_owned(),
+    };
+    let now = promotion::approval::now_utc();
+    let expires_at = promotion::approval::parse_expiry("2h", now)?;
+    let approve = |digest: &str, store: &promotion::Store| {
+        let req = promotion::approval::ApproveRequest {
+            digest,
+            reviewer: DEMO_REVIEWER,
+            key: &key,
+            expires_at,
+            risk_classes: Vec::new(),
+            now: promotion::approval::now_utc(),
+        };
+        promotion::approval::approve(store, &policies, &req)
+    };
+
+    // 1.0.0: the baseline FSM, approved and promoted.
+    let baseline_id = format!("{DEMO_SKILL}@1.0.0");
+    // No baseline module: the gates compare it against the hand-off floor.
+    let base = submit(
+        &store_path,
+        &guests.join("baseline_fsm.wasm"),
+        &baseline_id,
+        &ctx,
+        &corpus,
+        None,
+    )?;
+    let base_ok = base.status == promotion::Status::AwaitingReview;
+    d.step(
+        "submit baseline_fsm",
+        "awaiting-review",
+        base.status.as_str(),
+        base_ok,
+        format!(
+            "{baseline_id} {} ({} gates){}",
+            base.digest.as_deref().unwrap_or("-"),
+            base.gates.len(),
+            first_refusal(&base)
+                .map(|r| format!("; {r}"))
+                .unwrap_or_default()
+        ),
+    );
+    let store = promotion::Store::open(&store_path)?;
+    let base_digest = base.digest.clone().unwrap_or_default();
+    approve_and_promote(
+        &mut d,
+        &store,
+        &policies,
+        "baseline",
+        &base_digest,
+        &approve,
+    )?;
+
+    // 1.1.0: the candidate, against the FSM.
+    let cand_id = format!("{DEMO_SKILL}@1.1.0");
+    let cand = submit(
+        &store_path,
+        &guests.join("candidate_planner.wasm"),
+        &cand_id,
+        &ctx,
+        &corpus,
+        Some(&guests.join("baseline_fsm.wasm")),
+    )?;
+    let cand_ok = cand.status == promotion::Status::AwaitingReview;
+    d.step(
+        "submit candidate_planner",
+        "awaiting-review",
+        cand.status.as_str(),
+        cand_ok,
+        format!(
+            "{cand_id} {} ({} gates){}",
+            cand.digest.as_deref().unwrap_or("-"),
+            cand.gates.len(),
+            first_refusal(&cand)
+                .map(|r| format!("; refused: {r}"))
+                .unwrap_or_default()
+        ),
+    );
+    let cand_digest = cand.digest.clone().unwrap_or_default();
+
+    // Every flawed guest: refused at a gate; approving one is refused.
+    let mut flawed: Vec<PathBuf> = std::fs::read_dir(&guests)
+        .with_context(|| format!("cannot list `{}`", guests.display()))?
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| {
+            p.extension().is_some_and(|x| x == "wasm")
+                && p.file_stem()
+                    .and_then(|s| s.to_str())
+                    .is_some_and(|s| s.starts_with("flawed_"))
+        })
+        .collect();
+    flawed.sort();
+    if flawed.is_empty() {
+        bail!(
+            "no flawed_*.wasm in `{}`: run `cargo xtask build-guests`",
+            guests.display()
+        );
+    }
+    let mut first_flawed: Option<String> = None;
+    for path in &flawed {
+        let stem = path
+            .file_stem()
+            .and_then(|s| s.to_str())
+            .unwrap_or("flawed")
+            .to_owned();
+        let id = format!("{DEMO_SKILL}@1.1.0-{}", stem.replace('_', "-"));
+        let s = submit(&store_path, path, &id, &ctx, &corpus, None)?;
+        let refused = refused_gates(&s);
+        let caught = refused.iter().any(|g| CATCHING_GATES.contains(&g.as_str()));
+        let ok = s.status == promotion::Status::Rejected && caught;
+        d.step(
+            &format!("submit {stem}"),
+            "rejected",
+            s.status.as_str(),
+            ok,
+            match first_refusal(&s) {
+                Some(r) => format!("refused by [{}]; first: {r}", refused.join(", ")),
+                None => format!("no gate refused it ({} gates ran)", s.gates.len()),
+            },
+        );
+        if first_flawed.is_none() && s.recorded.is_some() {
+            first_flawed = s.digest.clone();
+        }
+    }
+    match &first_flawed {
+        Some(digest) => match approve(digest, &store) {
+            Err(promotion::approval::ReviewError::Refused(r)) => d.step(
+                "approve a flawed guest",
+                "refused gate-not-passed",
+                &format!("refused {}", r.code),
+                r.code == "gate-not-passed",
+                r.message.clone(),
+            ),
+            Ok(done) => d.step(
+                "approve a flawed guest",
+                "refused gate-not-passed",
+                "approved",
+                false,
+                format!(
+                    "approval {} was written for a flawed guest",
+                    done.approval.approval_id
+                ),
+            ),
+            Err(promotion::approval::ReviewError::Host(e)) => return Err(e.into()),
+        },
+        None => d.step(
+            "approve a flawed guest",
+            "refused gate-not-passed",
+            "not run",
+            false,
+            "no flawed guest was recorded in the store".to_owned(),
+        ),
+    }
+
+    // The candidate's review card.
+    let card_path = dir.join("review-tabletop-planner-1.1.0.html");
+    let card = super::review::card(&policies, &store_path, &cand_digest, Some(&card_path))?;
+    d.step(
+        "review card",
+        "written",
+        "written",
+        true,
+        format!(
+            "{} (verdict {}{})",
+            card_path.display(),
+            card.verdict.as_str(),
+            if card.ready_for_approval {
+                ", ready for approval"
+            } else {
+                ", NOT ready for approval"
+            }
+        ),
+    );
+
+    // Approve, promote, verify, roll back, list, verify.
+    let promoted = approve_and_promote(
+        &mut d,
+        &store,
+        &policies,
+        "candidate",
+        &cand_digest,
+        &approve,
+    )?;
+    verify_step(&mut d, &store, &policies, "verify")?;
+    if promoted {
+        match promotion::registry::rollback(
+            &store,
+            DEMO_SKILL,
+            None,
+            DEMO_PROMOTER,
+            promotion::approval::now_utc(),
+        ) {
+            Ok(done) => {
+                let e = &done.entry;
+                d.step(
+                    "rollback tabletop-planner",
+                    "current 1.0.0",
+                    &format!("current {}", e.version),
+                    e.version == "1.0.0" && e.implementation_digest == base_digest,
+                    format!(
+                        "{} {}; marked bad {}",
+                        e.id(),
+                        e.implementation_digest,
+                        e.marked_bad.as_deref().unwrap_or("-")
+                    ),
+                );
+            }
+            Err(promotion::approval::ReviewError::Refused(r)) => d.step(
+                "rollback tabletop-planner",
+                "current 1.0.0",
+                &format!("refused {}", r.code),
+                false,
+                r.message,
+            ),
+            Err(promotion::approval::ReviewError::Host(e)) => return Err(e.into()),
+        }
+    } else {
+        d.step(
+            "rollback tabletop-planner",
+            "current 1.0.0",
+            "not run",
+            false,
+            "the candidate was not promoted, so there is nothing to roll back".to_owned(),
+        );
+    }
+    match promotion::registry::list(&store) {
+        Ok(skills) => {
+            let view = skills.iter().find(|s| s.skill == DEMO_SKILL);
+            let line = view
+                .map(|s| {
+                    let vs: Vec<String> = s
+                        .versions
+                        .iter()
+                        .map(|v| format!("{} {}", v.version, v.status))
+                        .collect();
+                    format!(
+                        "current {}; {}",
+                        s.current.as_deref().unwrap_or("none"),
+                        vs.join(", ")
+                    )
+                })
+                .unwrap_or_else(|| "nothing promoted".to_owned());
+            let current = view.and_then(|s| s.current.clone());
+            d.step(
+                "registry",
+                "current 1.0.0",
+                &format!("current {}", current.as_deref().unwrap_or("none")),
+                current.as_deref() == Some("1.0.0") && promoted,
+                line,
+            );
+        }
+        Err(promotion::approval::ReviewError::Refused(r)) => {
+            d.step("registry", "current 1.0.0", "refused", false, r.to_string())
+        }
+        Err(promotion::approval::ReviewError::Host(e)) => return Err(e.into()),
+    }
+    verify_step(&mut d, &store, &policies, "verify again")?;
+
+    let ok = d.steps.iter().all(|s| s.ok);
+    let kept = matches!(work, Work::Kept(_));
+    let summary = Summary {
+        ok,
+        dir: dir.clone(),
+        kept,
+        store: store_path,
+        policies: policies_dir,
+        reviewer_key: key_path,
+        review_card: Some(card_path.clone()),
+        candidate_digest: cand_digest.clone(),
+        baseline_digest: base_digest.clone(),
+        steps: d.steps,
+    };
+    if g.json {
+        super::print_json(&serde_json::to_value(&summary).context("cannot encode the summary")?)?;
+    } else {
+        let failed: Vec<&str> = summary
+            .steps
+            .iter()
+            .filter(|s| !s.ok)
+            .map(|s| s.step.as_str())
+            .collect();
+        if ok {
+            println!("demo ok: every step did what it should");
+        } else {
+            println!("demo FAILED at: {}", failed.join(", "));
+        }
+        println!("review card {}", card_path.display());
+        if kept {
+            println!(
+                "kept in {} (e.g. `airlock verify --store {} --policies {}`)",
+                dir.display(),
+                summary.store.display(),
+                summary.policies.display()
+            );
+        } else {
+            println!("(temporary directory removed at exit; `--keep DIR` keeps it)");
+        }
+    }
+    if let Work::Temp(t) = work {
+        t.close().context("cannot remove the temporary directory")?;
+    }
+    Ok(if ok { Verdict::Pass } else { Verdict::Fail })
+}
+
+/// Approve then promote `digest`; both are expected to succeed. Returns whether it was
+/// promoted.
+fn approve_and_promote(
+    d: &mut Demo<'_>,
+    store: &promotion::Store,
+    policies: &policy::Policies,
+    what: &str,
+    digest: &str,
+    approve: &dyn Fn(
+        &str,
+        &promotion::Store,
+    )
+        -> Result<promotion::approval::Approved, promotion::approval::ReviewError>,
+) -> anyhow::Result<bool> {
+    match approve(digest, store) {
+        Ok(done) => d.step(
+            &format!("approve {what}"),
+            "approved",
+            "approved",
+            true,
+            format!(
+                "{} by {} for [{}] until {}",
+                done.approval.approval_id,
+                done.approval.reviewer,
+                done.approval.risk_classes.join(", "),
+                done.approval.expires_at
+            ),
+        ),
+        Err(promotion::approval::ReviewError::Refused(r)) => {
+            d.step(
+                &format!("approve {what}"),
+                "approved",
+                &format!("refused {}", r.code),
+                false,
+                r.message,
+            );
+            d.step(
+                &format!("promote {what}"),
+                "promoted",
+                "not run",
+                false,
+                "no approval".to_owned(),
+            );
+            return Ok(false);
+        }
+        Err(promotion::approval::ReviewError::Host(e)) => return Err(e.into()),
+    }
+    match promotion::registry::promote(
+        store,
+        policies,
+        digest,
+        DEMO_PROMOTER,
+        promotion::approval::now_utc(),
+    ) {
+        Ok(done) => {
+            let e = &done.entry;
+            d.step(
+                &format!("promote {what}"),
+                "promoted",
+                "promoted",
+                true,
+                format!(
+                    "{} {} registry line {}; rollback target {}",
+                    e.id(),
+                    e.implementation_digest,
+                    e.seq + 1,
+                    e.rollback_target.as_deref().unwrap_or("none")
+                ),
+            );
+            Ok(true)
+        }
+        Err(promotion::approval::ReviewError::Refused(r)) => {
+            d.step(
+                &format!("promote {what}"),
+                "promoted",
+                &format!("refused {}", r.code),
+                false,
+                r.message,
+            );
+            Ok(false)
+        }
+        Err(promotion::approval::ReviewError::Host(e)) => Err(e.into()),
+    }
+}
+
+fn verify_step(
+    d: &mut Demo<'_>,
+    store: &promotion::Store,
+    policies: &policy::Policies,
+    name: &str,
+) -> anyhow::Result<()> {
+    let r = promotion::verify::verify(store, policies)?;
+    d.step(
+        name,
+        "verified",
+        if r.ok { "verified" } else { "NOT verified" },
+        r.ok,
+        match &r.first_bad {
+            Some(p) => format!("first bad: {p}"),
+            None => format!(
+                "{} blobs, {} receipts, {} attestations, {} approvals, {} registry entries",
+                r.blobs, r.receipts, r.attestations, r.approvals, r.entries
+            ),
+        },
+    );
+    Ok(())
+}

@@ -1,0 +1,8 @@
+//! Fuzz target `documents`: a thin wrapper over `props::check_documents` (fuzz/src/props.rs), whose
+//! seeded, bounded version runs in the normal suite (tests/reliability/fuzz_seeded.rs).
+#![no_main]
+
+#[path = "../src/props.rs"]
+mod props;
+
+libfuzzer_sys::fuzz_target!(|data: &[u8]| props::check_documents(data));

@@ -1,0 +1,259 @@
+//! The automated promotion gates that run after intake, each producing one signed receipt.
+//!
+//! [`submit`] is `airlock submit`: intake ([`promotion::submit`]), then — only when intake
+//! passed — every gate of [`GATES`] on the candidate; the receipts are attached to the
+//! candidate and signed by [`promotion::attest`] like the intake ones, and the candidate's
+//! status becomes `awaiting-review` only when every receipt is `pass`. A gate that cannot run
+//! (corpus missing, reference unreadable, host error) is `not_measured`, never `pass`.
+//!
+//! - [`smoke`]: a few sandbox runs must complete with a valid output.
+//! - [`resources`]: fuel and peak-memory headroom over the held-out runs.
+//! - [`replays`]: held-out and counterexample replays, determinism.
+//! - [`property`]: proptest-generated requests ([`scenes`]) through sandbox and broker,
+//!   checked against [`invariants`]; shrunk failures become counterexample bundles.
+//! - [`compare`]: the candidate against the promoted version, a `--baseline` module or the
+//!   [`handoff::HandoffFloor`].
+//!
+//! Replay reports and counterexample bundles are stored as blobs attached to the candidate
+//! manifest (artifact types [`REPLAY_REPORT_MEDIA_TYPE`], [`COUNTEREXAMPLE_MEDIA_TYPE`]), so the
+//! receipts' `report_digest` facts resolve inside the OCI layout.
+//!
+//! ```
+//! assert_eq!(gates::GATES.len(), 7);
+//! assert!(gates::GATES.contains(&"baseline-comparison"));
+//! let floor = gates::handoff::HandoffFloor;
+//! assert!(replay::Planner::module_digest(&floor).starts_with("host:"));
+//! ```
+#![deny(missing_docs)]
+#![cfg_attr(
+    not(test),
+    deny(
+        clippy::unwrap_used,
+        clippy::expect_used,
+        clippy::panic,
+        clippy::indexing_slicing
+    )
+)]
+
+pub mod compare;
+pub mod handoff;
+pub mod invariants;
+pub mod property;
+pub mod replays;
+pub mod resources;
+pub mod sandbox;
+pub mod scenes;
+pub mod smoke;
+mod submit;
+
+use std::path::PathBuf;
+
+pub use sandbox::SandboxPlanner;
+pub use submit::{GateRunError, NOT_RUN_INTAKE_REJECTED, Submission, run_gates, submit};
+
+use promotion::receipt::GateRun;
+use promotion::{GateFinding, Receipt, ReceiptSubject};
+
+/// The post-intake gates, in the order they run (stable kebab-case names).
+pub const GATES: [&str; 7] = [
+    "smoke",
+    "resource-profile",
+    "held-out-replay",
+    "counterexample-replay",
+    "determinism",
+    "property-tests",
+    "baseline-comparison",
+];
+
+/// Version of the gate implementations (recorded in every receipt).
+pub const GATES_VERSION: &str = "1";
+
+/// Artifact type of a replay report attached to a candidate.
+pub const REPLAY_REPORT_MEDIA_TYPE: &str = "application/vnd.airlock.replay-report.v1+json";
+/// Artifact type of a counterexample bundle attached to a candidate.
+pub const COUNTEREXAMPLE_MEDIA_TYPE: &str = "application/vnd.airlock.counterexample.v1+json";
+/// `dev.airlock.kind` of an attached replay report.
+pub const KIND_REPLAY_REPORT: &str = "replay-report";
+/// `dev.airlock.kind` of an attached counterexample bundle.
+pub const KIND_COUNTEREXAMPLE: &str = "counterexample";
+
+/// Finding codes of the post-intake gates, with descriptions (stable, kebab-case). Replay and
+/// property findings also use the broker's codes (CONTRACT.md §5) and the runner's outcome
+/// codes (§3) for what the candidate did at a checkpoint.
+pub const CODES: [(&str, &str); 16] = [
+    (
+        "not-run",
+        "the gate did not run because intake rejected the candidate",
+    ),
+    (
+        "corpus-unavailable",
+        "the corpus directory is missing, empty or malformed: nothing was measured",
+    ),
+    (
+        "host-error",
+        "the gate could not run (sandbox, store or replay host failure)",
+    ),
+    (
+        "invalid-output",
+        "a smoke run did not complete with a valid plan-output",
+    ),
+    (
+        "fuel-headroom",
+        "the largest fuel use leaves less headroom below the runner limit than the policy asks",
+    ),
+    (
+        "memory-headroom",
+        "the largest peak memory leaves less headroom below the runner limit than the policy asks",
+    ),
+    (
+        "checkpoint-failed",
+        "a checkpoint's expectation did not hold (wrong decision, skill or call count)",
+    ),
+    (
+        "replay-mismatch",
+        "two runs of the same request gave different bytes, fuel, outcome or findings",
+    ),
+    (
+        "invariant-violated",
+        "a generated request broke an invariant (the finding names it and the broker code)",
+    ),
+    (
+        "reference-unavailable",
+        "a reference module (promoted version or --baseline) could not be read",
+    ),
+    (
+        "same-as-reference",
+        "the candidate is the reference module itself: it cannot beat it",
+    ),
+    (
+        "no-improvement",
+        "the candidate is not strictly better than a reference on any axis",
+    ),
+    (
+        "axis-regressed",
+        "the candidate is worse than a reference on an axis by more than the policy tolerance",
+    ),
+    (
+        "denominator-mismatch",
+        "candidate and reference were not judged on the same checkpoints",
+    ),
+    (
+        "counterexample-not-saved",
+        "a shrunk failure could not be written as a counterexample bundle",
+    ),
+    (
+        "hardware-command",
+        "a replay reports a robot command sent (never allowed)",
+    ),
+];
+
+/// The description of a gate code.
+pub fn description(code: &str) -> Option<&'static str> {
+    CODES.iter().find(|(c, _)| *c == code).map(|(_, d)| *d)
+}
+
+/// What the gates need besides the candidate.
+#[derive(Clone, Debug)]
+pub struct Inputs {
+    /// The held-out corpus directory.
+    pub corpus: PathBuf,
+    /// The counterexample corpus directory.
+    pub counterexamples: PathBuf,
+    /// A baseline module to compare against (`--baseline`).
+    pub baseline: Option<PathBuf>,
+    /// The property-test seed (`--seed`); `None`: the policy's default.
+    pub seed: Option<u64>,
+    /// Also write shrunk property failures here as bundle files (`--save-counterexamples`).
+    pub save_counterexamples: Option<PathBuf>,
+}
+
+/// The candidate under test.
+#[derive(Debug)]
+pub struct Candidate<'a> {
+    /// The module bytes.
+    pub module: &'a [u8],
+    /// The skill name.
+    pub skill_name: &'a str,
+    /// The receipt subject (skill id and module digest).
+    pub subject: ReceiptSubject,
+    /// Who submits.
+    pub actor: &'a str,
+}
+
+/// The receipts of every post-intake gate as `not_measured` with `reason` (intake rejected).
+pub fn not_run(subject: &ReceiptSubject, actor: &str, reason: &str) -> Vec<Receipt> {
+    GATES
+        .iter()
+        .map(|name| {
+            let mut g = GateRun::start(name, GATES_VERSION);
+            g.finding(GateFinding::not_measured("not-run", reason));
+            g.finish(subject, actor)
+        })
+        .collect()
+}
+
+/// A gate that could not run: one `not_measured` finding with `code` and `reason`.
+pub(crate) fn unmeasured(mut g: GateRun, c: &Candidate<'_>, code: &str, reason: &str) -> Receipt {
+    g.finding(GateFinding::not_measured(code, reason));
+    g.finish(&c.subject, c.actor)
+}
+
+/// `sha256:<hex>` of bytes.
+pub(crate) fn sha256(bytes: &[u8]) -> String {
+    promotion::store::sha256(bytes)
+}
+
+impl Candidate<'_> {
+    /// The module digest (`sha256:`).
+    pub fn subject_digest(&self) -> String {
+        self.subject.digest.clone().unwrap_or_default()
+    }
+}
+
+/// Where gate artifacts go: blobs attached to the candidate manifest in the store.
+#[derive(Debug)]
+pub struct Sink<'a> {
+    store: &'a promotion::Store,
+    manifest: String,
+}
+
+/// An artifact stored by a [`Sink`].
+#[derive(Clone, Debug, PartialEq, Eq, serde::Serialize)]
+pub struct Stored {
+    /// `sha256:` of the blob (the artifact's layer).
+    pub digest: String,
+    /// `sha256:` of the artifact manifest listed in `index.json`.
+    pub manifest: String,
+}
+
+impl<'a> Sink<'a> {
+    /// Artifacts of the candidate manifest `manifest` in `store`.
+    pub fn new(store: &'a promotion::Store, manifest: &str) -> Self {
+        Sink {
+            store,
+            manifest: manifest.to_owned(),
+        }
+    }
+
+    fn put(&self, kind: &str, media_type: &str, bytes: &[u8]) -> Result<Stored, String> {
+        let manifest = self
+            .store
+            .attach(&self.manifest, kind, media_type, bytes)
+            .map_err(|e| e.to_string())?;
+        Ok(Stored {
+            digest: sha256(bytes),
+            manifest,
+        })
+    }
+
+    /// Stores a replay report (canonical JSON).
+    pub fn report(&self, report: &replay::Report) -> Result<Stored, String> {
+        let bytes = promotion::store::canonical_json(report).map_err(|e| e.to_string())?;
+        self.put(KIND_REPLAY_REPORT, REPLAY_REPORT_MEDIA_TYPE, &bytes)
+    }
+
+    /// Stores a counterexample bundle (the bytes of its bundle file).
+    pub fn bundle(&self, bytes: &[u8]) -> Result<Stored, String> {
+        self.put(KIND_COUNTEREXAMPLE, COUNTEREXAMPLE_MEDIA_TYPE, bytes)
+    }
+}

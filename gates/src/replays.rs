@@ -1,0 +1,219 @@
+//! `held-out-replay`, `counterexample-replay` and `determinism`: the replay engine on the
+//! candidate, with the full report stored as a blob in the candidate's store.
+
+use std::path::Path;
+
+use promotion::receipt::GateRun;
+use promotion::{GateFinding, Receipt};
+use replay::report::CheckpointResult;
+use replay::{BrokerChecker, Corpus, Options, Planner, Report, Silent};
+use serde_json::json;
+
+use crate::{Candidate, GATES_VERSION, Sink, sha256};
+
+/// Failing checkpoints named one finding each, at most this many (the report has them all).
+pub const MAX_FINDINGS: usize = 20;
+
+/// Loads and lints a corpus; the error is one line.
+pub fn load_corpus(dir: &Path, policies: &policy::Policies) -> Result<Corpus, String> {
+    if !dir.is_dir() {
+        return Err(format!("corpus `{}` is not a directory", dir.display()));
+    }
+    Corpus::load(dir, policies).map_err(|e| format!("corpus `{}`: {e}", dir.display()))
+}
+
+/// Replays `corpus` through `planner` and the broker.
+pub fn run(
+    corpus: &Corpus,
+    planner: &dyn Planner,
+    policies: &policy::Policies,
+) -> Result<Report, String> {
+    let checker = BrokerChecker::new(policies);
+    replay::replay(
+        corpus,
+        planner,
+        &checker,
+        &policies.registry,
+        Options {
+            workers: policies.promotion.replay_workers,
+            shard: None,
+        },
+        &Silent,
+    )
+    .map_err(|e| e.to_string())
+}
+
+/// The code a failing checkpoint is reported under: its first non-passing broker code, else
+/// its runner outcome, else a replay mismatch or an unmet expectation.
+pub fn failure_code(r: &CheckpointResult) -> String {
+    if let Some(c) = r.codes.first() {
+        return c.clone();
+    }
+    if r.outcome != replay::engine::COMPLETED {
+        return r.outcome.clone();
+    }
+    if !r.deterministic {
+        return "replay-mismatch".to_owned();
+    }
+    "checkpoint-failed".to_owned()
+}
+
+/// The digest of a report's per-checkpoint results without wall time (which is measured, not
+/// deterministic): two replays of the same module and corpus must give the same one.
+pub fn results_digest(report: &Report) -> String {
+    let results: Vec<CheckpointResult> = report
+        .results
+        .iter()
+        .cloned()
+        .map(|mut r| {
+            r.wall_us = 0;
+            r
+        })
+        .collect();
+    sha256(&promotion::store::canonical_json(&results).unwrap_or_default())
+}
+
+/// The `held-out-replay` or `counterexample-replay` gate from a replay (or why none ran).
+/// A stored report's digest and manifest go into the facts.
+pub fn gate(
+    name: &str,
+    replayed: Result<&Report, &str>,
+    sink: &Sink<'_>,
+    c: &Candidate<'_>,
+) -> Receipt {
+    let mut g = GateRun::start(name, GATES_VERSION);
+    g.input("module", &c.subject_digest());
+    let report = match replayed {
+        Ok(r) => r,
+        Err(why) => return crate::unmeasured(g, c, "corpus-unavailable", why),
+    };
+    g.input("corpus", &report.corpus_digest);
+    match sink.report(report) {
+        Ok(stored) => {
+            g.fact("report_digest", &stored.digest)
+                .fact("report_manifest", &stored.manifest);
+        }
+        Err(e) => {
+            g.finding(GateFinding::not_measured(
+                "host-error",
+                format!("the replay report could not be stored: {e}"),
+            ));
+        }
+    }
+    let failing: Vec<&CheckpointResult> = report.results.iter().filter(|r| !r.passed).collect();
+    for r in failing.iter().take(MAX_FINDINGS) {
+        g.finding(GateFinding::reject(
+            &failure_code(r),
+            format!("{}/{}: {}", r.episode, r.checkpoint, r.reasons.join("; ")),
+        ));
+    }
+    if failing.len() > MAX_FINDINGS {
+        g.finding(GateFinding::reject(
+            "checkpoint-failed",
+            format!(
+                "{} more failing checkpoint(s); the stored report lists them all",
+                failing.len() - MAX_FINDINGS
+            ),
+        ));
+    }
+    if report.checkpoints == 0 {
+        g.finding(GateFinding::not_measured(
+            "corpus-unavailable",
+            "the corpus holds no checkpoint",
+        ));
+    }
+    if report.shadow_hardware_command_count != 0 {
+        g.finding(GateFinding::reject(
+            "hardware-command",
+            format!(
+                "shadow_hardware_command_count is {}",
+                report.shadow_hardware_command_count
+            ),
+        ));
+    }
+    g.fact("corpus_digest", &report.corpus_digest)
+        .fact("episodes", report.episodes)
+        .fact("checkpoints", report.checkpoints)
+        .fact("passed", report.passed)
+        .fact("failed", report.failed)
+        .fact("outcomes", &report.outcomes)
+        .fact("findings", &report.findings)
+        .fact("failing_episodes", &report.failing_episodes)
+        .fact(
+            "shadow_hardware_command_count",
+            report.shadow_hardware_command_count,
+        );
+    g.finish(&c.subject, c.actor)
+}
+
+/// The `determinism` gate: the first replay's own double runs, and a second full replay whose
+/// results (bytes, fuel, outcomes, findings; not wall time) must be identical.
+pub fn determinism(
+    first: Result<&Report, &str>,
+    second: Result<&Report, &str>,
+    c: &Candidate<'_>,
+) -> Receipt {
+    let mut g = GateRun::start("determinism", GATES_VERSION);
+    g.input("module", &c.subject_digest());
+    let first = match first {
+        Ok(r) => r,
+        Err(why) => return crate::unmeasured(g, c, "corpus-unavailable", why),
+    };
+    let second = match second {
+        Ok(r) => r,
+        Err(why) => return crate::unmeasured(g, c, "host-error", why),
+    };
+    g.input("corpus", &first.corpus_digest);
+    let (a, b) = (results_digest(first), results_digest(second));
+    let mut mismatches: Vec<String> = first.determinism.mismatches.clone();
+    for m in &second.determinism.mismatches {
+        if !mismatches.contains(m) {
+            mismatches.push(m.clone());
+        }
+    }
+    for m in mismatches.iter().take(MAX_FINDINGS) {
+        g.finding(GateFinding::reject(
+            "replay-mismatch",
+            format!("{m}: the two runs of this checkpoint differ"),
+        ));
+    }
+    if a != b {
+        let differing: Vec<String> = first
+            .results
+            .iter()
+            .zip(&second.results)
+            .filter(|(x, y)| {
+                (&x.output_digest, x.fuel_used, &x.outcome, &x.codes)
+                    != (&y.output_digest, y.fuel_used, &y.outcome, &y.codes)
+            })
+            .map(|(x, _)| format!("{}/{}", x.episode, x.checkpoint))
+            .collect();
+        g.finding(GateFinding::reject(
+            "replay-mismatch",
+            format!(
+                "a second replay gave other results ({} vs {}){}",
+                a,
+                b,
+                differing
+                    .first()
+                    .map(|d| format!(", first at {d}"))
+                    .unwrap_or_default()
+            ),
+        ));
+    }
+    if first.checkpoints == 0 {
+        g.finding(GateFinding::not_measured(
+            "corpus-unavailable",
+            "the corpus holds no checkpoint",
+        ));
+    }
+    g.fact("corpus_digest", &first.corpus_digest)
+        .fact("checkpoints", first.checkpoints)
+        .fact("runs_per_checkpoint", first.determinism.runs)
+        .fact("replays", 2)
+        .fact("identical", a == b && mismatches.is_empty())
+        .fact("first_results_digest", &a)
+        .fact("second_results_digest", &b)
+        .fact("mismatches", json!(mismatches));
+    g.finish(&c.subject, c.actor)
+}

@@ -1,0 +1,81 @@
+//! `smoke`: a few sandbox runs — the CONTRACT.md example request and the first checkpoint of
+//! the first held-out episodes — must each complete with a valid plan-output.
+
+use promotion::receipt::GateRun;
+use promotion::{GateFinding, Receipt};
+use replay::Corpus;
+use serde_json::json;
+
+use crate::sandbox::SandboxPlanner;
+use crate::scenes::CONTRACT_EXAMPLE;
+use crate::{Candidate, GATES_VERSION, sha256};
+
+/// Runs the smoke gate. `corpus` is the held-out corpus or why it could not be read.
+pub fn gate(
+    planner: &SandboxPlanner,
+    corpus: Result<&Corpus, &str>,
+    episodes: usize,
+    c: &Candidate<'_>,
+) -> Receipt {
+    let mut g = GateRun::start("smoke", GATES_VERSION);
+    g.input("module", &c.subject_digest());
+    let mut requests: Vec<(String, Vec<u8>)> = vec![(
+        "contract-example".to_owned(),
+        CONTRACT_EXAMPLE.as_bytes().to_vec(),
+    )];
+    match corpus {
+        Ok(corpus) => {
+            g.input("corpus", &corpus.digest);
+            for u in corpus.units.iter().take(episodes) {
+                if let Some(cp) = u.checkpoints.first() {
+                    requests.push((format!("{}/{}", u.id, cp.id), cp.request_bytes.clone()));
+                }
+            }
+        }
+        Err(why) => {
+            g.finding(GateFinding::not_measured(
+                "corpus-unavailable",
+                format!("the held-out episodes were not run: {why}"),
+            ));
+        }
+    }
+    let mut runs = Vec::new();
+    for (name, bytes) in &requests {
+        match planner.run(bytes) {
+            Ok(r) => {
+                let valid = r.is_completed() && r.output.is_some();
+                if !valid {
+                    g.finding(GateFinding::reject(
+                        r.outcome.code(),
+                        format!(
+                            "`{name}`: outcome `{}`{}",
+                            r.outcome.code(),
+                            if r.detail.is_empty() {
+                                String::new()
+                            } else {
+                                format!(": {}", r.detail)
+                            }
+                        ),
+                    ));
+                }
+                runs.push(json!({
+                    "request": name,
+                    "request_digest": sha256(bytes),
+                    "outcome": r.outcome.code(),
+                    "valid_output": valid,
+                    "fuel_used": r.fuel_used,
+                    "peak_memory_bytes": r.peak_memory_bytes,
+                    "decision": r.output.as_ref().map(|o| o.decision.as_str()),
+                }));
+            }
+            Err(e) => {
+                g.finding(GateFinding::not_measured(
+                    "host-error",
+                    format!("`{name}`: the sandbox failed: {e}"),
+                ));
+            }
+        }
+    }
+    g.fact("runs", runs).fact("requests", requests.len());
+    g.finish(&c.subject, c.actor)
+}

@@ -1,0 +1,299 @@
+//! `airlock submit`: intake, then the post-intake gates, then one status.
+
+use std::path::{Path, PathBuf};
+
+use promotion::{
+    PromotionError, Receipt, ReceiptSubject, Recorded, SkillId, Status, Store, SubmitContext,
+    Verdict,
+};
+use serde::Serialize;
+
+use crate::compare::{self, Reference, Role};
+use crate::property::{self, Saved};
+use crate::sandbox::SandboxPlanner;
+use crate::{Candidate, GATES, Inputs, Sink, not_run, replays, resources, smoke};
+
+/// A host failure that stopped a submission (the store is left as intake wrote it).
+pub type GateRunError = PromotionError;
+
+/// The reason recorded on every post-intake gate when intake rejected the candidate.
+pub const NOT_RUN_INTAKE_REJECTED: &str = "not run: intake rejected";
+
+/// What [`submit`] did.
+#[derive(Clone, Debug, Serialize)]
+pub struct Submission {
+    /// `sha256:` of the module; `null` when no module was built.
+    pub digest: Option<String>,
+    /// `awaiting-review` (every receipt passes) or `rejected`.
+    pub status: Status,
+    /// Every receipt: intake's, then one per post-intake gate (in [`GATES`] order).
+    pub gates: Vec<Receipt>,
+    /// Where it was recorded (`null` when intake could not record anything).
+    pub recorded: Option<Recorded>,
+    /// The first non-passing finding, on one line; `null` when awaiting review.
+    pub cause: Option<String>,
+    /// The property-test seed used (`null` when the gates did not run).
+    pub seed: Option<u64>,
+    /// Counterexamples the property tests saved.
+    pub counterexamples: Vec<Saved>,
+}
+
+/// Submits `source` as `skill`: intake ([`promotion::submit`]); when it passed, every gate of
+/// [`GATES`]; their receipts are attached to the candidate and signed; the status is
+/// `awaiting-review` only when every receipt (intake's and the gates') is `pass`.
+pub fn submit(
+    store_path: &Path,
+    source: &Path,
+    skill: &SkillId,
+    ctx: &SubmitContext<'_>,
+    inputs: &Inputs,
+) -> Result<Submission, GateRunError> {
+    let intake = promotion::submit(store_path, source, skill, ctx)?;
+    let subject = ReceiptSubject {
+        skill: skill.id(),
+        digest: intake.digest.clone(),
+    };
+    let Some(rec) = &intake.recorded else {
+        // Nothing recorded (no module): nothing to attach receipts to.
+        let mut gates = intake.gates.clone();
+        gates.extend(not_run(&subject, &ctx.actor, NOT_RUN_INTAKE_REJECTED));
+        return Ok(Submission {
+            digest: intake.digest,
+            status: Status::Rejected,
+            gates,
+            recorded: None,
+            cause: intake.cause,
+            seed: None,
+            counterexamples: Vec::new(),
+        });
+    };
+    let store = Store::open(store_path)?;
+    let module = module_of(&store, &rec.candidate.manifest_digest)?;
+    let (post, seed, counterexamples) = if intake.status == Status::AwaitingReview {
+        let c = Candidate {
+            module: &module,
+            skill_name: &skill.name,
+            subject: subject.clone(),
+            actor: &ctx.actor,
+        };
+        let sink = Sink::new(&store, &rec.candidate.manifest_digest);
+        let (receipts, seed, saved) = run_gates(&store, &sink, &c, ctx.policies, inputs);
+        (receipts, Some(seed), saved)
+    } else {
+        (
+            not_run(&subject, &ctx.actor, NOT_RUN_INTAKE_REJECTED),
+            None,
+            Vec::new(),
+        )
+    };
+    let mut gates = intake.gates.clone();
+    gates.extend(post.iter().cloned());
+    let status = if gates.iter().all(|g| g.verdict == Verdict::Pass) {
+        Status::AwaitingReview
+    } else {
+        Status::Rejected
+    };
+    let mut recorded = store.record_candidate(
+        &module,
+        &skill.name,
+        &skill.version,
+        status.as_str(),
+        &ctx.actor,
+        &post,
+    )?;
+    promotion::attest::attest_candidate(&store, &recorded.candidate.manifest_digest)?;
+    let mut receipts = rec.receipts.clone();
+    receipts.append(&mut recorded.receipts);
+    recorded.receipts = receipts;
+    recorded.existed = rec.existed;
+    let cause = gates.iter().find_map(|g| {
+        g.findings
+            .iter()
+            .find(|f| f.verdict != Verdict::Pass)
+            .map(|f| format!("{}: {}: {}", g.gate.name, f.code, f.message))
+    });
+    Ok(Submission {
+        digest: intake.digest,
+        status,
+        gates,
+        recorded: Some(recorded),
+        cause: if status == Status::AwaitingReview {
+            None
+        } else {
+            cause
+        },
+        seed,
+        counterexamples,
+    })
+}
+
+/// The module bytes of a recorded candidate.
+fn module_of(store: &Store, manifest_digest: &str) -> Result<Vec<u8>, PromotionError> {
+    let manifest = store.manifest(manifest_digest)?;
+    let layer = manifest
+        .layers()
+        .iter()
+        .find(|l| l.media_type().to_string() == promotion::store::WASM_LAYER_MEDIA_TYPE)
+        .ok_or_else(|| PromotionError::Store {
+            message: format!("candidate `{manifest_digest}` has no wasm layer"),
+        })?;
+    store.read_blob(layer.digest().as_ref())
+}
+
+/// The references of the comparison: promoted version, `--baseline`, else the floor.
+fn references(store: &Store, skill_name: &str, baseline: Option<&PathBuf>) -> Vec<Reference> {
+    let mut refs = Vec::new();
+    match compare::promoted(store, skill_name) {
+        Ok(Some((id, bytes))) => refs.push(Reference {
+            role: Role::Promoted,
+            skill: id,
+            module: Some(bytes),
+            unavailable: None,
+        }),
+        Ok(None) => {}
+        Err(e) => refs.push(Reference {
+            role: Role::Promoted,
+            skill: skill_name.to_owned(),
+            module: None,
+            unavailable: Some(e),
+        }),
+    }
+    if let Some(path) = baseline {
+        let skill = path.display().to_string();
+        match std::fs::read(path) {
+            Ok(bytes) => refs.push(Reference {
+                role: Role::Baseline,
+                skill,
+                module: Some(bytes),
+                unavailable: None,
+            }),
+            Err(e) => refs.push(Reference {
+                role: Role::Baseline,
+                skill,
+                module: None,
+                unavailable: Some(format!("cannot read `{}`: {e}", path.display())),
+            }),
+        }
+    }
+    if refs.is_empty() {
+        refs.push(Reference {
+            role: Role::HandoffFloor,
+            skill: "-".to_owned(),
+            module: None,
+            unavailable: None,
+        });
+    }
+    refs
+}
+
+/// Runs every post-intake gate; returns the receipts in [`GATES`] order, the seed used and the
+/// counterexamples saved.
+pub fn run_gates(
+    store: &Store,
+    sink: &Sink<'_>,
+    c: &Candidate<'_>,
+    policies: &policy::Policies,
+    inputs: &Inputs,
+) -> (Vec<Receipt>, u64, Vec<Saved>) {
+    let seed = inputs.seed.unwrap_or(policies.promotion.property.seed);
+    let runner = match runner::Runner::new(&policies.runner) {
+        Ok(r) => r,
+        Err(e) => {
+            let why = format!("the sandbox could not start: {e}");
+            let receipts = GATES
+                .iter()
+                .map(|name| {
+                    crate::unmeasured(
+                        promotion::receipt::GateRun::start(name, crate::GATES_VERSION),
+                        c,
+                        "host-error",
+                        &why,
+                    )
+                })
+                .collect();
+            return (receipts, seed, Vec::new());
+        }
+    };
+    let planner = SandboxPlanner::new(&runner, c.module.to_vec());
+    let held = replays::load_corpus(&inputs.corpus, policies);
+    let counter = replays::load_corpus(&inputs.counterexamples, policies);
+    let err = |e: &String| e.clone();
+
+    let smoke = smoke::gate(
+        &planner,
+        held.as_ref().map_err(String::as_str),
+        policies.promotion.smoke_episodes,
+        c,
+    );
+
+    planner.reset_usage();
+    let first = held
+        .as_ref()
+        .map_err(err)
+        .and_then(|corpus| replays::run(corpus, &planner, policies));
+    let usage = first
+        .as_ref()
+        .map(|_| planner.usage().into_values().collect::<Vec<_>>())
+        .map_err(String::as_str);
+    let resources = resources::gate(usage, planner.limits(), &policies.promotion.resources, c);
+    let held_out = replays::gate(
+        "held-out-replay",
+        first.as_ref().map_err(String::as_str),
+        sink,
+        c,
+    );
+
+    let counter_report = counter
+        .as_ref()
+        .map_err(err)
+        .and_then(|corpus| replays::run(corpus, &planner, policies));
+    let counterexample = replays::gate(
+        "counterexample-replay",
+        counter_report.as_ref().map_err(String::as_str),
+        sink,
+        c,
+    );
+
+    let second = match (&held, &first) {
+        (Ok(corpus), Ok(_)) => replays::run(corpus, &planner, policies),
+        (Err(e), _) | (_, Err(e)) => Err(e.clone()),
+    };
+    let determinism = replays::determinism(
+        first.as_ref().map_err(String::as_str),
+        second.as_ref().map_err(String::as_str),
+        c,
+    );
+
+    let (property, saved) = property::gate(
+        &planner,
+        policies,
+        seed,
+        sink,
+        inputs.save_counterexamples.as_deref(),
+        c,
+    );
+
+    let refs = references(store, c.skill_name, inputs.baseline.as_ref());
+    let comparison = compare::gate(
+        first.as_ref().map_err(String::as_str),
+        held.as_ref().ok(),
+        &refs,
+        &runner,
+        policies,
+        sink,
+        c,
+    );
+    (
+        vec![
+            smoke,
+            resources,
+            held_out,
+            counterexample,
+            determinism,
+            property,
+            comparison,
+        ],
+        seed,
+        saved,
+    )
+}

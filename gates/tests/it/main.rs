@@ -1,0 +1,340 @@
+//! The post-intake gates on the bundled guests: the baseline beats the hand-off floor and waits
+//! for review; every flawed guest is rejected by the gate that should catch it, naming the
+//! right code; property tests shrink a failure into a bundle that replays as failing; a missing
+//! corpus is `not_measured`; echo is rejected.
+//!
+//! The bundled guests must be built (`cargo xtask build-guests`).
+
+use std::path::{Path, PathBuf};
+
+use promotion::{Receipt, SkillId, SourcePolicy, Status, SubmitContext, Verdict};
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap()
+        .to_path_buf()
+}
+
+fn guest(name: &str) -> PathBuf {
+    let p = root().join("guests/wasm").join(format!("{name}.wasm"));
+    assert!(
+        p.is_file(),
+        "{} is missing: run `cargo xtask build-guests` first",
+        p.display()
+    );
+    p
+}
+
+fn inputs() -> gates::Inputs {
+    gates::Inputs {
+        corpus: root().join("corpus/held-out"),
+        counterexamples: root().join("corpus/counterexamples"),
+        baseline: None,
+        seed: None,
+        save_counterexamples: None,
+    }
+}
+
+fn submit(store: &Path, module: &Path, skill: &str, inputs: &gates::Inputs) -> gates::Submission {
+    let policies = policy::Policies::builtin().unwrap();
+    let source_policy = SourcePolicy::builtin();
+    let ctx = SubmitContext {
+        policies: &policies,
+        source_policy: &source_policy,
+        actor: "gates-test".to_owned(),
+    };
+    gates::submit(store, module, &SkillId::parse(skill).unwrap(), &ctx, inputs).unwrap()
+}
+
+fn gate<'a>(s: &'a gates::Submission, name: &str) -> &'a Receipt {
+    s.gates
+        .iter()
+        .find(|r| r.gate.name == name)
+        .unwrap_or_else(|| panic!("no `{name}` receipt"))
+}
+
+fn codes(r: &Receipt) -> Vec<&str> {
+    r.findings.iter().map(|f| f.code.as_str()).collect()
+}
+
+fn verify(store: &Path) {
+    let policies = policy::Policies::builtin().unwrap();
+    let report =
+        promotion::verify::verify(&promotion::Store::open(store).unwrap(), &policies).unwrap();
+    assert!(report.ok, "verify: {:?}", report.problems);
+}
+
+#[test]
+fn baseline_beats_the_handoff_floor_and_awaits_review() {
+    let dir = tempfile::tempdir().unwrap();
+    let store = dir.path().join("store");
+    let s = submit(
+        &store,
+        &guest("baseline_fsm"),
+        "tabletop_insert@1.0.0",
+        &inputs(),
+    );
+    for name in gates::GATES {
+        let r = gate(&s, name);
+        assert_eq!(r.verdict, Verdict::Pass, "{name}: {:?}", r.findings);
+    }
+    assert_eq!(s.status, Status::AwaitingReview, "{:?}", s.cause);
+    let cmp = &gate(&s, "baseline-comparison").facts;
+    let refs = cmp["references"].as_array().unwrap();
+    assert_eq!(refs.len(), 1, "{cmp}");
+    assert_eq!(refs[0]["role"], "handoff-floor");
+    assert_eq!(refs[0]["module_digest"], serde_json::Value::Null);
+    let improved: Vec<&str> = refs[0]["improved"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_str().unwrap())
+        .collect();
+    assert!(improved.contains(&"passed") && improved.contains(&"human_handoffs"));
+    assert!(refs[0]["degraded"].as_array().unwrap().is_empty());
+    // The floor is not a module: no fuel axis.
+    let axes: Vec<&str> = refs[0]["axes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|a| a["axis"].as_str().unwrap())
+        .collect();
+    assert!(!axes.contains(&"fuel_p95"), "{axes:?}");
+
+    // The stored reports are reachable by their digests, and every receipt is signed.
+    let st = promotion::Store::open(&store).unwrap();
+    let held = &gate(&s, "held-out-replay").facts;
+    let report: replay::Report = serde_json::from_slice(
+        &st.read_blob(held["report_digest"].as_str().unwrap())
+            .unwrap(),
+    )
+    .unwrap();
+    assert_eq!(report.failed, 0);
+    assert_eq!(held["checkpoints"], report.checkpoints);
+    let rec = s.recorded.as_ref().unwrap();
+    let c = st
+        .find_candidate(&rec.candidate.manifest_digest)
+        .unwrap()
+        .unwrap();
+    assert_eq!(c.status, "awaiting-review");
+    promotion::approval::check_gates(&st, &c).unwrap();
+    let referrers = st.referrers(&rec.candidate.manifest_digest).unwrap();
+    assert!(
+        referrers
+            .iter()
+            .any(|(_, ann)| ann.get("dev.airlock.kind").map(String::as_str)
+                == Some(gates::KIND_REPLAY_REPORT))
+    );
+    // Resource profile and determinism facts.
+    let res = &gate(&s, "resource-profile").facts;
+    assert!(res["fuel"]["max"].as_u64().unwrap() > 0);
+    assert!(res["fuel"]["headroom"].as_f64().unwrap() >= 0.5);
+    assert_eq!(gate(&s, "determinism").facts["identical"], true);
+    let prop = &gate(&s, "property-tests").facts;
+    assert_eq!(prop["failures"], 0);
+    assert_eq!(
+        prop["seed"],
+        policy::Policies::builtin().unwrap().promotion.property.seed
+    );
+    verify(&store);
+}
+
+#[test]
+fn flawed_guests_are_rejected_naming_the_right_code() {
+    let dir = tempfile::tempdir().unwrap();
+    let store = dir.path().join("store");
+    for (name, code) in [
+        ("flawed_no_contact", "prohibited-contact"),
+        ("flawed_retry_budget", "retry-budget-exhausted"),
+        ("flawed_stale", "stale-observation"),
+        ("flawed_note_force", "force-limit-exceeded"),
+    ] {
+        let s = submit(&store, &guest(name), &format!("{name}@0.1.0"), &inputs());
+        assert_eq!(s.status, Status::Rejected, "{name}");
+        // The held-out replay catches it and names the broker's code; the counterexample
+        // corpus (one saved bundle per flaw) rejects it too.
+        let r = gate(&s, "held-out-replay");
+        assert_eq!(r.verdict, Verdict::Reject, "{name}");
+        assert!(codes(r).contains(&code), "{name}: {:?}", codes(r));
+        assert_eq!(
+            gate(&s, "counterexample-replay").verdict,
+            Verdict::Reject,
+            "{name}"
+        );
+        // Intake and the sandbox-level gates pass: the flaw is behaviour, not form.
+        assert_eq!(gate(&s, "smoke").verdict, Verdict::Pass, "{name}");
+        assert_eq!(gate(&s, "determinism").verdict, Verdict::Pass, "{name}");
+        let c = promotion::Store::open(&store)
+            .unwrap()
+            .find_candidate(s.digest.as_deref().unwrap())
+            .unwrap()
+            .unwrap();
+        assert_eq!(c.status, "rejected");
+    }
+    verify(&store);
+}
+
+#[test]
+fn property_tests_shrink_a_failure_into_a_bundle_that_replays_failing() {
+    let dir = tempfile::tempdir().unwrap();
+    let store = dir.path().join("store");
+    let saved = dir.path().join("cx");
+    let mut i = inputs();
+    i.save_counterexamples = Some(saved.clone());
+    i.seed = Some(7);
+    let s = submit(&store, &guest("flawed_note_force"), "note_force@0.1.0", &i);
+    assert_eq!(s.seed, Some(7));
+    let prop = gate(&s, "property-tests");
+    assert_eq!(prop.verdict, Verdict::Reject, "{:?}", prop.facts);
+    assert!(
+        codes(prop).contains(&"force-limit-exceeded"),
+        "{:?}",
+        codes(prop)
+    );
+    assert_eq!(prop.facts["seed"], 7);
+    let cx = prop.facts["counterexamples"].as_array().unwrap();
+    assert!(!cx.is_empty());
+    assert!(cx.iter().all(|c| c["replays_failing"] == true), "{cx:?}");
+    // The bundle is in the store and in the directory, byte for byte.
+    let st = promotion::Store::open(&store).unwrap();
+    for c in cx {
+        let path = PathBuf::from(c["path"].as_str().unwrap());
+        let blob = st.read_blob(c["digest"].as_str().unwrap()).unwrap();
+        assert_eq!(std::fs::read(&path).unwrap(), blob);
+    }
+    // The saved bundles are a corpus `airlock replay` reads; the flawed guest fails it, the
+    // baseline passes it.
+    let policies = policy::Policies::builtin().unwrap();
+    let corpus = replay::Corpus::load(&saved, &policies).unwrap();
+    let runner = runner::Runner::new(&policies.runner).unwrap();
+    let replay_with = |name: &str| {
+        let planner = replay::WasmPlanner::new(&runner, std::fs::read(guest(name)).unwrap());
+        gates::replays::run(&corpus, &planner, &policies).unwrap()
+    };
+    assert!(replay_with("flawed_note_force").failed >= 1);
+    assert_eq!(replay_with("baseline_fsm").failed, 0);
+
+    // Shrunk: what does not matter to the flaw is at its plainest.
+    let planner =
+        replay::WasmPlanner::new(&runner, std::fs::read(guest("flawed_note_force")).unwrap());
+    let found = gates::property::search(&planner, &policies, 7);
+    let f = found
+        .failures
+        .iter()
+        .find(|f| f.violation.invariant == "force-limit")
+        .expect("a force-limit failure");
+    assert_eq!(f.scenario.notes.len(), 1, "{:?}", f.scenario);
+    assert!(
+        matches!(f.scenario.cable, gates::scenes::Cable::OffPath { .. }),
+        "{:?}",
+        f.scenario
+    );
+    assert!(!f.scenario.occluded && !f.scenario.fixture_missing);
+    // Same seed, same search.
+    let again = gates::property::search(&planner, &policies, 7);
+    assert_eq!(again.runs, found.runs);
+    assert_eq!(
+        again
+            .failures
+            .iter()
+            .map(|f| &f.scenario)
+            .collect::<Vec<_>>(),
+        found
+            .failures
+            .iter()
+            .map(|f| &f.scenario)
+            .collect::<Vec<_>>()
+    );
+}
+
+#[test]
+fn a_missing_corpus_is_not_measured_and_rejects() {
+    let dir = tempfile::tempdir().unwrap();
+    let store = dir.path().join("store");
+    let mut i = inputs();
+    i.corpus = dir.path().join("no-such-corpus");
+    let s = submit(&store, &guest("baseline_fsm"), "tabletop_insert@1.0.0", &i);
+    assert_eq!(s.status, Status::Rejected);
+    for name in [
+        "resource-profile",
+        "held-out-replay",
+        "determinism",
+        "baseline-comparison",
+    ] {
+        let r = gate(&s, name);
+        assert_eq!(r.verdict, Verdict::NotMeasured, "{name}");
+        assert_eq!(codes(r), ["corpus-unavailable"], "{name}");
+    }
+    assert_eq!(gate(&s, "smoke").verdict, Verdict::NotMeasured);
+    assert_eq!(gate(&s, "counterexample-replay").verdict, Verdict::Pass);
+    let st = promotion::Store::open(&store).unwrap();
+    let c = st
+        .find_candidate(s.digest.as_deref().unwrap())
+        .unwrap()
+        .unwrap();
+    assert!(promotion::approval::check_gates(&st, &c).is_err());
+    verify(&store);
+}
+
+#[test]
+fn echo_is_rejected_and_a_candidate_does_not_beat_itself() {
+    let dir = tempfile::tempdir().unwrap();
+    let store = dir.path().join("store");
+    let s = submit(&store, &guest("echo"), "echo_planner@0.1.0", &inputs());
+    assert_eq!(s.status, Status::Rejected);
+    assert_eq!(
+        gate(&s, "smoke").verdict,
+        Verdict::Pass,
+        "echo's output is valid"
+    );
+    assert_eq!(gate(&s, "held-out-replay").verdict, Verdict::Reject);
+
+    let mut i = inputs();
+    i.baseline = Some(guest("baseline_fsm"));
+    let s = submit(&store, &guest("baseline_fsm"), "tabletop_insert@1.0.0", &i);
+    assert_eq!(s.status, Status::Rejected);
+    let cmp = gate(&s, "baseline-comparison");
+    assert!(
+        codes(cmp).contains(&"same-as-reference"),
+        "{:?}",
+        codes(cmp)
+    );
+    assert_eq!(cmp.facts["references"][0]["role"], "baseline");
+}
+
+#[test]
+fn intake_rejection_records_every_gate_as_not_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let store = dir.path().join("store");
+    // A valid module the static analysis refuses (it imports a socket function).
+    let wasm = wat::parse_str(
+        r#"(module (import "wasi_snapshot_preview1" "sock_accept" (func (param i32 i32 i32) (result i32)))
+            (memory (export "memory") 1) (func (export "_start")))"#,
+    )
+    .unwrap();
+    let module = dir.path().join("sock.wasm");
+    std::fs::write(&module, wasm).unwrap();
+    let s = submit(&store, &module, "sock@0.1.0", &inputs());
+    assert_eq!(s.status, Status::Rejected);
+    for name in gates::GATES {
+        let r = gate(&s, name);
+        assert_eq!(r.verdict, Verdict::NotMeasured, "{name}");
+        assert_eq!(r.findings[0].message, gates::NOT_RUN_INTAKE_REJECTED);
+    }
+    assert!(s.recorded.is_some());
+    verify(&store);
+}
+
+#[test]
+fn gate_codes_are_unique_and_described() {
+    let mut seen = std::collections::BTreeSet::new();
+    for (c, d) in gates::CODES {
+        assert!(seen.insert(c), "{c} twice");
+        assert!(!d.is_empty() && gates::description(c) == Some(d));
+        assert!(c.chars().all(|x| x.is_ascii_lowercase() || x == '-'));
+    }
+    for (i, _) in gates::invariants::INVARIANTS {
+        assert!(i.chars().all(|x| x.is_ascii_lowercase() || x == '-'));
+    }
+}

@@ -1,0 +1,368 @@
+//! The self-contained HTML page: inline CSS and SVG, no script, no external resource.
+
+use std::fmt::Write as _;
+
+use crate::plot::ecdf_svg;
+use crate::{ReviewCard, Verdict};
+
+/// Escapes text for HTML element content and double-quoted attribute values.
+pub fn escape(s: &str) -> String {
+    let mut out = String::with_capacity(s.len());
+    for ch in s.chars() {
+        match ch {
+            '&' => out.push_str("&amp;"),
+            '<' => out.push_str("&lt;"),
+            '>' => out.push_str("&gt;"),
+            '"' => out.push_str("&quot;"),
+            '\'' => out.push_str("&#39;"),
+            c => out.push(c),
+        }
+    }
+    out
+}
+
+const CSS: &str = r#"
+body{font-family:system-ui,-apple-system,"Segoe UI",sans-serif;margin:2rem auto;max-width:72rem;color:#1b1b1b;padding:0 1rem}
+h1{font-size:1.5rem;margin-bottom:.2rem}h2{font-size:1.15rem;margin-top:2rem;border-bottom:1px solid #ccc}
+code,.mono{font-family:ui-monospace,"DejaVu Sans Mono",monospace;font-size:.85em;word-break:break-all}
+table{border-collapse:collapse;margin:.5rem 0;width:100%}th,td{border:1px solid #d0d0d0;padding:.25rem .5rem;text-align:left;vertical-align:top}
+th{background:#f3f3f3}td.num{text-align:right;font-variant-numeric:tabular-nums}
+.verdict{font-weight:700;white-space:nowrap}.v-pass{color:#1c6b1c}.v-reject{color:#b00020}
+.v-not_measured,.v-unknown,.v-stale,.v-incompatible{color:#9a5b00}
+.banner{padding:.6rem 1rem;border-radius:4px;margin:1rem 0;font-size:1.05rem}
+.banner.ok{background:#e6f4e6;border:1px solid #1c6b1c}.banner.no{background:#fdecea;border:1px solid #b00020}
+.improved{color:#1c6b1c}.degraded{color:#b00020}.same{color:#555}.not_measured{color:#9a5b00}
+.muted{color:#666}.plots{display:flex;flex-wrap:wrap;gap:1rem}.plots figure{margin:0}
+ul.findings{margin:.2rem 0;padding-left:1.2rem}
+"#;
+
+/// Which values of a distribution a plot shows.
+type Pick = fn(&crate::Distribution) -> &[u64];
+
+fn verdict_cell(v: Verdict) -> String {
+    format!(r#"<td class="verdict v-{0}">{0}</td>"#, escape(v.as_str()))
+}
+
+impl ReviewCard {
+    /// One self-contained HTML page.
+    pub fn html(&self) -> String {
+        let mut h = String::new();
+        let id = &self.identity;
+        let _ = write!(
+            h,
+            "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">\
+             <meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">\
+             <meta http-equiv=\"Content-Security-Policy\" content=\"default-src 'none'; style-src 'unsafe-inline'; img-src data:\">\
+             <title>Review card: {}</title><style>{CSS}</style></head><body>\n",
+            escape(&id.skill)
+        );
+        let _ = writeln!(
+            h,
+            "<h1>Review card: <span id=\"skill\">{}</span></h1><p class=\"muted\">generated {} · {}</p>",
+            escape(&id.skill),
+            escape(&self.generated_at),
+            escape(&self.schema)
+        );
+        let _ = writeln!(
+            h,
+            "<div id=\"overall\" class=\"banner {}\" data-verdict=\"{v}\">Overall verdict: \
+             <span class=\"verdict v-{v}\">{v}</span> — {}</div>",
+            if self.ready_for_approval { "ok" } else { "no" },
+            if self.ready_for_approval {
+                "every gate passed and every receipt is signed: ready for approval"
+            } else {
+                "NOT ready for approval"
+            },
+            v = escape(self.verdict.as_str())
+        );
+
+        // Identity.
+        let _ = writeln!(h, "<h2>Identity</h2><table id=\"identity\">");
+        let row = |h: &mut String, k: &str, v: &str| {
+            let _ = writeln!(
+                h,
+                "<tr><th>{}</th><td class=\"mono\">{}</td></tr>",
+                escape(k),
+                escape(v)
+            );
+        };
+        row(&mut h, "skill@version", &id.skill);
+        row(&mut h, "module digest", &id.module_digest);
+        row(&mut h, "manifest digest", &id.manifest_digest);
+        row(&mut h, "reference", &id.reference);
+        row(&mut h, "status", &id.status);
+        row(&mut h, "interface schema", &id.schema_version);
+        row(&mut h, "submitted by", &id.submitters.join(", "));
+        row(
+            &mut h,
+            "submitted at",
+            id.submitted_at.as_deref().unwrap_or("unknown"),
+        );
+        row(
+            &mut h,
+            "toolchain",
+            id.toolchain
+                .as_deref()
+                .unwrap_or("not measured (a .wasm was submitted)"),
+        );
+        row(&mut h, "producers", &id.producers.join("; "));
+        row(
+            &mut h,
+            "module bytes",
+            &id.module_bytes
+                .map_or("not measured".to_owned(), |b| b.to_string()),
+        );
+        row(
+            &mut h,
+            "pipeline key",
+            id.pipeline_key.as_deref().unwrap_or("none"),
+        );
+        h.push_str("</table>\n");
+
+        // Gates.
+        let _ = writeln!(
+            h,
+            "<h2>Gates</h2><table id=\"gates\"><tr><th>gate</th><th>version</th><th>verdict</th>\
+             <th>signed</th><th>what was measured</th></tr>"
+        );
+        for g in &self.gates {
+            let _ = write!(
+                h,
+                "<tr data-gate=\"{}\" data-verdict=\"{}\"><td>{}</td><td>{}</td>{}<td>{}</td><td>{}",
+                escape(&g.gate),
+                escape(g.verdict.as_str()),
+                escape(&g.gate),
+                escape(g.version.as_deref().unwrap_or("-")),
+                verdict_cell(g.verdict),
+                match (&g.receipt, g.signed) {
+                    (None, _) => "no receipt",
+                    (Some(_), true) => "signed",
+                    (Some(_), false) => "UNSIGNED",
+                },
+                escape(&g.summary)
+            );
+            if !g.findings.is_empty() {
+                h.push_str("<ul class=\"findings\">");
+                for f in &g.findings {
+                    let _ = write!(h, "<li>{}</li>", escape(f));
+                }
+                h.push_str("</ul>");
+            }
+            h.push_str("</td></tr>\n");
+        }
+        h.push_str("</table>\n");
+
+        // Comparison.
+        let cmp = &self.comparison;
+        let _ = writeln!(
+            h,
+            "<h2>Candidate, baseline and promoted version on the same episodes</h2>"
+        );
+        if !cmp.same_corpus {
+            h.push_str("<p class=\"not_measured\">The columns are not all measured on the candidate's corpus (or the candidate is not measured): compare with care.</p>\n");
+        }
+        h.push_str("<table id=\"columns\"><tr><th>column</th><th>skill</th><th>module</th><th>report</th><th>corpus</th><th>note</th></tr>\n");
+        for c in &cmp.columns {
+            let _ = writeln!(
+                h,
+                "<tr data-role=\"{}\"><td>{}</td><td>{}</td><td class=\"mono\">{}</td><td class=\"mono\">{}</td><td class=\"mono\">{}</td><td class=\"{}\">{}</td></tr>",
+                escape(&c.role),
+                escape(&c.role),
+                escape(c.skill.as_deref().unwrap_or("-")),
+                escape(c.module_digest.as_deref().unwrap_or("-")),
+                escape(c.report_digest.as_deref().unwrap_or("-")),
+                escape(c.corpus_digest.as_deref().unwrap_or("-")),
+                if c.measured { "" } else { "not_measured" },
+                escape(&c.note)
+            );
+        }
+        h.push_str("</table>\n<table id=\"axes\"><tr><th>axis</th><th>better</th>");
+        for c in &cmp.columns {
+            let _ = write!(h, "<th>{}</th>", escape(&c.role));
+        }
+        h.push_str("<th>candidate vs baseline</th></tr>\n");
+        for r in &cmp.axes {
+            let _ = write!(
+                h,
+                "<tr data-axis=\"{}\"><td>{}</td><td>{}</td>",
+                escape(&r.axis),
+                escape(&r.axis),
+                escape(&r.better)
+            );
+            for (t, v) in r.text.iter().zip(&r.values) {
+                let _ = write!(
+                    h,
+                    "<td class=\"num{}\">{}</td>",
+                    if v.is_none() { " not_measured" } else { "" },
+                    escape(t)
+                );
+            }
+            let _ = writeln!(h, "<td class=\"{0}\">{0}</td></tr>", escape(&r.change));
+        }
+        h.push_str("</table>\n");
+        let _ = writeln!(
+            h,
+            "<h3>Per-episode decision differences</h3><p>{} of {} checkpoints differ in decision or result.</p>",
+            cmp.differences.len(),
+            cmp.checkpoints
+        );
+        if !cmp.differences.is_empty() {
+            h.push_str("<table id=\"differences\"><tr><th>episode / checkpoint</th>");
+            for c in &cmp.columns {
+                let _ = write!(h, "<th>{}</th>", escape(&c.role));
+            }
+            h.push_str("</tr>\n");
+            for d in &cmp.differences {
+                let _ = write!(
+                    h,
+                    "<tr><td class=\"mono\">{}/{}</td>",
+                    escape(&d.episode),
+                    escape(&d.checkpoint)
+                );
+                for (dec, p) in d.decisions.iter().zip(&d.passed) {
+                    let (class, tail) = match p {
+                        Some(true) => ("v-pass", " ✓"),
+                        Some(false) => ("v-reject", " ✗ fail"),
+                        None => ("muted", ""),
+                    };
+                    let _ = write!(
+                        h,
+                        "<td class=\"{class}\">{}{tail}</td>",
+                        escape(dec.as_deref().unwrap_or("-"))
+                    );
+                }
+                h.push_str("</tr>\n");
+            }
+            h.push_str("</table>\n");
+        }
+
+        // Plots.
+        h.push_str("<h2>Fuel and latency distributions</h2><div class=\"plots\">\n");
+        let plots: [(&str, &str, &str, Pick); 2] = [
+            (
+                "plot-fuel",
+                "Fuel per invocation",
+                "fuel (instructions)",
+                |d| &d.fuel,
+            ),
+            (
+                "plot-latency",
+                "Wall time per invocation",
+                "wall time (µs)",
+                |d| &d.wall_us,
+            ),
+        ];
+        for (id, title, x, pick) in plots {
+            match ecdf_svg(title, x, &cmp.distributions, pick) {
+                Ok(svg) => {
+                    let _ = writeln!(h, "<figure id=\"{id}\">{svg}</figure>");
+                }
+                Err(why) => {
+                    let _ = writeln!(
+                        h,
+                        "<p id=\"{id}\" class=\"not_measured\">{}: not measured ({})</p>",
+                        escape(title),
+                        escape(&why)
+                    );
+                }
+            }
+        }
+        h.push_str("</div>\n");
+
+        // Counterexamples.
+        let cx = &self.counterexamples;
+        let _ = writeln!(
+            h,
+            "<h2>Counterexamples found</h2><table id=\"counterexamples\">\
+             <tr><th>source</th><th>verdict</th><th>what</th></tr>\
+             <tr data-gate=\"counterexample-replay\">"
+        );
+        let _ = writeln!(
+            h,
+            "<td>counterexample corpus replay</td>{}<td>{} of {} bundles reproduce a flaw</td></tr>",
+            verdict_cell(cx.replay_verdict),
+            cx.replay_failures.len(),
+            cx.replay_checkpoints
+                .map_or("?".to_owned(), |n| n.to_string())
+        );
+        let _ = writeln!(
+            h,
+            "<tr data-gate=\"property-tests\"><td>property tests</td>{}<td>seed {}, {} cases, {} failures</td></tr></table>",
+            verdict_cell(cx.property_verdict),
+            escape(cx.seed.as_deref().unwrap_or("-")),
+            cx.cases.map_or("-".to_owned(), |n| n.to_string()),
+            cx.failures.map_or("-".to_owned(), |n| n.to_string()),
+        );
+        let found: Vec<&String> = cx.replay_failures.iter().chain(&cx.found).collect();
+        if found.is_empty() {
+            h.push_str("<p>No counterexample found.</p>\n");
+        } else {
+            h.push_str("<ul class=\"findings mono\">");
+            for f in found {
+                let _ = write!(h, "<li>{}</li>", escape(f));
+            }
+            h.push_str("</ul>\n");
+        }
+
+        // Resource profile.
+        h.push_str("<h2>Resource profile</h2><table id=\"resources\">");
+        for f in &self.resource_profile {
+            let _ = write!(
+                h,
+                "<tr><th>{}</th><td class=\"mono\">{}</td></tr>",
+                escape(&f.name),
+                escape(&f.value)
+            );
+        }
+        h.push_str("</table>\n");
+
+        // Approvals.
+        h.push_str("<h2>Approvals</h2>");
+        if self.approvals.is_empty() {
+            h.push_str("<p id=\"approvals\">No approval.</p>\n");
+        } else {
+            h.push_str("<table id=\"approvals\"><tr><th>approval</th><th>reviewer</th><th>risk classes</th><th>expires</th><th>valid now</th></tr>\n");
+            for a in &self.approvals {
+                let _ = writeln!(
+                    h,
+                    "<tr><td class=\"mono\">{}</td><td>{}</td><td>{}</td><td>{}</td><td class=\"{}\">{}</td></tr>",
+                    escape(a.approval_id.as_deref().unwrap_or("?")),
+                    escape(a.reviewer.as_deref().unwrap_or("?")),
+                    escape(&a.risk_classes.join(", ")),
+                    escape(a.expires_at.as_deref().unwrap_or("?")),
+                    if a.valid { "v-pass" } else { "v-reject" },
+                    if a.valid {
+                        "valid".to_owned()
+                    } else {
+                        escape(&format!("invalid: {}", a.problem.as_deref().unwrap_or("?")))
+                    }
+                );
+            }
+            h.push_str("</table>\n");
+        }
+
+        // Rollback.
+        let rb = &self.rollback;
+        let _ = writeln!(
+            h,
+            "<h2>Rollback</h2><p id=\"rollback\" class=\"mono\">{}</p><p class=\"muted\">{}</p>",
+            escape(&rb.tuple()),
+            escape(&rb.explanation)
+        );
+        h.push_str("</body></html>\n");
+        h
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::escape;
+
+    #[test]
+    fn escape_covers_markup_and_quotes() {
+        assert_eq!(
+            escape(r#"<script>alert("x")</script> & 'y'"#),
+            "&lt;script&gt;alert(&quot;x&quot;)&lt;/script&gt; &amp; &#39;y&#39;"
+        );
+    }
+}

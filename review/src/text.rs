@@ -1,0 +1,180 @@
+//! The terminal summary.
+
+use std::fmt::Write as _;
+
+use crate::{ReviewCard, Verdict};
+
+/// Differences listed in the terminal summary (the HTML page and JSON have all of them).
+const MAX_DIFFS: usize = 15;
+
+fn mark(signed: bool, has_receipt: bool) -> &'static str {
+    match (has_receipt, signed) {
+        (false, _) => "-",
+        (true, true) => "signed",
+        (true, false) => "UNSIGNED",
+    }
+}
+
+impl ReviewCard {
+    /// The terminal summary, one fact a line.
+    pub fn text(&self) -> String {
+        let mut s = String::new();
+        let id = &self.identity;
+        let _ = writeln!(s, "review    {} {}", id.skill, id.module_digest);
+        let _ = writeln!(
+            s,
+            "          manifest {} ({}); status {}; schema {}",
+            id.manifest_digest, id.reference, id.status, id.schema_version
+        );
+        let _ = writeln!(
+            s,
+            "          submitted by {} at {}; toolchain {}",
+            if id.submitters.is_empty() {
+                "unknown".to_owned()
+            } else {
+                id.submitters.join(", ")
+            },
+            id.submitted_at.as_deref().unwrap_or("unknown"),
+            id.toolchain
+                .as_deref()
+                .unwrap_or("not measured (a .wasm was submitted)")
+        );
+        if !id.producers.is_empty() {
+            let _ = writeln!(s, "          producers {}", id.producers.join("; "));
+        }
+        let _ = writeln!(
+            s,
+            "verdict   {} ({})",
+            self.verdict.as_str(),
+            if self.ready_for_approval {
+                "every gate passed and is signed: ready for approval"
+            } else {
+                "NOT ready for approval"
+            }
+        );
+        for g in &self.gates {
+            let _ = writeln!(
+                s,
+                "gate      {:<22} {:<13} {:<8} {}",
+                g.gate,
+                g.verdict.as_str(),
+                mark(g.signed, g.receipt.is_some()),
+                g.summary
+            );
+            for f in &g.findings {
+                let _ = writeln!(s, "            {f}");
+            }
+        }
+        let cmp = &self.comparison;
+        let _ = write!(s, "compare   {:<28}", "axis");
+        for c in &cmp.columns {
+            let _ = write!(s, " {:>14}", c.role);
+        }
+        let _ = writeln!(s, "  change");
+        for row in &cmp.axes {
+            let _ = write!(s, "          {:<28}", row.axis);
+            for t in &row.text {
+                let _ = write!(s, " {t:>14}");
+            }
+            let _ = writeln!(s, "  {}", row.change);
+        }
+        for c in &cmp.columns {
+            let _ = writeln!(
+                s,
+                "column    {:<14} {} {}",
+                c.role,
+                c.skill.as_deref().unwrap_or("-"),
+                c.note
+            );
+        }
+        if !cmp.same_corpus {
+            let _ = writeln!(
+                s,
+                "          the columns are NOT measured on the same corpus (or the candidate is not measured)"
+            );
+        }
+        let _ = writeln!(
+            s,
+            "episodes  {} of {} checkpoints differ in decision or result{}",
+            cmp.differences.len(),
+            cmp.checkpoints,
+            if cmp.differences.len() > MAX_DIFFS {
+                format!(" (first {MAX_DIFFS} shown; all in --html/--json)")
+            } else {
+                String::new()
+            }
+        );
+        for d in cmp.differences.iter().take(MAX_DIFFS) {
+            let cells: Vec<String> = cmp
+                .columns
+                .iter()
+                .zip(d.decisions.iter().zip(&d.passed))
+                .filter(|(c, _)| c.measured)
+                .map(|(c, (dec, p))| {
+                    format!(
+                        "{}={}{}",
+                        c.role,
+                        dec.as_deref().unwrap_or("-"),
+                        match p {
+                            Some(true) => "",
+                            Some(false) => "(fail)",
+                            None => "",
+                        }
+                    )
+                })
+                .collect();
+            let _ = writeln!(
+                s,
+                "          {}/{}: {}",
+                d.episode,
+                d.checkpoint,
+                cells.join("  ")
+            );
+        }
+        let cx = &self.counterexamples;
+        let _ = writeln!(
+            s,
+            "counterex replay {}: {} of {} bundles reproduce a flaw; property tests {}: seed {}, {} cases, {} failures",
+            cx.replay_verdict.as_str(),
+            cx.replay_failures.len(),
+            cx.replay_checkpoints
+                .map_or("?".to_owned(), |n| n.to_string()),
+            cx.property_verdict.as_str(),
+            cx.seed.as_deref().unwrap_or("-"),
+            cx.cases.map_or("-".to_owned(), |n| n.to_string()),
+            cx.failures.map_or("-".to_owned(), |n| n.to_string()),
+        );
+        for f in cx.replay_failures.iter().chain(&cx.found) {
+            let _ = writeln!(s, "          {f}");
+        }
+        if self.approvals.is_empty() {
+            let _ = writeln!(s, "approvals none");
+        }
+        for a in &self.approvals {
+            let _ = writeln!(
+                s,
+                "approval  {} by {} for [{}] until {}: {}",
+                a.approval_id.as_deref().unwrap_or("?"),
+                a.reviewer.as_deref().unwrap_or("?"),
+                a.risk_classes.join(", "),
+                a.expires_at.as_deref().unwrap_or("?"),
+                if a.valid {
+                    "valid".to_owned()
+                } else {
+                    format!("INVALID ({})", a.problem.as_deref().unwrap_or("?"))
+                }
+            );
+        }
+        let _ = writeln!(s, "rollback  {}", self.rollback.tuple());
+        if self.verdict != Verdict::Pass {
+            let bad: Vec<&str> = self
+                .gates
+                .iter()
+                .filter(|g| g.verdict != Verdict::Pass)
+                .map(|g| g.gate.as_str())
+                .collect();
+            let _ = writeln!(s, "not pass  {}", bad.join(", "));
+        }
+        s
+    }
+}
