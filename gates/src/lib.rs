@@ -54,16 +54,9 @@ pub use submit::{GateRunError, NOT_RUN_INTAKE_REJECTED, Submission, run_gates, s
 use promotion::receipt::GateRun;
 use promotion::{GateFinding, Receipt, ReceiptSubject};
 
-/// The post-intake gates, in the order they run (stable kebab-case names).
-pub const GATES: [&str; 7] = [
-    "smoke",
-    "resource-profile",
-    "held-out-replay",
-    "counterexample-replay",
-    "determinism",
-    "property-tests",
-    "baseline-comparison",
-];
+/// The post-intake gates, in the order they run (stable kebab-case names). Defined beside the
+/// approval check, which refuses a candidate missing any of them.
+pub use promotion::approval::POST_INTAKE_GATES as GATES;
 
 /// Version of the gate implementations (recorded in every receipt).
 pub const GATES_VERSION: &str = "1";

@@ -29,12 +29,16 @@ pub const APPROVAL_SCHEMA: &str = "airlock.approval/v1";
 pub const KIND_APPROVAL: &str = "approval";
 
 /// Refusal codes of the approval and promotion path, with descriptions (stable, kebab-case).
-pub const REFUSAL_CODES: [(&str, &str); 18] = [
+pub const REFUSAL_CODES: [(&str, &str); 19] = [
     (
         "unknown-candidate",
         "no candidate in the store has this digest",
     ),
     ("no-receipts", "the candidate has no gate receipts"),
+    (
+        "gate-missing",
+        "a gate after intake has no receipt (interrupted or never run)",
+    ),
     (
         "gate-not-passed",
         "a gate's verdict is not `pass` (reject, unknown, stale, incompatible or not_measured)",
@@ -249,14 +253,41 @@ pub fn submitters(store: &Store, c: &CandidateEntry) -> Result<Vec<String>, Prom
     Ok(out)
 }
 
-/// Refuses unless the candidate has receipts, every one passes and every one is signed by the
-/// pipeline.
+/// The gates after intake (run by the `gates` crate, in this order). A candidate is approvable
+/// only with a receipt of each, every one `pass`.
+pub const POST_INTAKE_GATES: [&str; 7] = [
+    "smoke",
+    "resource-profile",
+    "held-out-replay",
+    "counterexample-replay",
+    "determinism",
+    "property-tests",
+    "baseline-comparison",
+];
+
+/// Refuses unless every gate receipt passed, every post-intake gate ran, and the pipeline signed
+/// each receipt.
 pub fn check_gates(store: &Store, c: &CandidateEntry) -> Result<(), ReviewError> {
     let receipts = attest::stored_receipts(store, &c.manifest_digest)?;
     if receipts.is_empty() {
         return Err(Refusal::new(
             "no-receipts",
             format!("candidate `{}` has no gate receipts", c.module_digest),
+        )
+        .into());
+    }
+    // Intake records the candidate before the later gates run: a candidate whose gates were
+    // interrupted (a crash, a concurrent approve) has intake receipts only and is not approvable.
+    if let Some(missing) = POST_INTAKE_GATES
+        .iter()
+        .find(|g| !receipts.iter().any(|r| r.receipt.gate.name == **g))
+    {
+        return Err(Refusal::new(
+            "gate-missing",
+            format!(
+                "candidate `{}` has no `{missing}` receipt: the gates after intake did not run to the end",
+                c.module_digest
+            ),
         )
         .into());
     }

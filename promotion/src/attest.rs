@@ -40,7 +40,7 @@ pub const VERIFICATION_PREDICATE: &str = "https://slsa.dev/verification_summary/
 pub const KIND_ATTESTATION: &str = "attestation";
 /// The gates whose receipts are test results (everything else is a verification verdict).
 pub const TEST_GATES: [&str; 8] = [
-    "sandbox-smoke",
+    "smoke",
     "resource-profile",
     "held-out-replay",
     "counterexample-replay",

@@ -106,10 +106,15 @@ fn candidate_with(
     sign: bool,
 ) -> String {
     let (name, version) = id.split_once('@').unwrap();
-    let rs = vec![
-        receipt(module, id, "static-analysis", None, actor),
-        receipt(module, id, "property-tests", finding, actor),
-    ];
+    let mut rs = vec![receipt(module, id, "static-analysis", None, actor)];
+    for gate in approval::POST_INTAKE_GATES {
+        let f = if gate == "property-tests" {
+            finding.clone()
+        } else {
+            None
+        };
+        rs.push(receipt(module, id, gate, f, actor));
+    }
     let status = if rs.iter().all(|r| r.verdict == promotion::Verdict::Pass) {
         "awaiting-review"
     } else {
@@ -121,7 +126,7 @@ fn candidate_with(
         .unwrap();
     if sign {
         let a = attest::attest_candidate(&f.store, &rec.candidate.manifest_digest).unwrap();
-        assert_eq!(a.len(), 2);
+        assert_eq!(a.len(), rs.len());
     }
     rec.candidate.module_digest
 }
@@ -221,7 +226,8 @@ fn every_receipt_is_a_signed_in_toto_statement_about_the_module() {
     let c = f.store.find_candidate(&d).unwrap().unwrap();
     let key = attest::pipeline_public_key(&f.store).unwrap().unwrap();
     let envs = attest::stored_envelopes(&f.store, &c.manifest_digest, KIND_ATTESTATION).unwrap();
-    assert_eq!(envs.len(), 2);
+    // static-analysis + the seven gates after intake.
+    assert_eq!(envs.len(), 1 + approval::POST_INTAKE_GATES.len());
     let mut types = Vec::new();
     for e in &envs {
         assert_eq!(e.envelope.payload_type, "application/vnd.in-toto+json");
@@ -233,6 +239,7 @@ fn every_receipt_is_a_signed_in_toto_statement_about_the_module() {
         types.push(s.predicate_type.clone());
     }
     types.sort();
+    types.dedup();
     assert_eq!(
         types,
         [
@@ -246,7 +253,7 @@ fn every_receipt_is_a_signed_in_toto_statement_about_the_module() {
         attest::stored_envelopes(&f.store, &c.manifest_digest, KIND_ATTESTATION)
             .unwrap()
             .len(),
-        2
+        envs.len()
     );
     // The pipeline key is made once per store and kept there, private.
     let meta = std::fs::metadata(f.path.join("keys/pipeline.ed25519")).unwrap();
@@ -490,8 +497,14 @@ fn promote_appends_a_chained_entry_and_verify_passes() {
     assert_eq!(e.entry.implementation_digest, d);
     assert_eq!(e.entry.schema_version, registry::PLANNER_SCHEMA_VERSION);
     assert_eq!(e.entry.approval.approval_id, a.approval.approval_id);
-    assert_eq!(e.entry.receipts.len(), 2);
-    assert_eq!(e.entry.attestations.len(), 2);
+    assert_eq!(
+        e.entry.receipts.len(),
+        1 + approval::POST_INTAKE_GATES.len()
+    );
+    assert_eq!(
+        e.entry.attestations.len(),
+        1 + approval::POST_INTAKE_GATES.len()
+    );
     assert_eq!(e.entry.rollback_target, None);
     let d2 = candidate(&f, b"module-b", "planner@1.1.0");
     approve(&f, &d2);
@@ -964,7 +977,7 @@ fn dsse_fixture_store() {
     );
     let r = verified(&f);
     assert!(r.ok, "{:#?}", r.problems);
-    assert_eq!(r.attestations, 8);
+    assert_eq!(r.attestations, 4 * (1 + approval::POST_INTAKE_GATES.len()));
     assert_eq!(r.approvals, 3);
     if let Some(dir) = std::env::var_os("AIRLOCK_KEEP_STORE") {
         copy_tree(&f.path, Path::new(&dir));
