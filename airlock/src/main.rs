@@ -105,14 +105,19 @@ fn dispatch(cli: &Cli) -> anyhow::Result<Verdict> {
     }
 }
 
-/// An error chain on one line: `context: cause: cause`.
+/// An error chain on one line: `context: cause: cause`. A cause an error already prints as the
+/// end of its own message (`{what}: {source}`) is not repeated.
 fn one_line(e: &anyhow::Error) -> String {
     let mut s = String::new();
     for (i, c) in e.chain().enumerate() {
+        let text = c.to_string().replace('\n', " ");
         if i > 0 {
+            if s.ends_with(&text) {
+                continue;
+            }
             s.push_str(": ");
         }
-        s.push_str(&c.to_string().replace('\n', " "));
+        s.push_str(&text);
     }
     s
 }

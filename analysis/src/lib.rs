@@ -31,6 +31,10 @@
 
 use std::collections::BTreeMap;
 
+mod file;
+
+pub use file::{ModuleFile, read_module, read_module_with};
+
 use policy::{Imports, RunnerPolicy};
 use serde::Serialize;
 use sha2::{Digest, Sha256};
@@ -366,10 +370,7 @@ pub fn analyze_with(wasm: &[u8], policy: &RunnerPolicy, limits: &Limits) -> Anal
     if a.facts.module_bytes > limits.module_bytes {
         a.findings.push(Finding::new(
             Code::ModuleTooLarge,
-            format!(
-                "module is {} bytes, limit {}",
-                a.facts.module_bytes, limits.module_bytes
-            ),
+            file::size_message(a.facts.module_bytes, limits.module_bytes),
         ));
     }
     match header(wasm) {

@@ -43,58 +43,73 @@ pub fn gate(
         }
         Err(why) => return crate::unmeasured(g, c, "corpus-unavailable", why),
     };
-    let mut fuel: Vec<u64> = usage.iter().map(|u| u.fuel).collect();
-    let mut mem: Vec<u64> = usage.iter().map(|u| u.peak_memory_bytes).collect();
-    fuel.sort_unstable();
-    mem.sort_unstable();
     let incomplete = usage.iter().filter(|u| !u.completed).count();
-    let fuel_max = fuel.last().copied().unwrap_or(0);
-    let mem_max = mem.last().copied().unwrap_or(0);
-    let fuel_headroom = headroom(fuel_max, limits.fuel);
-    let mem_headroom = headroom(mem_max, limits.memory_bytes);
-    if fuel_headroom < policy.min_fuel_headroom {
-        g.finding(GateFinding::reject(
-            "fuel-headroom",
-            format!(
-                "largest fuel use {fuel_max} of the limit {} leaves {:.3} headroom, below the policy's {}",
-                limits.fuel, fuel_headroom, policy.min_fuel_headroom
-            ),
-        ));
-    }
-    if mem_headroom < policy.min_memory_headroom {
-        g.finding(GateFinding::reject(
-            "memory-headroom",
-            format!(
-                "largest peak memory {mem_max} B of the limit {} B leaves {:.3} headroom, below the policy's {}",
-                limits.memory_bytes, mem_headroom, policy.min_memory_headroom
-            ),
-        ));
-    }
+    let fuel = Metric {
+        fact: "fuel",
+        finding: "fuel-headroom",
+        what: "largest fuel use",
+        unit: "",
+        values: usage.iter().map(|u| u.fuel).collect(),
+        limit: limits.fuel,
+        min_headroom: policy.min_fuel_headroom,
+    };
+    let memory = Metric {
+        fact: "peak_memory_bytes",
+        finding: "memory-headroom",
+        what: "largest peak memory",
+        unit: " B",
+        values: usage.iter().map(|u| u.peak_memory_bytes).collect(),
+        limit: limits.memory_bytes,
+        min_headroom: policy.min_memory_headroom,
+    };
     g.fact("runs", usage.len())
-        .fact("incomplete_runs", incomplete)
-        .fact(
-            "fuel",
+        .fact("incomplete_runs", incomplete);
+    fuel.judge(&mut g);
+    memory.judge(&mut g);
+    g.finish(&c.subject, c.actor)
+}
+
+/// One resource measured over the held-out runs, against its limit and minimum headroom.
+struct Metric {
+    fact: &'static str,
+    finding: &'static str,
+    what: &'static str,
+    unit: &'static str,
+    values: Vec<u64>,
+    limit: u64,
+    min_headroom: f64,
+}
+
+impl Metric {
+    /// Rejects below the minimum headroom; records p50, p95, max, limit and headroom as a fact.
+    fn judge(mut self, g: &mut GateRun) {
+        self.values.sort_unstable();
+        let max = self.values.last().copied().unwrap_or(0);
+        let room = headroom(max, self.limit);
+        if room < self.min_headroom {
+            g.finding(GateFinding::reject(
+                self.finding,
+                format!(
+                    "{} {max}{unit} of the limit {}{unit} leaves {room:.3} headroom, below the policy's {}",
+                    self.what,
+                    self.limit,
+                    self.min_headroom,
+                    unit = self.unit
+                ),
+            ));
+        }
+        g.fact(
+            self.fact,
             json!({
-                "p50": percentile(&fuel, 50.0),
-                "p95": percentile(&fuel, 95.0),
-                "max": fuel_max,
-                "limit": limits.fuel,
-                "headroom": fuel_headroom,
-                "min_headroom": policy.min_fuel_headroom,
-            }),
-        )
-        .fact(
-            "peak_memory_bytes",
-            json!({
-                "p50": percentile(&mem, 50.0),
-                "p95": percentile(&mem, 95.0),
-                "max": mem_max,
-                "limit": limits.memory_bytes,
-                "headroom": mem_headroom,
-                "min_headroom": policy.min_memory_headroom,
+                "p50": percentile(&self.values, 50.0),
+                "p95": percentile(&self.values, 95.0),
+                "max": max,
+                "limit": self.limit,
+                "headroom": room,
+                "min_headroom": self.min_headroom,
             }),
         );
-    g.finish(&c.subject, c.actor)
+    }
 }
 
 #[cfg(test)]

@@ -93,13 +93,18 @@ pub fn submit(
     } else {
         Status::Rejected
     };
-    let mut recorded = store.record_candidate(
+    // Signed in the same index write as they are recorded: a kill never leaves a gate receipt
+    // without its attestation (which `verify` would rightly call tampering).
+    let key = promotion::attest::pipeline_key(&store)?;
+    let signer = promotion::attest::receipt_signer(&key);
+    let mut recorded = store.record_candidate_signed(
         &module,
         &skill.name,
         &skill.version,
         status.as_str(),
         &ctx.actor,
         &post,
+        Some(&signer),
     )?;
     promotion::attest::attest_candidate(&store, &recorded.candidate.manifest_digest)?;
     let mut receipts = rec.receipts.clone();

@@ -141,7 +141,31 @@ fn unknown_at(path: &str, field: &str) -> String {
     }
 }
 
+/// A path or reason is printed on one line: control characters in the input (a key or a value
+/// quoted back) are written as escapes, never raw.
+pub(crate) fn one_line(text: &str) -> String {
+    if !text.chars().any(char::is_control) {
+        return text.to_owned();
+    }
+    text.chars()
+        .map(|c| {
+            if c.is_control() {
+                c.escape_default().to_string()
+            } else {
+                c.to_string()
+            }
+        })
+        .collect()
+}
+
 fn classify(bytes: &[u8], path: String, err: serde_json::Error) -> DocError {
+    let mut e = classify_raw(bytes, path, err);
+    e.path = one_line(&e.path);
+    e.message = one_line(&e.message);
+    e
+}
+
+fn classify_raw(bytes: &[u8], path: String, err: serde_json::Error) -> DocError {
     use serde_json::error::Category;
     let full = err.to_string();
     // serde_json appends " at line L column C"; keep the reason alone, the path says where.

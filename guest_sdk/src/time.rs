@@ -28,7 +28,7 @@ impl fmt::Display for TimestampError {
         write!(
             f,
             "invalid time `{}`: expected RFC 3339 with an offset, e.g. `2026-07-16T10:22:31.450+09:00`",
-            self.text
+            crate::doc::one_line(&self.text)
         )
     }
 }
@@ -165,6 +165,24 @@ mod tests {
         assert!(Timestamp::parse("2026-07-16T10:22:31.450").is_err());
         assert!(Timestamp::parse("2026-07-16").is_err());
         assert!(Timestamp::parse("yesterday").is_err());
+    }
+
+    #[test]
+    fn an_invalid_time_is_named_on_one_line() {
+        let e = Timestamp::parse("2026\n\u{14}x").unwrap_err().to_string();
+        assert!(e.starts_with("invalid time `2026\\n\\u{14}x`"), "{e}");
+        assert!(!e.contains('\n'), "{e}");
+        // Through a document: the path and reason are one line too.
+        let doc = "{\"now\": \"a\\nb\"}";
+        #[derive(Debug, serde::Deserialize)]
+        #[allow(dead_code)]
+        struct T {
+            now: Timestamp,
+        }
+        let e = crate::from_json::<T>(doc.as_bytes())
+            .unwrap_err()
+            .to_string();
+        assert!(!e.contains('\n') && e.contains("a\\nb"), "{e}");
     }
 
     #[test]

@@ -88,7 +88,13 @@ struct RawActor {
     may_not: Vec<String>,
 }
 
-pub(crate) fn parse(file: &str, text: &str) -> Result<Authority, PolicyError> {
+/// Parses `authority.toml`; `risk_classes` are those the registry's skills name (a reviewer for a
+/// class no skill has is a contradiction between the two files, refused here).
+pub(crate) fn parse(
+    file: &str,
+    text: &str,
+    risk_classes: &[&str],
+) -> Result<Authority, PolicyError> {
     let raw: RawAuthority = read_toml(file, text)?;
     let mut actors: Vec<Actor> = Vec::new();
     for (i, a) in raw.actor.iter().enumerate() {
@@ -181,6 +187,24 @@ pub(crate) fn parse(file: &str, text: &str) -> Result<Authority, PolicyError> {
                 line,
                 &field("risk_classes"),
                 format!("`{c}` is not a risk class"),
+            ));
+        }
+        if let Some(c) = r
+            .risk_classes
+            .iter()
+            .find(|c| !risk_classes.contains(&c.as_str()))
+        {
+            let mut known: Vec<&str> = risk_classes.to_vec();
+            known.sort_unstable();
+            known.dedup();
+            return Err(PolicyError::field(
+                file,
+                line,
+                &field("risk_classes"),
+                format!(
+                    "`{c}` is not the risk class of any skill in registry.toml (known: {})",
+                    known.join(", ")
+                ),
             ));
         }
         reviewers.push(Reviewer {

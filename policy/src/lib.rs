@@ -110,7 +110,16 @@ impl Policies {
         let registry = registry::parse(&file("registry.toml"), text("registry.toml")?)?;
         let cell = cell::parse(&file("cell.toml"), text("cell.toml")?)?;
         let runner = runner::parse(&file("runner.toml"), text("runner.toml")?)?;
-        let authority = authority::parse(&file("authority.toml"), text("authority.toml")?)?;
+        let risk_classes: Vec<&str> = registry
+            .skills
+            .iter()
+            .map(|s| s.risk_class.as_str())
+            .collect();
+        let authority = authority::parse(
+            &file("authority.toml"),
+            text("authority.toml")?,
+            &risk_classes,
+        )?;
         let promotion = promotion::parse(&file("promotion.toml"), text("promotion.toml")?)?;
         let mut h = Sha256::new();
         for name in FILES {
@@ -207,6 +216,20 @@ mod tests {
             .replace("max_m = [0.9, 0.6, 0.7]", "max_m = [-0.9, 0.6, 0.7]");
         let e = builtin_with("cell.toml", &text).unwrap_err().to_string();
         assert!(e.contains("workspace"), "{e}");
+    }
+
+    #[test]
+    fn a_reviewer_for_a_risk_class_no_skill_has_is_refused() {
+        let reviewer = "\n[[reviewer]]\nname = \"r\"\npublic_key = \"5cd89d210611c8c28b700497d41bad735eb3f76f6df34df5704bb0fa32f23f77\"\nrisk_classes = [\"observe\", \"teleport\"]\n";
+        let text = format!("{}{reviewer}", BUILTIN[3].1);
+        let e = builtin_with("authority.toml", &text).unwrap_err();
+        let msg = e.to_string();
+        assert!(msg.contains("authority.toml:"), "{msg}");
+        assert!(msg.contains("risk_classes"), "{msg}");
+        assert!(msg.contains("`teleport`"), "{msg}");
+        assert!(!msg.contains('\n'), "{msg}");
+        let ok = format!("{}{}", BUILTIN[3].1, reviewer.replace(", \"teleport\"", ""));
+        assert!(builtin_with("authority.toml", &ok).is_ok());
     }
 
     #[test]

@@ -119,10 +119,25 @@ pub fn static_analysis_gate(
     policies: &policy::Policies,
     actor: &str,
 ) -> Receipt {
+    analysis_receipt(
+        &analysis::analyze(module, &policies.runner),
+        subject,
+        policies,
+        actor,
+    )
+}
+
+/// The static-analysis receipt of an analysis already made (of bytes, or of a file too large to
+/// read: [`analysis::read_module`]).
+fn analysis_receipt(
+    a: &analysis::Analysis,
+    subject: &ReceiptSubject,
+    policies: &policy::Policies,
+    actor: &str,
+) -> Receipt {
     let mut g = GateRun::start("static-analysis", STATIC_ANALYSIS_GATE_VERSION);
-    g.input("module", &sha256(module))
+    g.input("module", &a.facts.module_digest)
         .input("policies", &policies.digest);
-    let a = analysis::analyze(module, &policies.runner);
     for f in &a.findings {
         g.finding(GateFinding::reject(f.code.as_str(), f.message.clone()));
     }
@@ -157,9 +172,21 @@ pub fn submit(
         gates.extend(out.receipts);
         out.module
     } else {
-        Some(std::fs::read(source).map_err(|e| PromotionError::Usage {
-            message: format!("cannot read `{}`: {e}", source.display()),
-        })?)
+        let read = analysis::read_module(source, &ctx.policies.runner).map_err(|e| {
+            PromotionError::Usage {
+                message: format!("cannot read `{}`: {e}", source.display()),
+            }
+        })?;
+        match read {
+            analysis::ModuleFile::Bytes(b) => Some(b),
+            // Over the size limit: never held in memory and never stored; the rejection names
+            // it by its real digest and length.
+            analysis::ModuleFile::TooLarge(a) => {
+                subject.digest = Some(a.facts.module_digest.clone());
+                gates.push(analysis_receipt(&a, &subject, ctx.policies, &ctx.actor));
+                None
+            }
+        }
     };
     let mut recordable = false;
     if let Some(m) = &module {

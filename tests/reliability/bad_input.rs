@@ -136,6 +136,14 @@ fn an_oversized_module_is_refused() {
             kib < BOUNDED_KIB + (len as u64 / 1024).min(40 * 1024),
             "{name}: {kib} KiB"
         );
+        // Never stored: no blob in the store is anywhere near the module's size.
+        let blobs = env.store.join("blobs/sha256");
+        if let Ok(rd) = std::fs::read_dir(&blobs) {
+            for e in rd.flatten() {
+                let n = e.metadata().unwrap().len();
+                assert!(n < MIB as u64, "{name}: a {n}-byte blob was stored");
+            }
+        }
     }
 }
 

@@ -78,15 +78,20 @@ fn run_and_kill(mut cmd: Command, store: &Path, at: KillAt) -> Ended {
 
 /// The kill schedule of attempt `i`: even attempts at a time offset spread (by a fixed
 /// stride, so neighbouring attempts land far apart) over `span`, odd ones at the k-th
-/// temporary file, k = 1..=12.
-fn kill_point(i: usize, span: Duration) -> KillAt {
+/// temporary file, k = 1..=`tmp_files`.
+fn kill_point(i: usize, span: Duration, tmp_files: usize) -> KillAt {
     if i.is_multiple_of(2) {
         let slot = (i / 2 * 37) % 50;
         KillAt::After(span.mul_f64(slot as f64 / 50.0))
     } else {
-        KillAt::TmpFile(1 + (i / 2) % 12)
+        KillAt::TmpFile(1 + (i / 2) % tmp_files)
     }
 }
+
+/// Temporary files a submit's write sequence goes through that the schedule aims at (blobs,
+/// index, per recording), and a promote's (registry line, head, index).
+const SUBMIT_TMP_FILES: usize = 12;
+const PROMOTE_TMP_FILES: usize = 4;
 
 const KILLS_PER_VERB: usize = 50;
 const MAX_ATTEMPTS_PER_VERB: usize = 160;
@@ -96,27 +101,36 @@ const MAX_ATTEMPTS_PER_VERB: usize = 160;
 /// line is lost or changed, at most one new candidate (submit) or entry (promote) appeared,
 /// and the store keeps working (the next operation succeeds on it).
 ///
-/// Valid whatever the gates decide: a module the gates reject is recorded `rejected` and its
-/// promote is refused, which is killed at varied points just the same.
+/// The submits are of the promoted module again as new versions of the same skill: the gates
+/// reject those (a new version must beat the promoted one; the same module does not), so the
+/// whole gate sequence runs and is killed at varied points. Each promote is of a module the
+/// gates pass: the baseline as the first version of a fresh skill (compared with the hand-off
+/// floor), approved before the kill.
 #[test]
 fn sigkill_during_submit_and_promote_loses_nothing_and_leaves_no_partial_entry() {
-    let env = Env::new();
+    let env = Env::quick();
     let module = guest("baseline_fsm");
 
     // Measure one uninterrupted submit and promote; they also give the store its key and a
     // first registry entry that every later check must keep.
+    let r = env.submit(&module, "planner@0.1.0");
+    assert_eq!(
+        r["status"], "awaiting-review",
+        "the baseline beats the hand-off floor"
+    );
+    let first = r["digest"].as_str().unwrap().to_owned();
+    assert_eq!(status(&env.approve(&first)), 0);
     let t = Instant::now();
-    let (_, first_promoted) = env.promoted(&module, "planner@0.1.0");
-    let whole = t.elapsed();
+    let p = env.run(&["promote", &first]);
+    let promote_span = t.elapsed().max(Duration::from_millis(20));
+    assert_eq!(status(&p), 0, "{}", stderr(&p));
     let t = Instant::now();
     let r = env.submit(&module, "planner@0.2.0");
     let submit_span = t.elapsed();
-    let digest = r["digest"].as_str().unwrap().to_owned();
-    let passes_gates = r["status"] == "awaiting-review";
-    assert_eq!(passes_gates, first_promoted);
-    let promote_span = whole
-        .saturating_sub(submit_span)
-        .max(Duration::from_millis(20));
+    assert_eq!(
+        r["status"], "rejected",
+        "the promoted module again does not beat itself"
+    );
     env.verify_ok("after the setup");
 
     // submit
@@ -125,13 +139,16 @@ fn sigkill_during_submit_and_promote_loses_nothing_and_leaves_no_partial_entry()
     while killed_submit < KILLS_PER_VERB && attempts < MAX_ATTEMPTS_PER_VERB {
         let before = env.snapshot();
         let skill = format!("planner@1.{attempts}.0");
-        let at = kill_point(attempts, submit_span);
+        let at = kill_point(attempts, submit_span, SUBMIT_TMP_FILES);
         let ended = run_and_kill(
             env.cmd(&["submit", s(&module), "--skill", &skill]),
             &env.store,
             at,
         );
         let when = format!("submit {skill} {at:?} {ended:?}");
+        if attempts % 10 == 0 {
+            eprintln!("{when}: {killed_submit} killed so far");
+        }
         if let Ended::Killed = ended {
             killed_submit += 1;
         }
@@ -144,20 +161,16 @@ fn sigkill_during_submit_and_promote_loses_nothing_and_leaves_no_partial_entry()
     let submit_attempts = attempts;
 
     // promote: an approved candidate waits; a new one is made when a promote went through.
-    let mut pending = passes_gates.then(|| digest.clone());
-    if let Some(d) = &pending {
-        let a = env.approve(d);
-        assert_eq!(status(&a), 0, "{}", stderr(&a));
-    }
+    let mut pending: Option<String> = None;
     let mut killed_promote = 0;
     let mut promoted_during = 0;
     let mut attempts = 0;
     let mut next_version = 0;
     while killed_promote < KILLS_PER_VERB && attempts < MAX_ATTEMPTS_PER_VERB {
-        let d = match (&pending, passes_gates) {
-            (Some(d), _) => d.clone(),
-            (None, true) => {
-                let skill = format!("planner@2.{next_version}.0");
+        let d = match &pending {
+            Some(d) => d.clone(),
+            None => {
+                let skill = format!("planner-{next_version}@1.0.0");
                 next_version += 1;
                 let r = env.submit(&module, &skill);
                 assert_eq!(r["status"], "awaiting-review", "{skill}");
@@ -167,13 +180,14 @@ fn sigkill_during_submit_and_promote_loses_nothing_and_leaves_no_partial_entry()
                 pending = Some(d.clone());
                 d
             }
-            // Rejected by the gates: every promote is refused; kill the refusal path.
-            (None, false) => digest.clone(),
         };
         let before = env.snapshot();
-        let at = kill_point(attempts, promote_span);
+        let at = kill_point(attempts, promote_span, PROMOTE_TMP_FILES);
         let ended = run_and_kill(env.cmd(&["promote", &d]), &env.store, at);
         let when = format!("promote {d} {at:?} {ended:?}");
+        if attempts % 10 == 0 {
+            eprintln!("{when}: {killed_promote} killed so far");
+        }
         if let Ended::Killed = ended {
             killed_promote += 1;
         }
@@ -182,7 +196,6 @@ fn sigkill_during_submit_and_promote_loses_nothing_and_leaves_no_partial_entry()
         let r = env.verify_ok(&when);
         assert_counts(&r, &after, &when);
         if after.log.len() > before.log.len() {
-            assert!(passes_gates, "{when}: a refused promote appended");
             assert!(after.log.last().unwrap().contains(&d), "{when}");
             promoted_during += 1;
             pending = None;
@@ -228,7 +241,7 @@ fn sigkill_during_submit_and_promote_loses_nothing_and_leaves_no_partial_entry()
     // The store still works after all that: a full submit → approve → promote goes through.
     let before = env.snapshot();
     let (_, ok) = env.promoted(&guest("candidate_planner"), "planner@3.0.0");
-    assert_eq!(ok, passes_gates);
+    assert!(ok, "the candidate beats the promoted baseline");
     let after = env.snapshot();
     before.assert_kept_in(&after, 1, "final promote");
     assert_eq!(after.log.len(), before.log.len() + usize::from(ok));
@@ -237,7 +250,7 @@ fn sigkill_during_submit_and_promote_loses_nothing_and_leaves_no_partial_entry()
     eprintln!(
         "crash campaign: submit {killed_submit} killed of {submit_attempts} (span {submit_span:?}); \
          promote {killed_promote} killed of {attempts}, {promoted_during} went through (span {promote_span:?}); \
-         store init {killed_init} killed of 12; gates pass: {passes_gates}; final store {} candidates, {} registry entries",
+         store init {killed_init} killed of 12; final store {} candidates, {} registry entries",
         after.candidates.len(),
         after.log.len()
     );
@@ -289,14 +302,16 @@ fn out_file(env: &Env, name: &str) -> String {
         .to_owned()
 }
 
+/// What the tree takes on a tmpfs: every file and directory rounded up to whole 4 KiB pages.
 fn tree_size(p: &Path) -> u64 {
-    let mut n = 0;
+    const PAGE: u64 = 4096;
+    let mut n = PAGE;
     for e in std::fs::read_dir(p).unwrap().flatten() {
         let m = e.metadata().unwrap();
         n += if m.is_dir() {
             tree_size(&e.path())
         } else {
-            m.len()
+            m.len().div_ceil(PAGE) * PAGE
         };
     }
     n
@@ -421,7 +436,9 @@ cp "$d/store/index.json" "$OUT/full-index.json"
 }
 
 /// An unwritable file inside an otherwise writable store (the index replaced by a directory,
-/// so it can be neither read nor renamed over): one line, exit 2, nothing else touched.
+/// so it can be neither read nor renamed over): the verbs that need the index (submit, verify)
+/// give one line, exit 2, nothing else touched. `registry` reads only the registry log and its
+/// chain, which are intact: it lists (here: nothing promoted) and exits 0.
 #[test]
 fn an_unusable_index_is_one_line_not_a_panic() {
     let env = Env::new();
@@ -433,11 +450,13 @@ fn an_unusable_index_is_one_line_not_a_panic() {
     for args in [
         vec!["submit", s(&guest("echo")), "--skill", "echo_planner@0.2.0"],
         vec!["verify"],
-        vec!["registry"],
     ] {
         let o = env.run(&args);
         assert_one_line_error(&o, &format!("{args:?}"));
     }
+    let o = env.run(&["registry", "--json"]);
+    assert_eq!(status(&o), 0, "registry: {}", stderr(&o));
+    assert_eq!(json(&o)["skills"], serde_json::json!([]), "registry");
     std::fs::remove_dir(&index).unwrap();
     std::fs::write(&index, saved).unwrap();
     env.verify_ok("index restored");

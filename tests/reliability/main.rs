@@ -95,6 +95,9 @@ pub struct Env {
 
 pub const DEMO: &str = "promotion/tests/fixtures/reviewers";
 
+/// Held-out episodes in an [`Env::quick`] corpus.
+pub const QUICK_EPISODES: usize = 8;
+
 impl Env {
     pub fn new() -> Self {
         let dir = tempfile::tempdir().expect("tempdir");
@@ -109,6 +112,39 @@ impl Env {
             key,
             store,
         }
+    }
+
+    /// [`Env::new`] with a small gate workload, for tests that run many submits (the crash
+    /// campaign): the first [`QUICK_EPISODES`] held-out episodes and every counterexample are
+    /// copied to `corpus/` in the scratch directory (the verbs' default corpus, since commands
+    /// run there), and the property gate generates 16 cases. The gates and the store's write
+    /// sequence are the same; only the replay and property workloads shrink.
+    pub fn quick() -> Self {
+        let env = Self::new();
+        let held_out = env.dir.path().join("corpus/held-out");
+        std::fs::create_dir_all(&held_out).unwrap();
+        let mut episodes: Vec<PathBuf> = std::fs::read_dir(root().join("corpus/held-out"))
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .filter(|p| p.extension().is_some_and(|x| x == "json"))
+            .collect();
+        episodes.sort();
+        for p in episodes.iter().take(QUICK_EPISODES) {
+            std::fs::copy(p, held_out.join(p.file_name().unwrap())).unwrap();
+        }
+        let cx = env.dir.path().join("corpus/counterexamples");
+        std::fs::create_dir_all(&cx).unwrap();
+        for e in std::fs::read_dir(root().join("corpus/counterexamples")).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_file() {
+                std::fs::copy(&p, cx.join(p.file_name().unwrap())).unwrap();
+            }
+        }
+        let promotion = env.policies.join("promotion.toml");
+        let text = std::fs::read_to_string(&promotion).unwrap();
+        assert!(text.contains("cases = 256"), "promotion.toml changed");
+        std::fs::write(&promotion, text.replace("cases = 256", "cases = 16")).unwrap();
+        env
     }
 
     /// A command with this environment's policies, store and submitter.

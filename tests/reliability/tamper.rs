@@ -12,17 +12,19 @@ use serde_json::Value;
 
 use crate::{Env, copy_policies, guest, json, s, status, stderr};
 
-/// A store with three promoted versions of `planner`; returns the environment and the three
-/// module digests.
+/// A store with three promoted entries (`planner` 1.0.0 and 1.1.0, `sorter` 1.0.0); returns
+/// the environment and the three module digests.
 fn promoted_store() -> (Env, Vec<String>) {
     let env = Env::new();
     let mut digests = Vec::new();
-    for (i, g) in ["baseline_fsm", "candidate_planner", "baseline_fsm"]
-        .iter()
-        .enumerate()
-    {
-        let skill = format!("planner@1.{i}.0");
-        let (d, promoted) = env.promoted(&guest(g), &skill);
+    // The third is the baseline again as the first version of another skill: as a third
+    // version of `planner` the gates would reject it (it does not beat the promoted candidate).
+    for (g, skill) in [
+        ("baseline_fsm", "planner@1.0.0"),
+        ("candidate_planner", "planner@1.1.0"),
+        ("baseline_fsm", "sorter@1.0.0"),
+    ] {
+        let (d, promoted) = env.promoted(&guest(g), skill);
         assert!(promoted, "{skill} ({g}) did not pass the gates");
         digests.push(d);
     }
@@ -270,7 +272,9 @@ fn policy_changes_after_approval_are_named_by_verify() {
     assert_eq!(status(&o), 0, "{}", stderr(&o));
     let mallory_pub = json(&o)["public_key"].as_str().unwrap().to_owned();
     let evil = authority_variant(&env, "evil", |t| t.replace(DEMO_KEY, &mallory_pub));
-    let r = env.submit(&guest("baseline_fsm"), "planner@9.0.0");
+    // A fresh skill: as a new `planner` version the baseline would not pass the gates.
+    let r = env.submit(&guest("baseline_fsm"), "gripper@9.0.0");
+    assert_eq!(r["status"], "awaiting-review");
     let d = r["digest"].as_str().unwrap().to_owned();
     let approve = |policies: &Path| {
         env.cmd(&[
@@ -371,7 +375,26 @@ fn approvals_refused_at_the_door() {
     let od = other["digest"].as_str().unwrap().to_owned();
     assert_eq!(status(&env.approve(&od)), 0);
     refused(&["promote", &d], "approval-missing");
-    // Self-approval: the reviewer submits, then approves.
+    // Expired between approve and promote.
+    let soon = promotion::approval::rfc3339(
+        promotion::approval::now_utc() + std::time::Duration::from_secs(2),
+    );
+    let o = env.run(&[
+        "approve",
+        &d,
+        "--reviewer",
+        "demo-reviewer",
+        "--key",
+        key,
+        "--expires",
+        &soon,
+    ]);
+    assert_eq!(status(&o), 0, "{}", stderr(&o));
+    std::thread::sleep(std::time::Duration::from_secs(3));
+    refused(&["promote", &d], "approval-expired");
+    // Self-approval: the reviewer submits, then approves. The same module as `d`: once the
+    // reviewer has submitted it, approving it is self-approval whichever candidate it is, so
+    // this comes last.
     let own = env
         .cmd(&[
             "submit",
@@ -397,23 +420,6 @@ fn approvals_refused_at_the_door() {
         ],
         "self-approval",
     );
-    // Expired between approve and promote.
-    let soon = promotion::approval::rfc3339(
-        promotion::approval::now_utc() + std::time::Duration::from_secs(2),
-    );
-    let o = env.run(&[
-        "approve",
-        &d,
-        "--reviewer",
-        "demo-reviewer",
-        "--key",
-        key,
-        "--expires",
-        &soon,
-    ]);
-    assert_eq!(status(&o), 0, "{}", stderr(&o));
-    std::thread::sleep(std::time::Duration::from_secs(3));
-    refused(&["promote", &d], "approval-expired");
     env.verify_ok("after the refusals");
 }
 

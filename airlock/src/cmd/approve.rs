@@ -26,20 +26,14 @@ pub struct ApproveArgs {
     /// A risk class approved (repeat for several; default: every class of the cell registry).
     #[arg(long = "risk-class", value_name = "C")]
     pub risk_class: Vec<String>,
-    /// The proposal store (an OCI image layout).
-    #[arg(
-        long,
-        value_name = "DIR",
-        env = "AIRLOCK_STORE",
-        default_value = ".airlock"
-    )]
-    pub store: PathBuf,
+    #[command(flatten)]
+    pub store: super::StoreArg,
 }
 
 /// Exit 0 approved, 1 refused (one-line reason), 2 bad input or host error.
 pub fn run(g: &Global, a: &ApproveArgs) -> anyhow::Result<Verdict> {
     let policies = super::load_policies(g)?;
-    let store = promotion::Store::open(&a.store)?;
+    let store = promotion::Store::open(&a.store.dir)?;
     let key = promotion::attest::read_key_file(&a.key)?;
     let now = promotion::approval::now_utc();
     let expires_at = promotion::approval::parse_expiry(&a.expires, now)?;

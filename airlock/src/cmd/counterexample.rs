@@ -56,8 +56,10 @@ pub fn run(g: &Global, a: &CounterexampleArgs) -> anyhow::Result<Verdict> {
     {
         bail!("episode `{}` has no checkpoint `{cp}`", a.episode);
     }
-    let wasm = std::fs::read(&a.module)
-        .with_context(|| format!("cannot read module `{}`", a.module.display()))?;
+    let wasm = match super::module_bytes_or_refuse(g, &a.module, &policies)? {
+        Ok(w) => w,
+        Err(refused) => return Ok(refused),
+    };
     let runner = runner::Runner::new(&policies.runner).context("cannot start the sandbox")?;
     let planner = WasmPlanner::new(&runner, wasm);
     let checker = BrokerChecker::new(&policies);

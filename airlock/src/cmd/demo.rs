@@ -87,23 +87,15 @@ pub struct Summary {
     pub steps: Vec<Step>,
 }
 
-/// First existing directory among `./REL` and the source tree's `REL`.
-fn locate(explicit: Option<&Path>, rel: &str, source_tree: &str) -> Option<PathBuf> {
-    if let Some(p) = explicit {
-        return p.is_dir().then(|| p.to_owned());
-    }
-    [PathBuf::from(rel), PathBuf::from(source_tree)]
-        .into_iter()
-        .find(|p| p.is_dir())
+/// `explicit` when given and a directory, else [`super::checkout_dir`] of `rel` when that is one.
+fn locate(explicit: Option<&Path>, rel: &str) -> Option<PathBuf> {
+    let p = explicit.map_or_else(|| super::checkout_dir(rel), Path::to_owned);
+    p.is_dir().then_some(p)
 }
 
 /// The bundled guests directory, or a usage error saying how to build them.
 pub fn guests_dir(explicit: Option<&Path>) -> anyhow::Result<PathBuf> {
-    let dir = locate(
-        explicit,
-        "guests/wasm",
-        concat!(env!("CARGO_MANIFEST_DIR"), "/../guests/wasm"),
-    );
+    let dir = locate(explicit, "guests/wasm");
     let dir = match dir {
         Some(d) if d.join("baseline_fsm.wasm").is_file() => d,
         _ => bail!(
@@ -115,11 +107,7 @@ pub fn guests_dir(explicit: Option<&Path>) -> anyhow::Result<PathBuf> {
 
 /// The held-out corpus directory the gates replay, found like the guests.
 pub fn corpus_dir() -> Option<PathBuf> {
-    locate(
-        None,
-        "corpus",
-        concat!(env!("CARGO_MANIFEST_DIR"), "/../corpus"),
-    )
+    locate(None, "corpus")
 }
 
 struct Demo<'a> {

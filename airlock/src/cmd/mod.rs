@@ -25,6 +25,80 @@ use crate::Global;
 
 /// Reads the `what` file at `path`, refusing it without reading it when it is larger than
 /// `limit` bytes (the policy field `limit_name`): an oversized input costs no memory.
+/// The checkout this binary was built from (its guests, corpus and policies sit under it).
+const BUILT_CHECKOUT: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
+
+/// `relative` (a path inside the repository, such as `corpus/held-out`) under the current
+/// directory when it is a directory there, else under the checkout the binary was built from.
+/// The default of every verb's corpus and guests arguments.
+pub fn checkout_dir(relative: &str) -> std::path::PathBuf {
+    let here = Path::new(relative);
+    if here.is_dir() {
+        here.to_path_buf()
+    } else {
+        Path::new(BUILT_CHECKOUT).join(relative)
+    }
+}
+
+/// `--store DIR`: the proposal store, for every verb that reads or writes it.
+#[derive(Debug, clap::Args)]
+pub struct StoreArg {
+    /// The proposal store (an OCI image layout).
+    #[arg(
+        id = "store",
+        long = "store",
+        value_name = "DIR",
+        env = "AIRLOCK_STORE",
+        default_value = ".airlock"
+    )]
+    pub dir: std::path::PathBuf,
+}
+
+/// Reads a module file with memory bounded by the runner's module-size limit
+/// ([`analysis::read_module`]): a larger file is streamed through its digest, never held.
+pub fn read_module(
+    path: &Path,
+    policies: &policy::Policies,
+) -> anyhow::Result<analysis::ModuleFile> {
+    analysis::read_module(path, &policies.runner)
+        .with_context(|| format!("cannot read module `{}`", path.display()))
+}
+
+/// [`read_module`] for the verbs that need the module's bytes (replay, counterexample): a
+/// module over the size limit is refused there and then with one line on stderr (and
+/// `{module_digest, module_bytes, refused, detail}` with `--json`), exit 1: the module was
+/// checked and failed; nothing ran.
+pub fn module_bytes_or_refuse(
+    g: &Global,
+    path: &Path,
+    policies: &policy::Policies,
+) -> anyhow::Result<Result<Vec<u8>, crate::Verdict>> {
+    match read_module(path, policies)? {
+        analysis::ModuleFile::Bytes(b) => Ok(Ok(b)),
+        analysis::ModuleFile::TooLarge(a) => {
+            let detail = a
+                .findings
+                .first()
+                .map(|f| f.message.clone())
+                .unwrap_or_default();
+            if g.json {
+                print_json(&serde_json::json!({
+                    "module_digest": a.facts.module_digest,
+                    "module_bytes": a.facts.module_bytes,
+                    "refused": analysis::Code::ModuleTooLarge.as_str(),
+                    "detail": detail,
+                }))?;
+            }
+            eprintln!(
+                "airlock: refused: {}: `{}`: {detail}",
+                analysis::Code::ModuleTooLarge.as_str(),
+                path.display()
+            );
+            Ok(Err(crate::Verdict::Fail))
+        }
+    }
+}
+
 pub fn read_limited(
     path: &Path,
     what: &str,

@@ -1,7 +1,5 @@
 //! `airlock promote DIGEST`: append a hash-chained registry entry for an approved candidate.
 
-use std::path::PathBuf;
-
 use clap::Args;
 use serde_json::json;
 
@@ -13,20 +11,14 @@ pub struct PromoteArgs {
     /// The candidate: its module digest or manifest digest (`sha256:…`).
     #[arg(value_name = "DIGEST")]
     pub digest: String,
-    /// The proposal store (an OCI image layout).
-    #[arg(
-        long,
-        value_name = "DIR",
-        env = "AIRLOCK_STORE",
-        default_value = ".airlock"
-    )]
-    pub store: PathBuf,
+    #[command(flatten)]
+    pub store: super::StoreArg,
 }
 
 /// Exit 0 promoted, 1 refused (one-line reason), 2 host error.
 pub fn run(g: &Global, a: &PromoteArgs) -> anyhow::Result<Verdict> {
     let policies = super::load_policies(g)?;
-    let store = promotion::Store::open(&a.store)?;
+    let store = promotion::Store::open(&a.store.dir)?;
     let now = promotion::approval::now_utc();
     let actor = promotion::default_actor();
     match promotion::registry::promote(&store, &policies, &a.digest, &actor, now) {

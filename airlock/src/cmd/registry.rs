@@ -1,7 +1,5 @@
 //! `airlock registry`: current and past versions of every promoted skill.
 
-use std::path::PathBuf;
-
 use clap::Args;
 use serde_json::json;
 
@@ -10,19 +8,13 @@ use crate::{Global, Verdict};
 /// Arguments of `airlock registry`.
 #[derive(Debug, Args)]
 pub struct RegistryArgs {
-    /// The proposal store (an OCI image layout).
-    #[arg(
-        long,
-        value_name = "DIR",
-        env = "AIRLOCK_STORE",
-        default_value = ".airlock"
-    )]
-    pub store: PathBuf,
+    #[command(flatten)]
+    pub store: super::StoreArg,
 }
 
 /// Exit 0 listed, 1 the registry's chain does not verify, 2 host error.
 pub fn run(g: &Global, a: &RegistryArgs) -> anyhow::Result<Verdict> {
-    let store = promotion::Store::open(&a.store)?;
+    let store = promotion::Store::open(&a.store.dir)?;
     let skills = match promotion::registry::list(&store) {
         Ok(s) => s,
         Err(promotion::approval::ReviewError::Refused(r)) => {
@@ -37,7 +29,7 @@ pub fn run(g: &Global, a: &RegistryArgs) -> anyhow::Result<Verdict> {
     if skills.is_empty() {
         println!(
             "registry  empty (nothing promoted in `{}`)",
-            a.store.display()
+            a.store.dir.display()
         );
     }
     for s in &skills {

@@ -88,7 +88,11 @@ pub fn run(g: &Global, a: &ReplayArgs) -> anyhow::Result<Verdict> {
     let policies = super::load_policies(g)?;
     let corpus = load_corpus(corpus_dir, &policies)?;
     let runner = runner::Runner::new(&policies.runner).context("cannot start the sandbox")?;
-    let planner = WasmPlanner::new(&runner, read_module(module)?);
+    let wasm = match super::module_bytes_or_refuse(g, module, &policies)? {
+        Ok(w) => w,
+        Err(refused) => return Ok(refused),
+    };
+    let planner = WasmPlanner::new(&runner, wasm);
     let checker = BrokerChecker::new(&policies);
     let options = Options {
         workers: a.workers.max(1),
@@ -97,7 +101,11 @@ pub fn run(g: &Global, a: &ReplayArgs) -> anyhow::Result<Verdict> {
     let progress = TerminalProgress::new("replay");
     let report = match &a.baseline {
         Some(b) => {
-            let baseline = WasmPlanner::new(&runner, read_module(b)?);
+            let wasm = match super::module_bytes_or_refuse(g, b, &policies)? {
+                Ok(w) => w,
+                Err(refused) => return Ok(refused),
+            };
+            let baseline = WasmPlanner::new(&runner, wasm);
             replay::replay_with_baseline(
                 &corpus,
                 &planner,
@@ -118,10 +126,6 @@ pub fn run(g: &Global, a: &ReplayArgs) -> anyhow::Result<Verdict> {
         )?,
     };
     finish(g, &report, a.junit.as_deref(), a.out.as_deref())
-}
-
-fn read_module(path: &Path) -> anyhow::Result<Vec<u8>> {
-    std::fs::read(path).with_context(|| format!("cannot read module `{}`", path.display()))
 }
 
 fn load_corpus(dir: &Path, policies: &policy::Policies) -> anyhow::Result<Corpus> {

@@ -24,14 +24,8 @@ pub struct ReviewArgs {
     /// Also write the card as one self-contained HTML page (no script, no network).
     #[arg(long, value_name = "FILE")]
     pub html: Option<PathBuf>,
-    /// The proposal store (an OCI image layout).
-    #[arg(
-        long,
-        value_name = "DIR",
-        env = "AIRLOCK_STORE",
-        default_value = ".airlock"
-    )]
-    pub store: PathBuf,
+    #[command(flatten)]
+    pub store: super::StoreArg,
 }
 
 /// Builds the card; writes the page when asked. Returns the card.
@@ -54,7 +48,7 @@ pub fn card(
 /// Exit 0 ready for approval, 1 a gate is not `pass`, 2 unknown digest or host error.
 pub fn run(g: &Global, a: &ReviewArgs) -> anyhow::Result<Verdict> {
     let policies = super::load_policies(g)?;
-    let card = card(&policies, &a.store, &a.digest, a.html.as_deref())?;
+    let card = card(&policies, &a.store.dir, &a.digest, a.html.as_deref())?;
     if g.json {
         let mut v = serde_json::to_value(&card).context("cannot encode the card")?;
         if let (Some(obj), Some(path)) = (v.as_object_mut(), &a.html) {

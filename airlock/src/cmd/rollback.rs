@@ -1,8 +1,6 @@
 //! `airlock rollback SKILL [--to VERSION]`: append an entry making an earlier good version
 //! current (never deletes, never to a version marked bad).
 
-use std::path::PathBuf;
-
 use clap::Args;
 
 use crate::{Global, Verdict};
@@ -16,19 +14,13 @@ pub struct RollbackArgs {
     /// The version to make current (default: the current version's rollback target).
     #[arg(long, value_name = "VERSION")]
     pub to: Option<String>,
-    /// The proposal store (an OCI image layout).
-    #[arg(
-        long,
-        value_name = "DIR",
-        env = "AIRLOCK_STORE",
-        default_value = ".airlock"
-    )]
-    pub store: PathBuf,
+    #[command(flatten)]
+    pub store: super::StoreArg,
 }
 
 /// Exit 0 rolled back, 1 refused (one-line reason), 2 host error.
 pub fn run(g: &Global, a: &RollbackArgs) -> anyhow::Result<Verdict> {
-    let store = promotion::Store::open(&a.store)?;
+    let store = promotion::Store::open(&a.store.dir)?;
     let now = promotion::approval::now_utc();
     let actor = promotion::default_actor();
     match promotion::registry::rollback(&store, &a.skill, a.to.as_deref(), &actor, now) {

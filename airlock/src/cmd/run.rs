@@ -22,8 +22,7 @@ pub struct RunArgs {
 /// invalid request, bad policy) is exit 2.
 pub fn run(g: &Global, a: &RunArgs) -> anyhow::Result<Verdict> {
     let policies = super::load_policies(g)?;
-    let wasm = std::fs::read(&a.module)
-        .with_context(|| format!("cannot read module `{}`", a.module.display()))?;
+    let module = super::read_module(&a.module, &policies)?;
     let request = super::read_limited(
         &a.request,
         "request",
@@ -31,9 +30,15 @@ pub fn run(g: &Global, a: &RunArgs) -> anyhow::Result<Verdict> {
         "runner.toml limits.request_bytes",
     )?;
     let runner = runner::Runner::new(&policies.runner).context("cannot start the sandbox")?;
-    let report = runner
-        .run_wasm(&wasm, &request)
-        .with_context(|| format!("cannot run on request `{}`", a.request.display()))?;
+    let report = match module {
+        analysis::ModuleFile::Bytes(wasm) => runner
+            .run_wasm(&wasm, &request)
+            .with_context(|| format!("cannot run on request `{}`", a.request.display()))?,
+        // Over the size limit: refused as `invalid-module` without ever being held in memory.
+        analysis::ModuleFile::TooLarge(an) => runner
+            .refused_file(&an, &request)
+            .context("an oversized module was not refused")?,
+    };
     if g.json {
         super::print_json(&report.to_json())?;
     } else {

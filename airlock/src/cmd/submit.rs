@@ -2,19 +2,13 @@
 //! into the proposal store, run the intake gates and then the automated gates
 //! (`gates::GATES`); `{digest, status, gates}`.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use anyhow::Context;
 use clap::Args;
 use serde_json::json;
 
 use crate::{Global, Verdict};
-
-/// The held-out corpus of the checkout this binary was built from.
-const BUILT_CORPUS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../corpus/held-out");
-/// The counterexample corpus of the checkout this binary was built from.
-const BUILT_COUNTEREXAMPLES: &str =
-    concat!(env!("CARGO_MANIFEST_DIR"), "/../corpus/counterexamples");
 
 /// Arguments of `airlock submit`.
 #[derive(Debug, Args)]
@@ -25,14 +19,8 @@ pub struct SubmitArgs {
     /// The skill this candidate proposes, `NAME@VERSION`.
     #[arg(long, value_name = "NAME@VERSION")]
     pub skill: String,
-    /// The proposal store (an OCI image layout).
-    #[arg(
-        long,
-        value_name = "DIR",
-        env = "AIRLOCK_STORE",
-        default_value = ".airlock"
-    )]
-    pub store: PathBuf,
+    #[command(flatten)]
+    pub store: super::StoreArg,
     /// Held-out corpus of the replay gates [default: `corpus/held-out`, else the checkout the
     /// binary was built from].
     #[arg(long, value_name = "DIR")]
@@ -49,17 +37,6 @@ pub struct SubmitArgs {
     /// Also write the property tests' shrunk failures here as counterexample bundles.
     #[arg(long, value_name = "DIR")]
     pub save_counterexamples: Option<PathBuf>,
-}
-
-/// `relative` under the current directory when it exists there, else under the checkout the
-/// binary was built from.
-fn default_dir(relative: &str, built: &str) -> PathBuf {
-    let here = Path::new(relative);
-    if here.is_dir() {
-        here.to_path_buf()
-    } else {
-        PathBuf::from(built)
-    }
 }
 
 /// Runs intake and the gates; exit 0 `awaiting-review`, 1 `rejected`, 2 bad input or host
@@ -80,16 +57,16 @@ pub fn run(g: &Global, a: &SubmitArgs) -> anyhow::Result<Verdict> {
         corpus: a
             .corpus
             .clone()
-            .unwrap_or_else(|| default_dir("corpus/held-out", BUILT_CORPUS)),
+            .unwrap_or_else(|| super::checkout_dir("corpus/held-out")),
         counterexamples: a
             .counterexamples
             .clone()
-            .unwrap_or_else(|| default_dir("corpus/counterexamples", BUILT_COUNTEREXAMPLES)),
+            .unwrap_or_else(|| super::checkout_dir("corpus/counterexamples")),
         baseline: a.baseline.clone(),
         seed: a.seed,
         save_counterexamples: a.save_counterexamples.clone(),
     };
-    let s = gates::submit(&a.store, &a.source, &skill, &ctx, &inputs)?;
+    let s = gates::submit(&a.store.dir, &a.source, &skill, &ctx, &inputs)?;
     if g.json {
         super::print_json(&json!({
             "digest": s.digest,
@@ -98,7 +75,7 @@ pub fn run(g: &Global, a: &SubmitArgs) -> anyhow::Result<Verdict> {
             "gates": s.gates,
             "manifest_digest": s.recorded.as_ref().map(|r| &r.candidate.manifest_digest),
             "reference": s.recorded.as_ref().map(|r| &r.candidate.reference),
-            "store": a.store,
+            "store": a.store.dir,
             "recorded": s.recorded.is_some(),
             "cause": s.cause,
             "seed": s.seed,
@@ -139,7 +116,7 @@ pub fn run(g: &Global, a: &SubmitArgs) -> anyhow::Result<Verdict> {
                 s.status.as_str(),
                 r.candidate.reference,
                 r.candidate.manifest_digest,
-                a.store.display()
+                a.store.dir.display()
             ),
             None => println!("status    {} (not recorded: no module)", s.status.as_str()),
         }

@@ -1,8 +1,6 @@
 //! `airlock verify`: recompute every blob digest, every receipt and approval signature and the
 //! registry's hash chain; name the first bad thing (exit 1).
 
-use std::path::PathBuf;
-
 use clap::Args;
 
 use crate::{Global, Verdict};
@@ -10,20 +8,14 @@ use crate::{Global, Verdict};
 /// Arguments of `airlock verify`.
 #[derive(Debug, Args)]
 pub struct VerifyArgs {
-    /// The proposal store (an OCI image layout).
-    #[arg(
-        long,
-        value_name = "DIR",
-        env = "AIRLOCK_STORE",
-        default_value = ".airlock"
-    )]
-    pub store: PathBuf,
+    #[command(flatten)]
+    pub store: super::StoreArg,
 }
 
 /// Exit 0 verified, 1 something does not verify, 2 not a store or unreadable.
 pub fn run(g: &Global, a: &VerifyArgs) -> anyhow::Result<Verdict> {
     let policies = super::load_policies(g)?;
-    let store = promotion::Store::open(&a.store)?;
+    let store = promotion::Store::open(&a.store.dir)?;
     let r = promotion::verify::verify(&store, &policies)?;
     if g.json {
         super::print_json(&serde_json::to_value(&r)?)?;
