@@ -58,6 +58,9 @@ const BLOBS: &str = "blobs/sha256";
 pub struct Store {
     root: Dir,
     path: PathBuf,
+    /// The last `index.json` parsed, with the bytes it was parsed from: a read that finds the
+    /// same bytes reuses it (verify and review ask for the index once per candidate).
+    index_memo: std::sync::Mutex<Option<(Vec<u8>, ImageIndex)>>,
 }
 
 /// Signs a receipt (given with its blob digest) and returns the DSSE envelope bytes.
@@ -168,6 +171,7 @@ impl Store {
         let store = Self {
             root,
             path: path.to_owned(),
+            index_memo: std::sync::Mutex::default(),
         };
         let _lock = store.lock()?;
         if !store.root.exists(LAYOUT) {
@@ -226,6 +230,7 @@ impl Store {
         Ok(Self {
             root,
             path: path.to_owned(),
+            index_memo: std::sync::Mutex::default(),
         })
     }
 
@@ -285,11 +290,27 @@ impl Store {
 
     /// The parsed `index.json`.
     pub fn index(&self) -> Result<ImageIndex, PromotionError> {
-        let f = self
+        // Read whole, then parse: a JSON reader over an unbuffered file costs one read(2) per
+        // byte (seconds of system time for `verify` on a store of a thousand blobs).
+        let bytes = self
             .root
-            .open(INDEX)
+            .read(INDEX)
             .map_err(io("cannot read index.json"))?;
-        ImageIndex::from_reader(f.into_std()).map_err(|e| corrupt(format!("index.json: {e}")))
+        // The file is read every time (a writer may have replaced it); only the parse of
+        // identical bytes is reused.
+        let mut memo = self
+            .index_memo
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        if let Some((seen, index)) = memo.as_ref()
+            && *seen == bytes
+        {
+            return Ok(index.clone());
+        }
+        let index = ImageIndex::from_reader(bytes.as_slice())
+            .map_err(|e| corrupt(format!("index.json: {e}")))?;
+        *memo = Some((bytes, index.clone()));
+        Ok(index)
     }
 
     fn write_index(&self, index: &ImageIndex) -> Result<(), PromotionError> {
