@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-use crate::{Env, assert_one_line_error, guest, json, root, s, status, stderr};
+use crate::{Env, approve_args, assert_one_line_error, guest, json, root, s, status, stderr, strs};
 
 fn example_request() -> PathBuf {
     root().join("guest_sdk/tests/examples/plan-request.json")
@@ -244,50 +244,17 @@ fn path_traversal_in_every_name_is_refused() {
     }
     let key = s(&env.key);
     let first = before_digest(&env);
+    let approve = |digest: &str, reviewer: &str| approve_args(digest, reviewer, key, "1h");
+    let owned = |v: &[&str]| v.iter().map(|a| (*a).to_owned()).collect::<Vec<String>>();
     for (args, want) in [
-        (
-            vec![
-                "approve",
-                "../../etc/passwd",
-                "--reviewer",
-                "demo-reviewer",
-                "--key",
-                key,
-                "--expires",
-                "1h",
-            ],
-            1,
-        ),
-        (
-            vec![
-                "approve",
-                "sha256:../../../../etc/passwd",
-                "--reviewer",
-                "demo-reviewer",
-                "--key",
-                key,
-                "--expires",
-                "1h",
-            ],
-            1,
-        ),
-        (
-            vec![
-                "approve",
-                first.as_str(),
-                "--reviewer",
-                "../../root",
-                "--key",
-                key,
-                "--expires",
-                "1h",
-            ],
-            1,
-        ),
-        (vec!["promote", "sha256:../../../../etc/passwd"], 1),
-        (vec!["rollback", "../../etc"], 1),
-        (vec!["rollback", "planner", "--to", "../../../x"], 1),
+        (approve("../../etc/passwd", "demo-reviewer"), 1),
+        (approve("sha256:../../../../etc/passwd", "demo-reviewer"), 1),
+        (approve(&first, "../../root"), 1),
+        (owned(&["promote", "sha256:../../../../etc/passwd"]), 1),
+        (owned(&["rollback", "../../etc"]), 1),
+        (owned(&["rollback", "planner", "--to", "../../../x"]), 1),
     ] {
+        let args = strs(&args);
         let o = env.run(&args);
         let err = stderr(&o);
         assert_eq!(status(&o), want, "{args:?}: {err}");

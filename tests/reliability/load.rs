@@ -1,4 +1,4 @@
-//! Load (ignored: run once, by hand; see RELIABILITY.md for the figures):
+//! Load (RELIABILITY.md §7 has the figures):
 //!
 //! - `replay_100k_checkpoints_with_flat_memory`: the held-out corpus replayed in one process,
 //!   pass after pass, through one runner, until at least 100,000 checkpoints ran; the resident
@@ -6,9 +6,11 @@
 //!   by more than a few MiB.
 //! - `runner_keeps_working_after_10000_hostile_runs`: every hostile module of
 //!   runner/tests/hostile, round robin, 10,000 runs through one runner; afterwards the
-//!   baseline planner still completes with the same output bytes and fuel as before.
+//!   baseline planner still completes with the same output bytes and fuel as before. About
+//!   20 s in the dev profile: part of the normal suite.
 //!
-//! `cargo test -p airlock --test reliability -- --ignored --nocapture load`
+//! The replay is ignored (minutes): `cargo test -p airlock --test reliability -- --ignored
+//! --nocapture replay_100k`.
 
 use crate::{guest, root};
 
@@ -31,7 +33,7 @@ const TARGET_CHECKPOINTS: u64 = 100_000;
 const GROWTH_KIB: u64 = 16 * 1024;
 
 #[test]
-#[ignore = "load: minutes; run by hand (RELIABILITY.md)"]
+#[ignore = "load: about 100,000 checkpoints, minutes; run by hand (RELIABILITY.md §7)"]
 fn replay_100k_checkpoints_with_flat_memory() {
     let policies = policy::Policies::builtin().unwrap();
     let corpus = replay::Corpus::load(&root().join("corpus/held-out"), &policies).unwrap();
@@ -90,7 +92,6 @@ fn replay_100k_checkpoints_with_flat_memory() {
 }
 
 #[test]
-#[ignore = "load: minutes; run by hand (RELIABILITY.md)"]
 fn runner_keeps_working_after_10000_hostile_runs() {
     let policies = policy::Policies::builtin().unwrap();
     let mut limits = policies.runner.clone();

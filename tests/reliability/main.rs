@@ -49,6 +49,27 @@ pub fn s(p: &Path) -> &str {
     p.to_str().expect("utf-8 path")
 }
 
+/// `approve DIGEST --reviewer NAME --key KEY --expires WHEN` as owned arguments.
+pub fn approve_args(digest: &str, reviewer: &str, key: &str, expires: &str) -> Vec<String> {
+    [
+        "approve",
+        digest,
+        "--reviewer",
+        reviewer,
+        "--key",
+        key,
+        "--expires",
+        expires,
+    ]
+    .map(str::to_owned)
+    .to_vec()
+}
+
+/// Borrowed views of owned arguments, for [`Env::run`].
+pub fn strs(v: &[String]) -> Vec<&str> {
+    v.iter().map(String::as_str).collect()
+}
+
 pub fn status(o: &Output) -> i32 {
     o.status.code().expect("exit status (not killed)")
 }

@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 
 use serde_json::Value;
 
-use crate::{Env, copy_policies, guest, json, s, status, stderr};
+use crate::{Env, approve_args, copy_policies, guest, json, s, status, stderr, strs};
 
 /// A store with three promoted entries (`planner` 1.0.0 and 1.1.0, `sorter` 1.0.0); returns
 /// the environment and the three module digests.
@@ -331,42 +331,20 @@ fn approvals_refused_at_the_door() {
     let key = s(&env.key);
     let mk = s(&mallory_key);
     refused(
-        &[
-            "approve",
-            &d,
-            "--reviewer",
-            "mallory",
-            "--key",
-            mk,
-            "--expires",
-            "8h",
-        ],
+        &strs(&approve_args(&d, "mallory", mk, "8h")),
         "reviewer-unknown",
     );
     refused(
-        &[
-            "approve",
-            &d,
-            "--reviewer",
-            "demo-reviewer",
-            "--key",
-            mk,
-            "--expires",
-            "8h",
-        ],
+        &strs(&approve_args(&d, "demo-reviewer", mk, "8h")),
         "key-mismatch",
     );
     refused(
-        &[
-            "approve",
+        &strs(&approve_args(
             &d,
-            "--reviewer",
             "demo-reviewer",
-            "--key",
             key,
-            "--expires",
             "2001-01-01T00:00:00Z",
-        ],
+        )),
         "approval-expired",
     );
     refused(&["promote", &d], "approval-missing");
@@ -379,16 +357,7 @@ fn approvals_refused_at_the_door() {
     let soon = promotion::approval::rfc3339(
         promotion::approval::now_utc() + std::time::Duration::from_secs(2),
     );
-    let o = env.run(&[
-        "approve",
-        &d,
-        "--reviewer",
-        "demo-reviewer",
-        "--key",
-        key,
-        "--expires",
-        &soon,
-    ]);
+    let o = env.run(&strs(&approve_args(&d, "demo-reviewer", key, &soon)));
     assert_eq!(status(&o), 0, "{}", stderr(&o));
     std::thread::sleep(std::time::Duration::from_secs(3));
     refused(&["promote", &d], "approval-expired");
@@ -408,16 +377,7 @@ fn approvals_refused_at_the_door() {
         .unwrap();
     let own = json(&own)["digest"].as_str().unwrap().to_owned();
     refused(
-        &[
-            "approve",
-            &own,
-            "--reviewer",
-            "demo-reviewer",
-            "--key",
-            key,
-            "--expires",
-            "8h",
-        ],
+        &strs(&approve_args(&own, "demo-reviewer", key, "8h")),
         "self-approval",
     );
     env.verify_ok("after the refusals");
