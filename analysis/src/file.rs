@@ -21,7 +21,7 @@ pub enum ModuleFile {
     Bytes(Vec<u8>),
     /// Larger than the limit: not kept. The analysis holds its real length and digest and the
     /// `module-too-large` finding.
-    TooLarge(Analysis),
+    TooLarge(Box<Analysis>),
 }
 
 /// Chunk size for streaming the digest of an oversized file.
@@ -62,11 +62,11 @@ pub fn read_module_with(path: &Path, limits: &Limits) -> io::Result<ModuleFile> 
         hasher.update(buf.get(..n).unwrap_or_default());
         len += n as u64;
     }
-    Ok(ModuleFile::TooLarge(too_large(
+    Ok(ModuleFile::TooLarge(Box::new(too_large(
         format!("sha256:{}", hex::encode(hasher.finalize())),
         len,
         limits,
-    )))
+    ))))
 }
 
 /// The analysis of a module of `len` bytes over the limit: the size finding alone.

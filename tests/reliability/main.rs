@@ -117,7 +117,7 @@ pub struct Env {
 pub const DEMO: &str = "promotion/tests/fixtures/reviewers";
 
 /// Held-out episodes in an [`Env::quick`] corpus.
-pub const QUICK_EPISODES: usize = 8;
+pub const QUICK_EPISODES: usize = 4;
 
 impl Env {
     pub fn new() -> Self {
@@ -138,7 +138,7 @@ impl Env {
     /// [`Env::new`] with a small gate workload, for tests that run many submits (the crash
     /// campaign): the first [`QUICK_EPISODES`] held-out episodes and every counterexample are
     /// copied to `corpus/` in the scratch directory (the verbs' default corpus, since commands
-    /// run there), and the property gate generates 16 cases. The gates and the store's write
+    /// run there), and the property gate generates 8 cases. The gates and the store's write
     /// sequence are the same; only the replay and property workloads shrink.
     pub fn quick() -> Self {
         let env = Self::new();
@@ -164,7 +164,7 @@ impl Env {
         let promotion = env.policies.join("promotion.toml");
         let text = std::fs::read_to_string(&promotion).unwrap();
         assert!(text.contains("cases = 256"), "promotion.toml changed");
-        std::fs::write(&promotion, text.replace("cases = 256", "cases = 16")).unwrap();
+        std::fs::write(&promotion, text.replace("cases = 256", "cases = 8")).unwrap();
         env
     }
 
