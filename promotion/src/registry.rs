@@ -314,8 +314,15 @@ fn append(
 ) -> Result<Appended, ReviewError> {
     let _lock = store.lock()?;
     let log = read_log(store)?;
-    let (entries, _lags) = check_chain(&log).map_err(chain_refusal)?;
+    let (entries, lags) = check_chain(&log).map_err(chain_refusal)?;
     let mut entry = make(&entries)?;
+    let dir = open_root(store)?;
+    if lags && let (Some(last), Some(e)) = (log.lines.last(), entries.last()) {
+        // An interrupted append left the head one entry behind the log. Bring it up to the
+        // last line before appending: the head may lag by one entry, never by two (a kill
+        // between this append's log and head writes must still leave a verifiable store).
+        write_head(&dir, e.seq, &sha256(last))?;
+    }
     entry.seq = entries.len() as u64;
     entry.prev = log
         .lines
@@ -330,15 +337,19 @@ fn append(
         bytes.extend_from_slice(l);
         bytes.push(b'\n');
     }
-    let dir = open_root(store)?;
     write_atomic(&dir, LOG_FILE, &bytes, 0o644)?;
+    write_head(&dir, entry.seq, &hash)?;
+    Ok(Appended { entry, hash })
+}
+
+/// Replaces `registry.head` (atomically) with entry `seq` and its line hash.
+fn write_head(dir: &cap_std::fs::Dir, seq: u64, hash: &str) -> Result<(), PromotionError> {
     let head = canonical_json(&Head {
-        seq: entry.seq,
-        hash: hash.clone(),
+        seq,
+        hash: hash.to_owned(),
     })
     .map_err(|e| store_err(format!("cannot encode head: {e}")))?;
-    write_atomic(&dir, HEAD_FILE, &head, 0o644)?;
-    Ok(Appended { entry, hash })
+    write_atomic(dir, HEAD_FILE, &head, 0o644)
 }
 
 /// Promotes the candidate `digest` (module or manifest digest): its gates all pass and are
