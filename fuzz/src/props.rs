@@ -172,26 +172,13 @@ pub fn check_documents(data: &[u8]) {
     round_trip::<guest_sdk::PlanOutput>(&out);
 }
 
-/// The built-in policy sources.
+/// The built-in policy sources, every file of `policy::FILES` (taken from the policy crate so
+/// the set cannot drift: a missing file would be the only error ever reached).
 pub fn policy_sources() -> Vec<(&'static str, String)> {
-    vec![
-        (
-            "registry.toml",
-            include_str!("../../policies/registry.toml").to_owned(),
-        ),
-        (
-            "cell.toml",
-            include_str!("../../policies/cell.toml").to_owned(),
-        ),
-        (
-            "runner.toml",
-            include_str!("../../policies/runner.toml").to_owned(),
-        ),
-        (
-            "authority.toml",
-            include_str!("../../policies/authority.toml").to_owned(),
-        ),
-    ]
+    policy::Policies::builtin_sources()
+        .iter()
+        .map(|(name, text)| (*name, (*text).to_owned()))
+        .collect()
 }
 
 /// Policy parsing: one file replaced by the input, or the input spliced into it at a line
