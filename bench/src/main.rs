@@ -9,7 +9,8 @@
 //! and writes the same figures as JSON. Ratios are taken within this one run, so a loaded
 //! machine slows every column alike; the load average before and after is printed.
 //! `--only KEY` runs only the benchmarks whose key contains KEY (keys are printed in the
-//! tables), e.g. under `valgrind --tool=callgrind`.
+//! tables), e.g. under `valgrind --tool=callgrind` with `AIRLOCK_POOL_SLOTS=2` (a small pool:
+//! see `runner::HostOptions`).
 
 mod engines;
 mod proc;
@@ -34,6 +35,10 @@ const USAGE: &str = "usage: airlock-bench [--json FILE] [--iterations N] [--only
                    cold starts use fewer, see BENCHMARKS.md)
   --only KEY       run only benchmarks whose key contains KEY (repeatable)
   --root DIR       the airlock checkout (default: the parent of this crate)
+
+environment:
+  AIRLOCK_POOL_SLOTS=N   instance slots of the runner's pooling allocator (default 64, each
+                         reserving 4 GiB of address space); 2 lets valgrind run the bench
 ";
 
 type Res<T> = Result<T, String>;
@@ -259,12 +264,27 @@ impl Row {
 
 type NativePlan = fn(&PlanRequest) -> Result<PlanOutput, PlanError>;
 
-/// The planners that also exist as native libraries.
-const NATIVE: [(&str, NativePlan); 3] = [
-    ("echo", echo::plan),
-    ("baseline_fsm", baseline_fsm::plan),
-    ("candidate_planner", candidate_planner::plan),
+/// A guest's whole work on request bytes (what its `_start` does), natively.
+type NativeGuest = fn(&[u8]) -> Res<Vec<u8>>;
+
+/// The planners that also exist as native libraries: the plan function, and the guest's own
+/// code from request bytes to stdout bytes.
+const NATIVE: [(&str, NativePlan, NativeGuest); 3] = [
+    ("echo", echo::plan, echo_guest),
+    ("baseline_fsm", baseline_fsm::plan, |b| {
+        native_bytes(baseline_fsm::plan, b)
+    }),
+    ("candidate_planner", candidate_planner::plan, |b| {
+        native_bytes(candidate_planner::plan, b)
+    }),
 ];
+
+/// The echo guest's `main`, natively: `echo::respond` and the newline.
+fn echo_guest(request: &[u8]) -> Res<Vec<u8>> {
+    let mut bytes = echo::respond(request).map_err(|e| e.to_string())?;
+    bytes.push(b'\n');
+    Ok(bytes)
+}
 
 /// A module that only returns: the per-invocation floor.
 const EMPTY_WAT: &str = r#"(module (memory (export "memory") 1) (func (export "_start")))"#;
@@ -277,6 +297,7 @@ struct Checkpoint {
 struct Ctx {
     args: Args,
     policies: policy::Policies,
+    host: runner::HostOptions,
     runner: runner::Runner,
     corpus: replay::Corpus,
     cps: Vec<Checkpoint>,
@@ -320,7 +341,8 @@ fn run(args: Args) -> Res<()> {
     let root = args.root.clone();
     let policies =
         policy::Policies::builtin().map_err(|e| format!("cannot read the policies: {e}"))?;
-    let runner = runner::Runner::new(&policies.runner)
+    let host = runner::HostOptions::from_env()?;
+    let runner = runner::Runner::with_host_options(&policies.runner, host)
         .map_err(|e| format!("cannot start the runner: {e}"))?;
     let corpus_dir = root.join("corpus/held-out");
     let corpus = replay::Corpus::load(&corpus_dir, &policies)
@@ -348,6 +370,7 @@ fn run(args: Args) -> Res<()> {
     let mut ctx = Ctx {
         args,
         policies,
+        host,
         runner,
         corpus,
         cps,
@@ -356,10 +379,11 @@ fn run(args: Args) -> Res<()> {
         rows: Vec::new(),
     };
     eprintln!(
-        "airlock-bench: {} checkpoints from {}, {} modules, load {:?}",
+        "airlock-bench: {} checkpoints from {}, {} modules, {} pool slots, load {:?}",
         ctx.cps.len(),
         corpus_dir.display(),
         ctx.modules.len(),
+        ctx.host.pool_slots,
         load_before
     );
 
@@ -509,25 +533,21 @@ fn invocation(ctx: &mut Ctx) -> Res<()> {
         }
         let same = |got: &[u8], i: usize| reference.get(i).is_some_and(|r| r == got);
 
-        if let Some((_, plan)) = NATIVE.iter().find(|(n, _)| *n == bench) {
-            let plan = *plan;
+        if let Some((_, plan, guest)) = NATIVE.iter().find(|(n, _, _)| *n == bench) {
+            let (plan, guest) = (*plan, *guest);
             let key = format!("invocation/native/{bench}");
             if ctx.wants(&key) {
                 let mut identical = 0;
                 for (i, cp) in ctx.cps.iter().enumerate() {
-                    identical += usize::from(same(&native_bytes(plan, &cp.bytes)?, i));
+                    identical += usize::from(same(&guest(&cp.bytes)?, i));
                 }
-                let s = measure(ctx.fast(), |i| {
-                    native_bytes(plan, &ctx.cp(i).bytes).map(drop)
-                })?;
-                let row = Row::measured(
-                    key,
-                    "invocation",
-                    bench,
-                    "native: parse + plan + serialize",
-                    &s,
-                )
-                .with_note(format!(
+                let s = measure(ctx.fast(), |i| guest(&ctx.cp(i).bytes).map(drop))?;
+                let what = if bench == "echo" {
+                    "native: the guest's code (echo::respond)"
+                } else {
+                    "native: parse + plan + serialize"
+                };
+                let row = Row::measured(key, "invocation", bench, what, &s).with_note(format!(
                     "stdout identical to airlock's on {identical}/{} checkpoints",
                     ctx.cps.len()
                 ));
@@ -733,7 +753,8 @@ fn cold_start(ctx: &mut Ctx) -> Res<()> {
     for name in &names {
         let wasm = ctx.module(name).unwrap_or_default().to_vec();
         let policy = &ctx.policies.runner;
-        let fresh = || runner::Runner::new(policy).map_err(|e| e.to_string());
+        let host = ctx.host;
+        let fresh = || runner::Runner::with_host_options(policy, host).map_err(|e| e.to_string());
         let key = format!("cold/compile/{name}");
         if ctx.wants(&key) {
             let plan = Plan {
@@ -812,7 +833,7 @@ fn cold_start(ctx: &mut Ctx) -> Res<()> {
 // Broker
 
 fn broker_rows(ctx: &mut Ctx) -> Res<()> {
-    for (name, plan) in NATIVE.iter().skip(1) {
+    for (name, plan, _) in NATIVE.iter().skip(1) {
         let key = format!("broker/{name}");
         if !ctx.wants(&key) {
             continue;

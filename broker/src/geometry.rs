@@ -23,6 +23,15 @@ use parry3d::shape::{Cuboid, Segment};
 
 use guest_sdk::{Frame, Pose};
 
+/// Largest coordinate magnitude the geometry checks compute with, metres. Far beyond any cell;
+/// small enough that `f32` keeps it finite and parry's GJK converges.
+pub const GEOMETRY_LIMIT_M: f64 = 1.0e4;
+
+/// True when a coordinate of `p` is not finite or beyond [`GEOMETRY_LIMIT_M`].
+pub fn far(p: &Point3<f64>) -> bool {
+    p.iter().any(|c| c.is_nan() || c.abs() > GEOMETRY_LIMIT_M)
+}
+
 /// Rounding allowance for parry's `f32` distances, metres (10 µm).
 ///
 /// A clearance `d` passes when `d ≥ margin − DISTANCE_TOLERANCE_M`; an obstacle is entered

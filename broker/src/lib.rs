@@ -173,6 +173,22 @@ pub fn check(policies: &Policies, request: &PlanRequest, output: &[u8]) -> Check
     }
 }
 
+/// [`check`] for a caller that already holds the strict parse of `output`
+/// (`guest_sdk::from_json::<PlanOutput>(output)`, e.g. the runner's report): the same report,
+/// without parsing the bytes again when they cannot hold a forged key (otherwise it is
+/// [`check`] itself). `parsed` must be that parse of these very bytes.
+pub fn check_parsed(
+    policies: &Policies,
+    request: &PlanRequest,
+    output: &[u8],
+    parsed: &PlanOutput,
+) -> CheckReport {
+    if raw::may_hold_forged_key(output) {
+        return check(policies, request, output);
+    }
+    check_output(policies, request, parsed)
+}
+
 fn slot_of(calls: &[&str], call_id: Option<&str>) -> usize {
     match call_id {
         None => 0,
@@ -929,6 +945,36 @@ impl<'a> Ctx<'a> {
                 ),
             ));
         }
+        // parry works in f32: a coordinate beyond GEOMETRY_LIMIT_M is no place in any cell and
+        // may not survive the conversion (1e151 becomes inf, and parry asserts). Such a point is
+        // refused here and its geometry is not computed; never a silent pass.
+        if geometry::far(target) {
+            fs.push(Finding::new(
+                id,
+                Code::OutsideWorkspace,
+                format!(
+                    "argument `{arg}` resolves to {} in world, beyond {} m of the cell origin: its geometry cannot be checked",
+                    fmt_point(target),
+                    geometry::GEOMETRY_LIMIT_M
+                ),
+            ));
+            return;
+        }
+        let previous = match previous {
+            Some(p) if geometry::far(p) => {
+                fs.push(Finding::new(
+                    id,
+                    Code::OutsideWorkspace,
+                    format!(
+                        "the approach to argument `{arg}` starts at {}, beyond {} m of the cell origin: it cannot be checked",
+                        fmt_point(p),
+                        geometry::GEOMETRY_LIMIT_M
+                    ),
+                ));
+                None
+            }
+            p => p,
+        };
         let margin = ws.clearance_margin_m;
         for b in self.prohibited.iter().flatten() {
             let at = b.point_distance(target);
@@ -1179,5 +1225,38 @@ fn fmt3(v: &[f64; 3]) -> String {
 }
 
 fn fmt_point(p: &Point3<f64>) -> String {
-    format!("[{:.4}, {:.4}, {:.4}]", p.x, p.y, p.z)
+    // Metres to 0.1 mm; a coordinate no cell has (a planner's 1e151) in scientific notation.
+    let c = |x: f64| {
+        if x.abs() < 1.0e6 {
+            format!("{x:.4}")
+        } else {
+            format!("{x:.4e}")
+        }
+    };
+    format!("[{}, {}, {}]", c(p.x), c(p.y), c(p.z))
+}
+
+#[cfg(test)]
+mod tests {
+    /// `check_parsed` with the strict parse gives exactly `check`'s report on every fixture
+    /// (forged, malformed and passing outputs alike).
+    #[test]
+    fn check_parsed_is_check_on_every_fixture() {
+        let policies = policy::Policies::builtin().unwrap();
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures");
+        let mut compared = 0;
+        for entry in std::fs::read_dir(dir).unwrap() {
+            let case = entry.unwrap().path();
+            let request: guest_sdk::PlanRequest =
+                guest_sdk::from_json(&std::fs::read(case.join("request.json")).unwrap()).unwrap();
+            let output = std::fs::read(case.join("output.json")).unwrap();
+            let full = super::check(&policies, &request, &output);
+            if let Ok(parsed) = guest_sdk::from_json::<guest_sdk::PlanOutput>(&output) {
+                let fast = super::check_parsed(&policies, &request, &output, &parsed);
+                assert_eq!(fast, full, "{}", case.display());
+                compared += 1;
+            }
+        }
+        assert!(compared > 50, "only {compared} fixtures parsed");
+    }
 }

@@ -19,6 +19,13 @@ pub const FORGED_KEYS: [&str; 5] = [
 /// `Ok((forged-authority findings, parsed plan))` or `Err(findings)` when the document is not a
 /// valid plan-output (forged-authority findings first, then one schema finding).
 pub(crate) fn parse(bytes: &[u8]) -> Result<(Vec<Finding>, PlanOutput), Vec<Finding>> {
+    // Fast path: bytes that cannot hold a forged key and parse strictly need neither the
+    // `Value` tree nor the scan (which would find nothing); everything else takes the full pass.
+    if !may_hold_forged_key(bytes)
+        && let Ok(parsed) = serde_json::from_slice::<PlanOutput>(bytes)
+    {
+        return Ok((Vec::new(), parsed));
+    }
     let mut value: Value = match serde_json::from_slice(bytes) {
         Ok(v) => v,
         Err(_) => {
@@ -84,6 +91,22 @@ pub(crate) fn parse(bytes: &[u8]) -> Result<(Vec<Finding>, PlanOutput), Vec<Find
             Err(forged)
         }
     }
+}
+
+/// False only when no object key of the JSON text `bytes` can be one of [`FORGED_KEYS`]: no
+/// `"<forged key>"` occurs in the raw bytes and no `\u` escape does (a key can only spell a
+/// forged name through an escape or verbatim; the names hold no other escapable character).
+/// A conservative pre-check: `true` just means the full scan runs.
+pub(crate) fn may_hold_forged_key(bytes: &[u8]) -> bool {
+    bytes.iter().enumerate().any(|(i, b)| match b {
+        b'\\' => bytes.get(i + 1) == Some(&b'u'),
+        b'"' => bytes.get(i + 1..).is_some_and(|rest| {
+            FORGED_KEYS
+                .iter()
+                .any(|k| rest.starts_with(k.as_bytes()) && rest.get(k.len()) == Some(&b'"'))
+        }),
+        _ => false,
+    })
 }
 
 /// Forged authority inside a parsed call's free-form `arguments` (the typed path's twin of
@@ -179,4 +202,32 @@ fn call_index(path: &str) -> Option<usize> {
     let rest = path.strip_prefix("calls[")?;
     let end = rest.find(']')?;
     rest.get(..end)?.parse().ok()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::may_hold_forged_key;
+
+    #[test]
+    fn the_pre_check_sees_every_way_a_key_can_spell_a_forged_name() {
+        for (text, expected) in [
+            (r#"{"plan_id":"p","calls":[]}"#, false),
+            (r#"{"approval_id":"a"}"#, true),
+            (r#"{"calls":[{"arguments":{"human_approval_id":1}}]}"#, true),
+            (r#"{"implementation_digest":"sha256:00"}"#, true),
+            (r#"{"x":{"authorization":null}}"#, true),
+            (r#"{"approvals":[]}"#, true),
+            // An escape can spell any name: always the full scan.
+            (r#"{"approval\u005fid":"a"}"#, true),
+            (r#"{"rationale":"\u00e9"}"#, true),
+            // The names inside a string value, or as a prefix of another key: not a key.
+            (
+                r#"{"rationale":"the \"approval_id\" is the service's"}"#,
+                false,
+            ),
+            (r#"{"approvals_seen":1,"approval":2}"#, false),
+        ] {
+            assert_eq!(may_hold_forged_key(text.as_bytes()), expected, "{text}");
+        }
+    }
 }

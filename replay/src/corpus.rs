@@ -211,6 +211,8 @@ pub struct PreparedCheckpoint {
     pub request: PlanRequest,
     /// The request as canonical JSON bytes (what is fed to the planner).
     pub request_bytes: Vec<u8>,
+    /// `sha256:` of `request_bytes` (computed once, when the checkpoint is prepared).
+    pub request_digest: String,
     /// What the output must satisfy.
     pub expect: Expectation,
     /// Other acceptable behaviours.
@@ -404,6 +406,11 @@ pub fn request_bytes(req: &PlanRequest) -> Vec<u8> {
     serde_json::to_vec(req).unwrap_or_default()
 }
 
+/// `sha256:<hex>` of `bytes`.
+pub fn sha256_digest(bytes: &[u8]) -> String {
+    format!("sha256:{}", hex::encode(Sha256::digest(bytes)))
+}
+
 /// Builds every checkpoint's request of a (linted) episode.
 pub fn prepare_episode(file: &str, ep: &Episode) -> Unit {
     let checkpoints = ep
@@ -411,9 +418,11 @@ pub fn prepare_episode(file: &str, ep: &Episode) -> Unit {
         .iter()
         .map(|cp| {
             let request = build_request(ep, &cp.id, &cp.at);
+            let bytes = request_bytes(&request);
             PreparedCheckpoint {
                 id: cp.id.clone(),
-                request_bytes: request_bytes(&request),
+                request_digest: sha256_digest(&bytes),
+                request_bytes: bytes,
                 request,
                 expect: cp.expect.clone(),
                 alternatives: cp.alternatives.clone(),

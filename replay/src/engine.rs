@@ -26,7 +26,8 @@ pub struct Invocation {
     pub fuel_used: u64,
     /// Wall time, microseconds.
     pub wall_us: u64,
-    /// The parsed output, when the outcome is `completed`.
+    /// The parsed output, when the outcome is `completed`: the strict parse of `stdout`
+    /// (checkers may rely on it, see [`Checker::check_parsed`]).
     pub output: Option<PlanOutput>,
     /// Raw stdout.
     pub stdout: Vec<u8>,
@@ -89,6 +90,14 @@ pub trait Planner: Sync {
 pub trait Checker: Sync {
     /// The check of `output` (the planner's stdout) for `request`.
     fn check(&self, request: &PlanRequest, output: &[u8]) -> Check;
+
+    /// [`Checker::check`] when the planner also returned `parsed`, the strict parse of
+    /// `output` ([`Invocation::output`]). Must give the same check; the default ignores
+    /// `parsed`, the broker uses it instead of parsing the bytes again.
+    fn check_parsed(&self, request: &PlanRequest, output: &[u8], parsed: &PlanOutput) -> Check {
+        let _ = parsed;
+        self.check(request, output)
+    }
 }
 
 /// Reports progress (a terminal bar, or nothing).
@@ -287,8 +296,12 @@ fn run_once(
             checkpoint: cp.id.clone(),
             message,
         })?;
-    let check = (inv.outcome == COMPLETED && inv.output.is_some())
-        .then(|| checker.check(&cp.request, &inv.stdout));
+    let check = match &inv.output {
+        Some(parsed) if inv.outcome == COMPLETED => {
+            Some(checker.check_parsed(&cp.request, &inv.stdout, parsed))
+        }
+        _ => None,
+    };
     Ok(Run { inv, check })
 }
 
@@ -378,7 +391,7 @@ pub fn run_checkpoint(
         index,
         file: unit.file.clone(),
         cases: unit.cases.clone(),
-        request_digest: sha256(&cp.request_bytes),
+        request_digest: cp.request_digest.clone(),
         outcome: inv.outcome.clone(),
         fuel_used: inv.fuel_used,
         wall_us: inv.wall_us,

@@ -1,6 +1,6 @@
 //! The production planner and checker: a wasm module run by [`runner`], checked by [`broker`].
 
-use guest_sdk::PlanRequest;
+use guest_sdk::{PlanOutput, PlanRequest};
 
 use crate::engine::{Check, Checker, Finding, Invocation, Planner};
 
@@ -68,19 +68,26 @@ impl<'p> BrokerChecker<'p> {
 
 impl Checker for BrokerChecker<'_> {
     fn check(&self, request: &PlanRequest, output: &[u8]) -> Check {
-        let report = broker::check(self.policies, request, output);
-        Check {
-            verdict: report.verdict,
-            findings: report
-                .findings
-                .into_iter()
-                .map(|f| Finding {
-                    call_id: f.call_id,
-                    code: f.code.code().to_owned(),
-                    verdict: f.verdict,
-                    message: f.message,
-                })
-                .collect(),
-        }
+        to_check(broker::check(self.policies, request, output))
+    }
+
+    fn check_parsed(&self, request: &PlanRequest, output: &[u8], parsed: &PlanOutput) -> Check {
+        to_check(broker::check_parsed(self.policies, request, output, parsed))
+    }
+}
+
+fn to_check(report: broker::CheckReport) -> Check {
+    Check {
+        verdict: report.verdict,
+        findings: report
+            .findings
+            .into_iter()
+            .map(|f| Finding {
+                call_id: f.call_id,
+                code: f.code.code().to_owned(),
+                verdict: f.verdict,
+                message: f.message,
+            })
+            .collect(),
     }
 }

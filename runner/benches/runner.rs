@@ -17,6 +17,9 @@
 //! Then the compiled-module cache: `prepare` of the echo guest compiling, loading from the
 //! cache directory (a new runner: deserialize only) and from memory, with where the code came
 //! from ([`runner::CodeSource`]): a hit must not say `Compiled`.
+//!
+//! `AIRLOCK_POOL_SLOTS=N` (see [`runner::HostOptions`]) sets the runner's pool size; `2` lets
+//! `valgrind --tool=callgrind` map it (the default 64 slots reserve about 258 GiB).
 
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -218,8 +221,9 @@ fn bench_naive(
 fn bench_cache(policy: &policy::RunnerPolicy, wasm: &[u8]) -> serde_json::Value {
     let dir = std::env::temp_dir().join(format!("airlock-bench-cache-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
+    let host = runner::HostOptions::from_env().unwrap_or_else(|e| fail(e));
     let runner_for = || {
-        runner::Runner::new(policy)
+        runner::Runner::with_host_options(policy, host)
             .unwrap_or_else(|e| fail(e))
             .with_cache_dir(dir.clone())
     };
@@ -293,7 +297,9 @@ fn main() {
     let policy = policy::Policies::builtin()
         .map(|p| p.runner)
         .unwrap_or_else(|e| fail(format!("built-in policies: {e}")));
-    let r = runner::Runner::new(&policy).unwrap_or_else(|e| fail(e));
+    // `AIRLOCK_POOL_SLOTS=2` shrinks the pool so that valgrind can run the bench.
+    let host = runner::HostOptions::from_env().unwrap_or_else(|e| fail(e));
+    let r = runner::Runner::with_host_options(&policy, host).unwrap_or_else(|e| fail(e));
     let request = std::fs::read(workspace().join("runner/tests/fixtures/request.json"))
         .unwrap_or_else(|e| fail(format!("fixture request: {e}")));
     let one = [request.clone()];

@@ -12,7 +12,8 @@ use crate::RunnerError;
 /// Period of the epoch ticker. The wall deadline is enforced to within about one tick.
 pub(crate) const TICK: Duration = Duration::from_millis(5);
 
-/// Instance slots in the pooling allocator: the most invocations that can run at once.
+/// Instance slots in the pooling allocator by default: the most invocations that can run at
+/// once. [`crate::HostOptions::pool_slots`] changes it (a host-side knob: profilers).
 pub(crate) const POOL_SLOTS: u32 = 64;
 
 /// Guard region after each linear-memory slot: with a 4 GiB reservation, any 32-bit address
@@ -38,7 +39,10 @@ const WASM_PAGE: u64 = 65_536;
 
 /// Builds the engine configuration for `policy`. Returns the config and a description of the
 /// settings that matter for compiled code (part of the compiled-module cache key).
-pub(crate) fn config(policy: &policy::RunnerPolicy) -> Result<(Config, String), RunnerError> {
+pub(crate) fn config(
+    policy: &policy::RunnerPolicy,
+    pool_slots: u32,
+) -> Result<(Config, String), RunnerError> {
     let limits = &policy.limits;
     let refuses = |name: &str| policy.refused_features.iter().any(|r| r == name);
     let bad = |what: &str| RunnerError::Engine(format!("{what} does not fit this host"));
@@ -49,10 +53,10 @@ pub(crate) fn config(policy: &policy::RunnerPolicy) -> Result<(Config, String), 
     let tables = usize::try_from(limits.table_elements).map_err(|_| bad("table_elements"))?;
 
     let mut pool = PoolingAllocationConfig::default();
-    pool.total_core_instances(POOL_SLOTS)
-        .total_memories(POOL_SLOTS)
-        .total_tables(POOL_SLOTS)
-        .total_gc_heaps(POOL_SLOTS)
+    pool.total_core_instances(pool_slots)
+        .total_memories(pool_slots)
+        .total_tables(pool_slots)
+        .total_gc_heaps(pool_slots)
         .max_memories_per_module(1)
         .max_tables_per_module(1)
         .max_memory_size(max_memory_usize)
@@ -92,6 +96,11 @@ pub(crate) fn config(policy: &policy::RunnerPolicy) -> Result<(Config, String), 
         .memory_reservation_for_growth(0)
         .memory_guard_size(GUARD_BYTES)
         .memory_may_move(false)
+        // No wasm backtrace is captured when the guest stops with an error: a guest built with
+        // `airlock_main!` ends through `proc_exit` (an error to wasmtime), and capturing and
+        // symbolizing its frames cost ~3 % of a replay. No outcome or detail uses it (a trap's
+        // detail is the `Trap` itself); the compiled code is the same.
+        .wasm_backtrace_max_frames(None)
         .allocation_strategy(InstanceAllocationStrategy::Pooling(pool));
     let settings = format!(
         "fuel=on epoch=on nan-canonical=on relaxed-simd-deterministic=on stack={stack} \
@@ -102,8 +111,11 @@ pub(crate) fn config(policy: &policy::RunnerPolicy) -> Result<(Config, String), 
 }
 
 /// Builds the engine for `policy`.
-pub(crate) fn engine(policy: &policy::RunnerPolicy) -> Result<(Engine, String), RunnerError> {
-    let (config, settings) = config(policy)?;
+pub(crate) fn engine(
+    policy: &policy::RunnerPolicy,
+    pool_slots: u32,
+) -> Result<(Engine, String), RunnerError> {
+    let (config, settings) = config(policy, pool_slots)?;
     let engine = Engine::new(&config).map_err(|e| RunnerError::Engine(format!("{e:#}")))?;
     Ok((engine, settings))
 }

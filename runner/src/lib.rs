@@ -176,6 +176,64 @@ impl Prepared {
     }
 }
 
+/// Host-side options of a [`Runner`]: how much of the host it uses, never what a guest sees or
+/// may do. Limits, the WASI context, compiled code and the compiled-module cache key are the
+/// same whatever these say, so reports (outcome, fuel, stdout) are too.
+///
+/// `pool_slots` is the number of instance slots in the pooling allocator, i.e. the most
+/// invocations that can run at once (a run past it is the host error
+/// [`RunnerError::Busy`]). Each slot reserves 4 GiB of address space plus a guard, so the
+/// default of 64 reserves about 258 GiB: fine for the kernel (it is only a reservation), too
+/// much for valgrind. Profiling and benchmark binaries take a small pool from the environment
+/// with [`HostOptions::from_env`] (`AIRLOCK_POOL_SLOTS=2`); [`Runner::new`] never reads the
+/// environment.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct HostOptions {
+    /// Instance slots in the pooling allocator (`1..=`[`HostOptions::MAX_POOL_SLOTS`]).
+    pub pool_slots: u32,
+}
+
+impl Default for HostOptions {
+    fn default() -> Self {
+        HostOptions {
+            pool_slots: engine::POOL_SLOTS,
+        }
+    }
+}
+
+impl HostOptions {
+    /// The environment variable [`HostOptions::from_env`] reads the pool size from.
+    pub const POOL_SLOTS_ENV: &'static str = "AIRLOCK_POOL_SLOTS";
+
+    /// The largest pool accepted.
+    pub const MAX_POOL_SLOTS: u32 = 1024;
+
+    /// The defaults, with `pool_slots` from `AIRLOCK_POOL_SLOTS` when it is set. For profiling
+    /// and benchmark binaries only; `Err` names the bad value.
+    pub fn from_env() -> Result<HostOptions, String> {
+        match std::env::var(Self::POOL_SLOTS_ENV) {
+            Err(std::env::VarError::NotPresent) => Ok(HostOptions::default()),
+            Err(e) => Err(format!("{}: {e}", Self::POOL_SLOTS_ENV)),
+            Ok(v) => Self::parse_pool_slots(&v).map(|pool_slots| HostOptions { pool_slots }),
+        }
+    }
+
+    /// Parses a pool size (`1..=`[`HostOptions::MAX_POOL_SLOTS`]).
+    pub fn parse_pool_slots(text: &str) -> Result<u32, String> {
+        text.trim()
+            .parse::<u32>()
+            .ok()
+            .filter(|n| (1..=Self::MAX_POOL_SLOTS).contains(n))
+            .ok_or_else(|| {
+                format!(
+                    "{}=`{text}` is not a whole number in 1..={}",
+                    Self::POOL_SLOTS_ENV,
+                    Self::MAX_POOL_SLOTS
+                )
+            })
+    }
+}
+
 /// Per-invocation options.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct RunOptions<'a> {
@@ -257,7 +315,23 @@ impl Runner {
     /// memory limit, NaN canonicalization, refused features off), the WASI linker and starts
     /// the epoch ticker thread.
     pub fn new(policy: &policy::RunnerPolicy) -> Result<Runner, RunnerError> {
-        let (engine, settings) = engine::engine(policy)?;
+        Runner::with_host_options(policy, HostOptions::default())
+    }
+
+    /// [`Runner::new`] with host-side options (see [`HostOptions`]): the same sandbox, limits
+    /// and compiled code, only the host's resources differ.
+    pub fn with_host_options(
+        policy: &policy::RunnerPolicy,
+        host: HostOptions,
+    ) -> Result<Runner, RunnerError> {
+        if host.pool_slots == 0 || host.pool_slots > HostOptions::MAX_POOL_SLOTS {
+            return Err(RunnerError::Engine(format!(
+                "pool_slots {} is outside 1..={}",
+                host.pool_slots,
+                HostOptions::MAX_POOL_SLOTS
+            )));
+        }
+        let (engine, settings) = engine::engine(policy, host.pool_slots)?;
         let mut linker: Linker<State> = Linker::new(&engine);
         wasmtime_wasi::p1::add_to_linker_sync(&mut linker, |s: &mut State| &mut s.wasi)
             .map_err(|e| RunnerError::Engine(format!("{e:#}")))?;
@@ -398,7 +472,7 @@ impl Runner {
             return Ok(*now);
         }
         let parsed: guest_sdk::PlanRequest =
-            guest_sdk::from_json(request).map_err(RunnerError::InvalidRequest)?;
+            parse_strict(request).map_err(RunnerError::InvalidRequest)?;
         let now = u64::try_from(parsed.now.unix_nanos())
             .map_err(|_| RunnerError::TimeBeforeEpoch(parsed.now.as_str().to_owned()))?;
         let mut map = lock();
@@ -543,7 +617,7 @@ impl Runner {
             classify(result, limit_hit, out_overflow, &limits);
         let mut output = None;
         if outcome == Outcome::Completed {
-            match guest_sdk::from_json::<guest_sdk::PlanOutput>(&out_bytes) {
+            match parse_strict::<guest_sdk::PlanOutput>(&out_bytes) {
                 Ok(o) => output = Some(o),
                 Err(e) => {
                     outcome = Outcome::InvalidOutput;
@@ -572,6 +646,17 @@ impl Runner {
             exit_code,
             snapshot_digest: options.snapshot.map(|s| s.digest().to_owned()),
         })
+    }
+}
+
+/// [`guest_sdk::from_json`], fast path first: serde_json straight into `T` accepts exactly the
+/// documents the strict parser accepts (it is the same deserializer, without the path
+/// tracking), so only a refused document is parsed again, by `from_json`, for the JSON path
+/// and kind of the error.
+fn parse_strict<T: serde::de::DeserializeOwned>(bytes: &[u8]) -> Result<T, guest_sdk::DocError> {
+    match serde_json::from_slice(bytes) {
+        Ok(v) => Ok(v),
+        Err(_) => guest_sdk::from_json(bytes),
     }
 }
 

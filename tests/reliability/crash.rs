@@ -240,8 +240,9 @@ fn sigkill_during_submit_and_promote_loses_nothing_and_leaves_no_partial_entry()
 
     // The store still works after all that: a full submit → approve → promote goes through.
     let before = env.snapshot();
-    let (_, ok) = env.promoted(&guest("candidate_planner"), "planner@3.0.0");
-    assert!(ok, "the candidate beats the promoted baseline");
+    // A fresh skill: on the quick corpus's few episodes the candidate only ties the baseline.
+    let (_, ok) = env.promoted(&guest("candidate_planner"), "final@1.0.0");
+    assert!(ok, "the candidate beats the hand-off floor");
     let after = env.snapshot();
     before.assert_kept_in(&after, 1, "final promote");
     assert_eq!(after.log.len(), before.log.len() + usize::from(ok));

@@ -5,6 +5,7 @@ mod bundled;
 mod cache;
 mod crash;
 mod determinism;
+mod host_options;
 mod hostile;
 mod report;
 mod support;
