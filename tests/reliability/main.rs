@@ -185,7 +185,16 @@ impl Env {
 
     /// `airlock submit MODULE --skill ID --json`: the JSON report (exit 0 or 1).
     pub fn submit(&self, module: &Path, skill: &str) -> Value {
-        let o = self.run(&["submit", s(module), "--skill", skill, "--json"]);
+        self.submit_as(module, skill, "agent-7")
+    }
+
+    /// [`Env::submit`] as another submitter (`AIRLOCK_ACTOR`).
+    pub fn submit_as(&self, module: &Path, skill: &str, actor: &str) -> Value {
+        let o = self
+            .cmd(&["submit", s(module), "--skill", skill, "--json"])
+            .env("AIRLOCK_ACTOR", actor)
+            .output()
+            .expect("spawn airlock");
         assert!(
             matches!(status(&o), 0 | 1),
             "submit {skill}: {}",

@@ -364,18 +364,8 @@ fn approvals_refused_at_the_door() {
     // Self-approval: the reviewer submits, then approves. The same module as `d`: once the
     // reviewer has submitted it, approving it is self-approval whichever candidate it is, so
     // this comes last.
-    let own = env
-        .cmd(&[
-            "submit",
-            s(&guest("baseline_fsm")),
-            "--skill",
-            "planner@3.0.0",
-            "--json",
-        ])
-        .env("AIRLOCK_ACTOR", "demo-reviewer")
-        .output()
-        .unwrap();
-    let own = json(&own)["digest"].as_str().unwrap().to_owned();
+    let own = env.submit_as(&guest("baseline_fsm"), "planner@3.0.0", "demo-reviewer");
+    let own = own["digest"].as_str().unwrap().to_owned();
     refused(
         &strs(&approve_args(&own, "demo-reviewer", key, "8h")),
         "self-approval",
@@ -452,18 +442,7 @@ fn forged_approvals_in_the_store_are_named_by_verify() {
     // 3. Self-approval: a candidate submitted by demo-reviewer, an approval signed with the
     //    demo key whose `submitter` field claims agent-7.
     let e = fresh();
-    let own = e
-        .cmd(&[
-            "submit",
-            s(&guest("baseline_fsm")),
-            "--skill",
-            "planner@3.0.0",
-            "--json",
-        ])
-        .env("AIRLOCK_ACTOR", "demo-reviewer")
-        .output()
-        .unwrap();
-    let own = json(&own);
+    let own = e.submit_as(&guest("baseline_fsm"), "planner@3.0.0", "demo-reviewer");
     let od = own["digest"].as_str().unwrap().to_owned();
     let store = promotion::Store::open(&e.store).unwrap();
     let c = store.find_candidate(&od).unwrap().unwrap();
