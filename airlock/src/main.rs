@@ -3,6 +3,28 @@
 //! Exit status (CONTRACT.md §6): 0 success/pass · 1 the thing checked failed · 2 usage or host
 //! error, with a one-line cause on stderr.
 
+/// `println!` for the verbs' output: a reader that went away (`airlock … | head`) is not an
+/// error and never a panic (std's `println!` panics on a broken pipe); the verb finishes and
+/// exits with its verdict. Any other failure to write stdout is a host error: one line, exit 2.
+macro_rules! outln {
+    ($($arg:tt)*) => {
+        $crate::stdout_result(::std::io::Write::write_fmt(
+            &mut ::std::io::stdout().lock(),
+            format_args!("{}\n", format_args!($($arg)*)),
+        ))
+    };
+}
+
+/// `print!` counterpart of [`outln!`].
+macro_rules! out {
+    ($($arg:tt)*) => {
+        $crate::stdout_result(::std::io::Write::write_fmt(
+            &mut ::std::io::stdout().lock(),
+            format_args!($($arg)*),
+        ))
+    };
+}
+
 mod cmd;
 
 use std::path::PathBuf;
@@ -82,6 +104,18 @@ fn main() -> ExitCode {
         Err(e) => {
             eprintln!("airlock: {}", one_line(&e));
             ExitCode::from(2)
+        }
+    }
+}
+
+/// What [`outln!`] does with the result of a write to stdout.
+fn stdout_result(r: std::io::Result<()>) {
+    match r {
+        Ok(()) => {}
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => {}
+        Err(e) => {
+            eprintln!("airlock: cannot write to stdout: {e}");
+            std::process::exit(2);
         }
     }
 }

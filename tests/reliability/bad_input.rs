@@ -433,3 +433,44 @@ fn self_contradicting_policies_are_one_line_errors() {
         }
     }
 }
+
+/// A reader that goes away (`airlock … | head -1`) is not an error and never a panic: the verb
+/// finishes and exits with its verdict. A stdout that cannot be written (`/dev/full`) is a host
+/// error: exit 2, one line.
+#[test]
+fn a_closed_or_full_stdout_is_never_a_panic() {
+    use std::process::Stdio;
+    let env = Env::new();
+    let request = example_request();
+    let module = guest("baseline_fsm");
+    for json_flag in [false, true] {
+        let mut args = vec!["run", s(&module), "--request", s(&request)];
+        if json_flag {
+            args.push("--json");
+        }
+        let mut child = env
+            .cmd(&args)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        // Close the reading end at once: the runner takes far longer to start than this, so
+        // every write the verb makes gets EPIPE.
+        drop(child.stdout.take());
+        let o = child.wait_with_output().unwrap();
+        let err = stderr(&o);
+        assert!(!err.contains("panicked"), "json {json_flag}: {err}");
+        assert_eq!(
+            status(&o),
+            0,
+            "json {json_flag}: the verdict, not a failure: {err}"
+        );
+    }
+    let full = std::fs::OpenOptions::new()
+        .write(true)
+        .open("/dev/full")
+        .unwrap();
+    let o = env.cmd(&["policies"]).stdout(full).output().unwrap();
+    let err = assert_one_line_error(&o, "stdout on /dev/full");
+    assert!(err.contains("cannot write to stdout"), "{err}");
+}

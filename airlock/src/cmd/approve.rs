@@ -56,15 +56,15 @@ pub fn run(g: &Global, a: &ApproveArgs) -> anyhow::Result<Verdict> {
                 }))?;
             } else {
                 let ap = &done.approval;
-                println!("approved  {} {}", ap.skill, ap.implementation_digest);
-                println!(
+                outln!("approved  {} {}", ap.skill, ap.implementation_digest);
+                outln!(
                     "          {} by {} for [{}] until {}",
                     ap.approval_id,
                     ap.reviewer,
                     ap.risk_classes.join(", "),
                     ap.expires_at
                 );
-                println!("          artifact {}", done.manifest);
+                outln!("          artifact {}", done.manifest);
             }
             Ok(Verdict::Pass)
         }

@@ -42,9 +42,9 @@ pub fn run(g: &Global, a: &CheckArgs) -> anyhow::Result<Verdict> {
     if g.json {
         super::print_json(&serde_json::to_value(&report).context("cannot encode report")?)?;
     } else {
-        println!("verdict   {}", report.verdict);
+        outln!("verdict   {}", report.verdict);
         for f in &report.findings {
-            println!(
+            outln!(
                 "  {:<12} {:<26} {:<12} {}",
                 f.verdict.as_str(),
                 f.code.code(),

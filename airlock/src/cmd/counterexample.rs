@@ -100,10 +100,10 @@ pub fn run(g: &Global, a: &CounterexampleArgs) -> anyhow::Result<Verdict> {
         super::print_json(&json!({ "module_digest": digest, "saved": saved, "passing": passing }))?;
     } else {
         for s in &saved {
-            println!("saved  {}", s["path"].as_str().unwrap_or(""));
+            outln!("saved  {}", s["path"].as_str().unwrap_or(""));
         }
         for p in &passing {
-            println!("passes {}/{p} (not a counterexample)", a.episode);
+            outln!("passes {}/{p} (not a counterexample)", a.episode);
         }
     }
     if saved.is_empty() {

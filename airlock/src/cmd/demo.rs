@@ -118,7 +118,7 @@ struct Demo<'a> {
 impl Demo<'_> {
     fn step(&mut self, step: &str, expected: &str, result: &str, ok: bool, detail: String) {
         if !self.g.json {
-            println!(
+            outln!(
                 "{:<4} {:<34} {:<22} {}",
                 if ok { "ok" } else { "FAIL" },
                 step,
@@ -290,7 +290,7 @@ pub fn run(g: &Global, a: &DemoArgs) -> anyhow::Result<Verdict> {
         steps: Vec::new(),
     };
     if !g.json {
-        println!("demo in {}", dir.display());
+        outln!("demo in {}", dir.display());
     }
 
     // Reviewer key and policies.
@@ -606,20 +606,20 @@ pub fn run(g: &Global, a: &DemoArgs) -> anyhow::Result<Verdict> {
             .map(|s| s.step.as_str())
             .collect();
         if ok {
-            println!("demo ok: every step did what it should");
+            outln!("demo ok: every step did what it should");
         } else {
-            println!("demo FAILED at: {}", failed.join(", "));
+            outln!("demo FAILED at: {}", failed.join(", "));
         }
-        println!("review card {}", card_path.display());
+        outln!("review card {}", card_path.display());
         if kept {
-            println!(
+            outln!(
                 "kept in {} (e.g. `airlock verify --store {} --policies {}`)",
                 dir.display(),
                 summary.store.display(),
                 summary.policies.display()
             );
         } else {
-            println!("(temporary directory removed at exit; `--keep DIR` keeps it)");
+            outln!("(temporary directory removed at exit; `--keep DIR` keeps it)");
         }
     }
     if let Work::Temp(t) = work {

@@ -29,7 +29,7 @@ pub fn run(g: &Global, a: &KeygenArgs) -> anyhow::Result<Verdict> {
             "keyid": promotion::attest::keyid(&public),
         }))?;
     } else {
-        println!("{public_hex}");
+        outln!("{public_hex}");
         eprintln!(
             "airlock: private key written to `{}` (mode 0600); register the public key above as a [[reviewer]] in authority.toml",
             a.out.display()

@@ -139,6 +139,6 @@ pub fn load_policies(g: &Global) -> anyhow::Result<policy::Policies> {
 /// Prints `value` as one JSON document on stdout.
 pub fn print_json(value: &serde_json::Value) -> anyhow::Result<()> {
     let text = serde_json::to_string_pretty(value).context("cannot encode report")?;
-    println!("{text}");
+    outln!("{text}");
     Ok(())
 }

@@ -64,10 +64,10 @@ pub fn run(g: &Global, _a: &PoliciesArgs) -> anyhow::Result<Verdict> {
             },
         }))?;
     } else {
-        println!("policies  {} ({})", p.origin, p.digest);
-        println!("skills    {}", p.registry.skills.len());
+        outln!("policies  {} ({})", p.origin, p.digest);
+        outln!("skills    {}", p.registry.skills.len());
         for s in &p.registry.skills {
-            println!(
+            outln!(
                 "  {:<28} {:?} risk={} approval={}",
                 s.id(),
                 s.side_effect,
@@ -75,7 +75,7 @@ pub fn run(g: &Global, _a: &PoliciesArgs) -> anyhow::Result<Verdict> {
                 s.approval_required
             );
         }
-        println!(
+        outln!(
             "cell      {} force ≤ {} N, torque ≤ {} N·m, observation age ≤ {} ms",
             p.cell.name,
             p.cell.limits.force_n,
@@ -83,12 +83,16 @@ pub fn run(g: &Global, _a: &PoliciesArgs) -> anyhow::Result<Verdict> {
             p.cell.max_observation_age_ms
         );
         let l = &p.runner.limits;
-        println!(
+        outln!(
             "sandbox   fuel {} · memory {} B · deadline {} ms · stack {} B · stdout {} B",
-            l.fuel, l.memory_bytes, l.deadline_ms, l.stack_bytes, l.stdout_bytes
+            l.fuel,
+            l.memory_bytes,
+            l.deadline_ms,
+            l.stack_bytes,
+            l.stdout_bytes
         );
         let pr = &p.promotion;
-        println!(
+        outln!(
             "gates     smoke {} episode(s) · property {} case(s) seed {} · headroom ≥ fuel {} memory {} · tolerance passed {} rejections {} hand-offs {} unsafe {} fuel p95 {}",
             pr.smoke_episodes,
             pr.property.cases,

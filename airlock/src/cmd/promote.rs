@@ -41,9 +41,9 @@ pub fn report(g: &Global, what: &str, done: &promotion::registry::Appended) -> a
             "hash": done.hash,
         }))?;
     } else {
-        println!("{what:<9} {} {}", e.id(), e.implementation_digest);
-        println!("          registry line {} hash {}", e.seq + 1, done.hash);
-        println!(
+        outln!("{what:<9} {} {}", e.id(), e.implementation_digest);
+        outln!("          registry line {} hash {}", e.seq + 1, done.hash);
+        outln!(
             "          approval {} by {}; replaces {}; rollback target {}",
             e.approval.approval_id,
             e.approval.reviewer,
@@ -51,7 +51,7 @@ pub fn report(g: &Global, what: &str, done: &promotion::registry::Appended) -> a
             e.rollback_target.as_deref().unwrap_or("none")
         );
         if let Some(b) = &e.marked_bad {
-            println!("          marked bad {}@{b}", e.skill);
+            outln!("          marked bad {}@{b}", e.skill);
         }
     }
     Ok(())

@@ -27,20 +27,20 @@ pub fn run(g: &Global, a: &RegistryArgs) -> anyhow::Result<Verdict> {
         return Ok(Verdict::Pass);
     }
     if skills.is_empty() {
-        println!(
+        outln!(
             "registry  empty (nothing promoted in `{}`)",
             a.store.dir.display()
         );
     }
     for s in &skills {
-        println!(
+        outln!(
             "{}  current {}  rollback target {}",
             s.skill,
             s.current.as_deref().unwrap_or("none"),
             s.rollback_target.as_deref().unwrap_or("none")
         );
         for v in &s.versions {
-            println!(
+            outln!(
                 "  {:<10} {:<10} {} approved by {} ({}), promoted {}",
                 v.version,
                 v.status,

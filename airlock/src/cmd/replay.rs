@@ -297,7 +297,7 @@ fn lint(g: &Global, l: &LintArgs) -> anyhow::Result<Verdict> {
                         "message": err.message,
                     }));
                     if !g.json {
-                        println!("{}: {err}", dir.display());
+                        outln!("{}: {err}", dir.display());
                     }
                 }
             }
@@ -312,7 +312,7 @@ fn lint(g: &Global, l: &LintArgs) -> anyhow::Result<Verdict> {
         super::print_json(&serde_json::json!({ "corpora": summary, "errors": all }))?;
     } else {
         for s in &summary {
-            println!(
+            outln!(
                 "ok  {} — {} files, {} checkpoints ({})",
                 s["corpus"].as_str().unwrap_or(""),
                 s["units"],

@@ -56,9 +56,9 @@ pub fn run(g: &Global, a: &ReviewArgs) -> anyhow::Result<Verdict> {
         }
         super::print_json(&v)?;
     } else {
-        print!("{}", card.text());
+        out!("{}", card.text());
         if let Some(path) = &a.html {
-            println!("html      {}", path.display());
+            outln!("html      {}", path.display());
         }
     }
     Ok(

@@ -53,26 +53,27 @@ pub fn run(g: &Global, a: &RunArgs) -> anyhow::Result<Verdict> {
 
 fn print_human(r: &runner::RunReport) -> anyhow::Result<()> {
     let l = &r.limits;
-    println!("outcome   {}", r.outcome);
-    println!("fuel      {} of {}", r.fuel_used, l.fuel);
-    println!(
+    outln!("outcome   {}", r.outcome);
+    outln!("fuel      {} of {}", r.fuel_used, l.fuel);
+    outln!(
         "memory    {} bytes peak (limit {})",
-        r.peak_memory_bytes, l.memory_bytes
+        r.peak_memory_bytes,
+        l.memory_bytes
     );
-    println!("wall      {} µs (deadline {} ms)", r.wall_us, l.deadline_ms);
-    println!("module    {}", r.module_digest);
+    outln!("wall      {} µs (deadline {} ms)", r.wall_us, l.deadline_ms);
+    outln!("module    {}", r.module_digest);
     if !r.detail.is_empty() {
-        println!("detail    {}", r.detail);
+        outln!("detail    {}", r.detail);
     }
     if let Some(code) = r.exit_code {
-        println!("exit      {code}");
+        outln!("exit      {code}");
     }
     if !r.stderr.is_empty() {
-        println!("stderr    {} bytes (kept in --json)", r.stderr.len());
+        outln!("stderr    {} bytes (kept in --json)", r.stderr.len());
     }
     if let Some(o) = &r.output {
         let text = serde_json::to_string_pretty(o).context("cannot encode output")?;
-        println!("output\n{text}");
+        outln!("output\n{text}");
     }
     Ok(())
 }

@@ -83,15 +83,15 @@ pub fn run(g: &Global, a: &SubmitArgs) -> anyhow::Result<Verdict> {
             "counterexamples": s.counterexamples,
         }))?;
     } else {
-        println!(
+        outln!(
             "submit    {} {}",
             skill.id(),
             s.digest.as_deref().unwrap_or("(no module)")
         );
         for r in &s.gates {
-            println!("gate      {:<22} {}", r.gate.name, r.verdict.as_str());
+            outln!("gate      {:<22} {}", r.gate.name, r.verdict.as_str());
             for f in &r.findings {
-                println!(
+                outln!(
                     "            {} {}: {}",
                     f.verdict.as_str(),
                     f.code,
@@ -100,7 +100,7 @@ pub fn run(g: &Global, a: &SubmitArgs) -> anyhow::Result<Verdict> {
             }
         }
         for c in &s.counterexamples {
-            println!(
+            outln!(
                 "saved     {} ({}){}",
                 c.bundle_id,
                 c.invariant,
@@ -111,14 +111,14 @@ pub fn run(g: &Global, a: &SubmitArgs) -> anyhow::Result<Verdict> {
             );
         }
         match &s.recorded {
-            Some(r) => println!(
+            Some(r) => outln!(
                 "status    {} (ref {}, manifest {}, store {})",
                 s.status.as_str(),
                 r.candidate.reference,
                 r.candidate.manifest_digest,
                 a.store.dir.display()
             ),
-            None => println!("status    {} (not recorded: no module)", s.status.as_str()),
+            None => outln!("status    {} (not recorded: no module)", s.status.as_str()),
         }
     }
     if let Some(cause) = &s.cause {

@@ -20,23 +20,28 @@ pub fn run(g: &Global, a: &VerifyArgs) -> anyhow::Result<Verdict> {
     if g.json {
         super::print_json(&serde_json::to_value(&r)?)?;
     } else {
-        println!(
+        outln!(
             "verify    {} blobs, {} candidates, {} receipts, {} attestations, {} approvals, {} registry entries",
-            r.blobs, r.candidates, r.receipts, r.attestations, r.approvals, r.entries
+            r.blobs,
+            r.candidates,
+            r.receipts,
+            r.attestations,
+            r.approvals,
+            r.entries
         );
         if let Some(k) = &r.pipeline_key {
-            println!("          pipeline key {k}");
+            outln!("          pipeline key {k}");
         }
         if let Some(h) = &r.head {
-            println!("          registry head {} ({})", h.seq + 1, h.hash);
+            outln!("          registry head {} ({})", h.seq + 1, h.hash);
         }
         for n in &r.notes {
-            println!("note      {n}");
+            outln!("note      {n}");
         }
         for p in &r.problems {
-            println!("BAD       {p}");
+            outln!("BAD       {p}");
         }
-        println!("{}", if r.ok { "verified" } else { "NOT verified" });
+        outln!("{}", if r.ok { "verified" } else { "NOT verified" });
     }
     if let Some(p) = &r.first_bad {
         eprintln!("airlock: verify: first bad: {p}");
