@@ -997,7 +997,7 @@ impl replay::Planner for Sampling<'_> {
     fn invoke(&self, request: &[u8]) -> Result<replay::Invocation, String> {
         let r = self.inner.invoke(request);
         let n = self.count.fetch_add(1, Ordering::Relaxed) + 1;
-        if n % MEMORY_SAMPLE_EVERY == 0
+        if n.is_multiple_of(MEMORY_SAMPLE_EVERY)
             && let Some(kib) = proc::rss_kib()
             && let Ok(mut s) = self.samples.lock()
         {
