@@ -766,12 +766,8 @@ fn cold_start(ctx: &mut Ctx) -> Res<()> {
             let s = measure_inner(plan, |_| {
                 let r = fresh()?;
                 let t = Instant::now();
-                let p = r.prepare(&wasm).map_err(|e| e.detail().to_owned())?;
-                let d = t.elapsed();
-                if p.source() != runner::CodeSource::Compiled {
-                    return Err(format!("cold prepare came from {:?}", p.source()));
-                }
-                Ok(d)
+                prepared_from(&r, &wasm, runner::CodeSource::Compiled)?;
+                Ok::<_, String>(t.elapsed())
             })?;
             let row = Row::measured(key, "cold-start", name, "cold: validate + compile", &s)
                 .with_note("fresh Runner per sample (not timed); source Compiled every time");
@@ -791,12 +787,8 @@ fn cold_start(ctx: &mut Ctx) -> Res<()> {
             let s = measure_inner(plan, |_| {
                 let r = fresh()?.with_cache_dir(dir.path().to_path_buf());
                 let t = Instant::now();
-                let p = r.prepare(&wasm).map_err(|e| e.detail().to_owned())?;
-                let d = t.elapsed();
-                if p.source() != runner::CodeSource::DiskCache {
-                    return Err(format!("disk-cache prepare came from {:?}", p.source()));
-                }
-                Ok(d)
+                prepared_from(&r, &wasm, runner::CodeSource::DiskCache)?;
+                Ok::<_, String>(t.elapsed())
             })?;
             let row = Row::measured(key, "cold-start", name, "disk cache hit (new Runner)", &s)
                 .with_note("checks + digest-verified deserialize; source DiskCache every time (no compilation)");
@@ -807,11 +799,7 @@ fn cold_start(ctx: &mut Ctx) -> Res<()> {
             let r = fresh()?;
             r.prepare(&wasm).map_err(|e| e.detail().to_owned())?;
             let s = measure(ctx.fast(), |_| {
-                let p = r.prepare(&wasm).map_err(|e| e.detail().to_owned())?;
-                if p.source() != runner::CodeSource::MemoryCache {
-                    return Err(format!("memory-cache prepare came from {:?}", p.source()));
-                }
-                Ok(())
+                prepared_from(&r, &wasm, runner::CodeSource::MemoryCache).map(drop)
             })?;
             let row = Row::measured(
                 key,
@@ -1356,6 +1344,23 @@ fn render(r: &Report) -> String {
         );
     }
     s
+}
+
+/// `runner.prepare(wasm)`, which must come from `want` (a cold row must compile, a cache row
+/// must not): a sample from anywhere else is an error, not a figure.
+fn prepared_from(
+    runner: &runner::Runner,
+    wasm: &[u8],
+    want: runner::CodeSource,
+) -> Result<runner::Prepared, String> {
+    let p = runner.prepare(wasm).map_err(|e| e.detail().to_owned())?;
+    if p.source() != want {
+        return Err(format!(
+            "prepare expected from {want:?} came from {:?}",
+            p.source()
+        ));
+    }
+    Ok(p)
 }
 
 #[cfg(test)]
