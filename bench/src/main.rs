@@ -955,7 +955,7 @@ fn throughput(ctx: &Ctx) -> Res<Vec<Throughput>> {
                 checkpoints_per_s: cps as f64 / total.as_secs_f64(),
                 median_round_ms: s.median() as f64 / 1e6,
                 note: format!(
-                    "passed {}/{} per round; each checkpoint runs twice (determinism) and is checked by the broker",
+                    "passed {}/{} per round; each checkpoint runs twice (determinism: same bytes, fuel, outcome) and its first run is checked by the broker",
                     first.passed, first.checkpoints
                 ),
             });

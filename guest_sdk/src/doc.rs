@@ -74,7 +74,20 @@ impl fmt::Display for DocError {
 impl std::error::Error for DocError {}
 
 /// Parses one document strictly: the whole input must be exactly one JSON value of type `T`.
+///
+/// Fast path first: serde_json straight into `T` accepts exactly the documents the tracked pass
+/// accepts (the same deserializer and the same `T`, without the path bookkeeping), so only a
+/// refused document is parsed a second time, with path tracking, to name where and why. On the
+/// planners' requests the tracked pass cost about as much as the planning itself.
 pub fn from_json<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, DocError> {
+    match serde_json::from_slice(bytes) {
+        Ok(v) => Ok(v),
+        Err(_) => from_json_tracked(bytes),
+    }
+}
+
+/// The tracked pass: the value, or the JSON path and kind of the first problem.
+fn from_json_tracked<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, DocError> {
     let mut de = serde_json::Deserializer::from_slice(bytes);
     let value: T = match serde_path_to_error::deserialize(&mut de) {
         Ok(v) => v,

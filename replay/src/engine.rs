@@ -88,7 +88,9 @@ pub trait Planner: Sync {
 
 /// Checks a planner output against the policies (the broker in production, fakes in tests).
 pub trait Checker: Sync {
-    /// The check of `output` (the planner's stdout) for `request`.
+    /// The check of `output` (the planner's stdout) for `request`. A pure function of its
+    /// arguments: the replay checks the second, determinism run of a checkpoint only when its
+    /// bytes differ from the first's.
     fn check(&self, request: &PlanRequest, output: &[u8]) -> Check;
 
     /// [`Checker::check`] when the planner also returned `parsed`, the strict parse of
@@ -136,8 +138,8 @@ impl Default for Options {
 
 /// Replays a corpus (or one shard of it) through `planner` then `checker`.
 ///
-/// Every checkpoint runs twice; the runs must agree on output bytes, fuel, outcome and findings
-/// (a mismatch fails the checkpoint). Nothing is sent to hardware: the report's
+/// Every checkpoint runs twice; the runs must agree on output bytes, fuel and outcome (a
+/// mismatch fails the checkpoint). Nothing is sent to hardware: the report's
 /// `shadow_hardware_command_count` is 0 and asserted.
 pub fn replay(
     corpus: &Corpus,
@@ -283,36 +285,40 @@ struct Run {
     check: Option<Check>,
 }
 
-fn run_once(
+fn invoke(
     cp: &PreparedCheckpoint,
     planner: &dyn Planner,
-    checker: &dyn Checker,
     unit: &Unit,
-) -> Result<Run, ReplayError> {
-    let inv = planner
+) -> Result<Invocation, ReplayError> {
+    planner
         .invoke(&cp.request_bytes)
         .map_err(|message| ReplayError::Host {
             episode: unit.id.clone(),
             checkpoint: cp.id.clone(),
             message,
-        })?;
+        })
+}
+
+fn checked(cp: &PreparedCheckpoint, checker: &dyn Checker, inv: Invocation) -> Run {
     let check = match &inv.output {
         Some(parsed) if inv.outcome == COMPLETED => {
             Some(checker.check_parsed(&cp.request, &inv.stdout, parsed))
         }
         _ => None,
     };
-    Ok(Run { inv, check })
+    Run { inv, check }
 }
 
-fn same(a: &Run, b: &Run) -> bool {
-    a.inv.outcome == b.inv.outcome
-        && a.inv.fuel_used == b.inv.fuel_used
-        && a.inv.stdout == b.inv.stdout
-        && a.check == b.check
+/// The two runs of a checkpoint agree on what the planner did: outcome, fuel and stdout bytes.
+fn same_invocation(a: &Invocation, b: &Invocation) -> bool {
+    a.outcome == b.outcome && a.fuel_used == b.fuel_used && a.stdout == b.stdout
 }
 
 /// Runs one checkpoint twice and judges it.
+///
+/// The runs must agree on outcome, fuel and stdout bytes. The second run is not checked again:
+/// the checker is a pure function of the request and the planner's stdout ([`Checker`]), so on
+/// the same bytes its check is the first one's, and on other bytes the checkpoint fails anyway.
 pub fn run_checkpoint(
     unit: &Unit,
     index: usize,
@@ -321,9 +327,9 @@ pub fn run_checkpoint(
     checker: &dyn Checker,
     registry: &policy::Registry,
 ) -> Result<CheckpointResult, ReplayError> {
-    let first = run_once(cp, planner, checker, unit)?;
-    let second = run_once(cp, planner, checker, unit)?;
-    let deterministic = same(&first, &second);
+    let first = checked(cp, checker, invoke(cp, planner, unit)?);
+    let again = invoke(cp, planner, unit)?;
+    let deterministic = same_invocation(&first.inv, &again);
     let Run { inv, check } = first;
     let mut reasons = Vec::new();
     let mut decision_agreed = false;
@@ -359,9 +365,7 @@ pub fn run_checkpoint(
         )),
     }
     if !deterministic {
-        reasons.push(
-            "the two runs differ (output, fuel, outcome or findings): not replayable".to_owned(),
-        );
+        reasons.push("the two runs differ (output, fuel or outcome): not replayable".to_owned());
     }
     let (calls, missing) = match output {
         Some(out) => (

@@ -49,7 +49,8 @@ pub struct CheckpointResult {
     pub missing_preconditions: u32,
     /// `sha256:` of the planner's stdout.
     pub output_digest: String,
-    /// The two runs of this checkpoint gave identical output, fuel, outcome and findings.
+    /// The two runs of this checkpoint gave identical output bytes, fuel and outcome (so the
+    /// same findings: the checker is a pure function of the request and the bytes).
     pub deterministic: bool,
     /// The decision is one an expectation allows.
     pub decision_agreed: bool,

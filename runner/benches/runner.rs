@@ -1,8 +1,11 @@
 //! Per-invocation cost of the sandbox, side by side with a naive wasmtime setup, in one run.
 //!
 //! `cargo bench -p runner [-- --iterations N] [-- --json PATH]` (release profile) prints a table
-//! (median, p99, mean per invocation, fuel, outcome) and writes it as JSON (default
-//! `$CARGO_TARGET_DIR/bench-runner.json`, else `target/bench-runner.json`).
+//! (median, p99, mean wall time per invocation; median and p99 of the calling thread's CPU time
+//! per invocation; the share of calls that spent 10 µs or more off the CPU; page faults, fuel,
+//! outcome) and writes it as JSON (default `$CARGO_TARGET_DIR/bench-runner.json`, else
+//! `target/bench-runner.json`). The goal is judged on wall time; the CPU-time columns say how
+//! much of a wall-time tail was the scheduler running something else on a shared machine.
 //!
 //! Rows, every one a fresh instance per call:
 //! - `runner`: an empty `_start` guest, the Rust echo guest and every bundled guest
@@ -38,12 +41,40 @@ const GOAL_P99_US: f64 = 60.0;
 struct Row {
     name: String,
     setup: &'static str,
+    /// Wall time per call.
     samples: Vec<Duration>,
+    /// The calling thread's CPU time per call (user + system, `CLOCK_THREAD_CPUTIME_ID`): the
+    /// wall time minus the time the scheduler gave the core to someone else. On a shared
+    /// 2-core machine the wall-time tail is mostly that; the CPU-time tail is the call's own.
+    cpu: Vec<Duration>,
     /// Minor page faults of the process per timed call (kernel work wall time includes and
     /// instruction counts do not).
     faults: f64,
     fuel: u64,
     outcome: String,
+}
+
+/// This thread's CPU time so far.
+fn thread_cpu() -> Duration {
+    let t = rustix::time::clock_gettime(rustix::time::ClockId::ThreadCPUTime);
+    Duration::new(
+        u64::try_from(t.tv_sec).unwrap_or(0),
+        u32::try_from(t.tv_nsec).unwrap_or(0),
+    )
+}
+
+/// Times `n` calls of `call`: (wall, thread CPU) per call.
+fn timed<T>(n: usize, mut call: impl FnMut() -> T) -> (Vec<Duration>, Vec<Duration>) {
+    let mut wall = Vec::with_capacity(n);
+    let mut cpu = Vec::with_capacity(n);
+    for _ in 0..n {
+        let c = thread_cpu();
+        let t = Instant::now();
+        std::hint::black_box(call());
+        wall.push(t.elapsed());
+        cpu.push(thread_cpu().saturating_sub(c));
+    }
+    (wall, cpu)
 }
 
 /// Minor page faults of this process so far (`/proc/self/stat` field 10).
@@ -108,25 +139,22 @@ fn bench_runner(
     for _ in 0..n / 10 {
         let _ = r.run(&m, next());
     }
-    let mut samples = Vec::with_capacity(n);
     let mut last = None;
     let faults = minor_faults();
-    for _ in 0..n {
+    let (samples, cpu) = timed(n, || {
         let req = next();
-        let t = Instant::now();
-        let rep = r.run(&m, req);
-        samples.push(t.elapsed());
-        match rep {
+        match r.run(&m, req) {
             Ok(rep) => last = Some(rep),
             Err(e) => fail(format!("{name}: host error {e}")),
         }
-    }
+    });
     let faults = (minor_faults() - faults) as f64 / n.max(1) as f64;
     let rep = last?;
     let row = Row {
         name: name.to_owned(),
         setup: "runner",
         samples,
+        cpu,
         faults,
         fuel: rep.fuel_used,
         outcome: rep.outcome.code().to_owned(),
@@ -195,13 +223,8 @@ fn bench_naive(
     for _ in 0..(n / 10).max(1) {
         once();
     }
-    let mut samples = Vec::with_capacity(n);
     let faults = minor_faults();
-    for _ in 0..n {
-        let t = Instant::now();
-        std::hint::black_box(once());
-        samples.push(t.elapsed());
-    }
+    let (samples, cpu) = timed(n, once);
     let faults = (minor_faults() - faults) as f64 / n.max(1) as f64;
     Row {
         faults,
@@ -212,6 +235,7 @@ fn bench_naive(
             "naive"
         },
         samples,
+        cpu,
         fuel: 0,
         outcome: "completed (stdout = sandbox's)".to_owned(),
     }
@@ -377,23 +401,52 @@ fn main() {
     let parse_us = t.elapsed().as_secs_f64() * 1e6 / n as f64;
 
     println!(
-        "{:<34} {:<13} {:>10} {:>10} {:>10} {:>8} {:>10}  outcome",
-        "guest", "setup", "median µs", "p99 µs", "mean µs", "faults", "fuel"
+        "{:<34} {:<13} {:>10} {:>10} {:>10} {:>9} {:>9} {:>8} {:>8} {:>10}  outcome",
+        "guest",
+        "setup",
+        "median µs",
+        "p99 µs",
+        "mean µs",
+        "cpu med",
+        "cpu p99",
+        "off-cpu",
+        "faults",
+        "fuel"
     );
     let mut json_rows = Vec::new();
     let mut echo_goal = None;
     for row in &rows {
         let (median, p99, mean) = stats(&row.samples);
+        let (cpu_median, cpu_p99, _) = stats(&row.cpu);
+        // Calls that spent 10 µs or more off the CPU (preempted, or waiting on a fault).
+        let off = row
+            .samples
+            .iter()
+            .zip(&row.cpu)
+            .filter(|(w, c)| w.saturating_sub(**c) >= Duration::from_micros(10))
+            .count();
+        let off_pct = 100.0 * off as f64 / row.samples.len().max(1) as f64;
         println!(
-            "{:<34} {:<13} {:>10.1} {:>10.1} {:>10.1} {:>8.1} {:>10}  {}",
-            row.name, row.setup, median, p99, mean, row.faults, row.fuel, row.outcome
+            "{:<34} {:<13} {:>10.1} {:>10.1} {:>10.1} {:>9.1} {:>9.1} {:>7.1}% {:>8.1} {:>10}  {}",
+            row.name,
+            row.setup,
+            median,
+            p99,
+            mean,
+            cpu_median,
+            cpu_p99,
+            off_pct,
+            row.faults,
+            row.fuel,
+            row.outcome
         );
         if row.setup == "runner" && row.name.starts_with("echo (") && !row.name.contains(',') {
-            echo_goal = Some((median, p99));
+            echo_goal = Some((median, p99, cpu_p99));
         }
         json_rows.push(serde_json::json!({
             "guest": row.name, "setup": row.setup, "iterations": row.samples.len(),
             "median_us": median, "p99_us": p99, "mean_us": mean,
+            "cpu_median_us": cpu_median, "cpu_p99_us": cpu_p99, "off_cpu_10us_pct": off_pct,
             "minor_faults_per_call": row.faults, "fuel_used": row.fuel, "outcome": row.outcome,
         }));
     }
@@ -408,10 +461,12 @@ fn main() {
     };
     let load_after = loadavg();
     println!("load average: {load_before} (start), {load_after} (end); 2 cores");
-    if let Some((median, p99)) = echo_goal {
+    if let Some((median, p99, cpu_p99)) = echo_goal {
+        // Judged on wall time; the thread-CPU p99 beside it says how much of a miss is time
+        // the scheduler gave to other processes.
         let met = median <= GOAL_MEDIAN_US && p99 <= GOAL_P99_US;
         println!(
-            "echo goal ≤ {GOAL_MEDIAN_US} µs median, ≤ {GOAL_P99_US} µs p99: {median:.1} / {p99:.1} µs: {}",
+            "echo goal ≤ {GOAL_MEDIAN_US} µs median, ≤ {GOAL_P99_US} µs p99 (wall): {median:.1} / {p99:.1} µs: {} (thread-CPU p99 {cpu_p99:.1} µs)",
             if met { "met" } else { "NOT met" }
         );
     }

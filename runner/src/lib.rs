@@ -472,7 +472,7 @@ impl Runner {
             return Ok(*now);
         }
         let parsed: guest_sdk::PlanRequest =
-            parse_strict(request).map_err(RunnerError::InvalidRequest)?;
+            guest_sdk::from_json(request).map_err(RunnerError::InvalidRequest)?;
         let now = u64::try_from(parsed.now.unix_nanos())
             .map_err(|_| RunnerError::TimeBeforeEpoch(parsed.now.as_str().to_owned()))?;
         let mut map = lock();
@@ -617,7 +617,7 @@ impl Runner {
             classify(result, limit_hit, out_overflow, &limits);
         let mut output = None;
         if outcome == Outcome::Completed {
-            match parse_strict::<guest_sdk::PlanOutput>(&out_bytes) {
+            match guest_sdk::from_json::<guest_sdk::PlanOutput>(&out_bytes) {
                 Ok(o) => output = Some(o),
                 Err(e) => {
                     outcome = Outcome::InvalidOutput;
@@ -646,17 +646,6 @@ impl Runner {
             exit_code,
             snapshot_digest: options.snapshot.map(|s| s.digest().to_owned()),
         })
-    }
-}
-
-/// [`guest_sdk::from_json`], fast path first: serde_json straight into `T` accepts exactly the
-/// documents the strict parser accepts (it is the same deserializer, without the path
-/// tracking), so only a refused document is parsed again, by `from_json`, for the JSON path
-/// and kind of the error.
-fn parse_strict<T: serde::de::DeserializeOwned>(bytes: &[u8]) -> Result<T, guest_sdk::DocError> {
-    match serde_json::from_slice(bytes) {
-        Ok(v) => Ok(v),
-        Err(_) => guest_sdk::from_json(bytes),
     }
 }
 
