@@ -16,15 +16,18 @@ pub(crate) const TICK: Duration = Duration::from_millis(5);
 /// once. [`crate::HostOptions::pool_slots`] changes it (a host-side knob: profilers).
 pub(crate) const POOL_SLOTS: u32 = 64;
 
-/// Guard region after each linear-memory slot: with a 4 GiB reservation, any 32-bit address
-/// plus a static offset below this lands in reserved, inaccessible memory, so compiled code
-/// needs no explicit bounds checks (wasmtime's default 64-bit layout).
-const GUARD_BYTES: u64 = 32 * 1024 * 1024;
-
-/// Virtual address space reserved per linear-memory slot: all a 32-bit memory can address.
-/// Only what the guest is allowed to use (`limits.memory_bytes`) is ever made accessible; the
-/// limiter and the pool's `max_memory_size` refuse growth past it.
-const RESERVATION_BYTES: u64 = 1 << 32;
+// Linear memory: explicit bounds checks, not guard pages. Each slot reserves exactly
+// `limits.memory_bytes` with no guard region, and `signals_based_traps(false)` makes the
+// compiled code check every access against the memory's current size (a trap, never a
+// signal). Why not wasmtime's default 4 GiB reservation + guard, which elides the checks: with
+// it, every `memory.grow` makes pages accessible with `mprotect` and every slot reset makes them
+// inaccessible again (the guard must start at the current size). Our planners grow memory on
+// every call, so each invocation cost two `mprotect`s: each takes the process's mmap lock for
+// writing and shoots down the other core's TLB, which serialised replay workers (2 workers ran
+// at 1.0x one worker's throughput). With explicit checks wasmtime may leave grown pages
+// accessible across reuse (they are reset to the image, then zero, like the rest), no
+// syscall changes protections per call, and two workers run at 1.9x. BENCHMARKS.md has the
+// side-by-side figures.
 
 /// Dirty linear-memory bytes reset in place (from the module's image) when a slot is reused,
 /// when the kernel has `PAGEMAP_SCAN` (Linux 6.7+): the pages stay mapped, so the next
@@ -48,7 +51,6 @@ pub(crate) fn config(
     let bad = |what: &str| RunnerError::Engine(format!("{what} does not fit this host"));
     let max_memory = limits.memory_bytes.div_ceil(WASM_PAGE) * WASM_PAGE;
     let max_memory_usize = usize::try_from(max_memory).map_err(|_| bad("memory_bytes"))?;
-    let reservation = RESERVATION_BYTES.max(max_memory);
     let stack = usize::try_from(limits.stack_bytes).map_err(|_| bad("stack_bytes"))?;
     let tables = usize::try_from(limits.table_elements).map_err(|_| bad("table_elements"))?;
 
@@ -92,9 +94,10 @@ pub(crate) fn config(
         .wasm_reference_types(true)
         .wasm_bulk_memory(true)
         .wasm_multi_value(true)
-        .memory_reservation(reservation)
+        .signals_based_traps(false)
+        .memory_reservation(max_memory)
         .memory_reservation_for_growth(0)
-        .memory_guard_size(GUARD_BYTES)
+        .memory_guard_size(0)
         .memory_may_move(false)
         // No wasm backtrace is captured when the guest stops with an error: a guest built with
         // `airlock_main!` ends through `proc_exit` (an error to wasmtime), and capturing and
@@ -104,7 +107,7 @@ pub(crate) fn config(
         .allocation_strategy(InstanceAllocationStrategy::Pooling(pool));
     let settings = format!(
         "fuel=on epoch=on nan-canonical=on relaxed-simd-deterministic=on stack={stack} \
-         reservation={reservation} guard={GUARD_BYTES} max-memory={max_memory} refused={}",
+         bounds=explicit reservation={max_memory} guard=0 max-memory={max_memory} refused={}",
         policy.refused_features.join(",")
     );
     Ok((c, settings))

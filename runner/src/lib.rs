@@ -43,8 +43,9 @@
 //!   the pooling allocator. A reused slot's linear memory and table are put back to the
 //!   module's original contents before reuse (in place for up to 4 MiB of dirty pages when the
 //!   kernel has `PAGEMAP_SCAN`, by decommitting otherwise), so no byte of one run is visible to
-//!   the next. Each slot reserves 4 GiB of address space plus a guard (no bounds checks in the
-//!   compiled code); only `limits.memory_bytes` of it can ever be made accessible.
+//!   the next. Each slot reserves exactly `limits.memory_bytes` of address space, with no guard
+//!   region: the compiled code checks every memory access against the current size and traps
+//!   (`signals_based_traps` off), so no `mprotect` runs per call (why: `engine.rs`).
 //! - **Request**: parsed strictly into a plan-request once per distinct request (the result,
 //!   its `now`, is remembered by the request's sha256); an invalid request is a host error.
 //!
@@ -182,11 +183,11 @@ impl Prepared {
 ///
 /// `pool_slots` is the number of instance slots in the pooling allocator, i.e. the most
 /// invocations that can run at once (a run past it is the host error
-/// [`RunnerError::Busy`]). Each slot reserves 4 GiB of address space plus a guard, so the
-/// default of 64 reserves about 258 GiB: fine for the kernel (it is only a reservation), too
-/// much for valgrind. Profiling and benchmark binaries take a small pool from the environment
-/// with [`HostOptions::from_env`] (`AIRLOCK_POOL_SLOTS=2`); [`Runner::new`] never reads the
-/// environment.
+/// [`RunnerError::Busy`]). Each slot reserves `limits.memory_bytes` of address space (64 MiB
+/// by default) plus its table and instance state, so the default of 64 slots reserves about
+/// 4 GiB: only a reservation. Profiling and benchmark binaries may take another pool size from
+/// the environment with [`HostOptions::from_env`] (`AIRLOCK_POOL_SLOTS=2`); [`Runner::new`]
+/// never reads the environment.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct HostOptions {
     /// Instance slots in the pooling allocator (`1..=`[`HostOptions::MAX_POOL_SLOTS`]).

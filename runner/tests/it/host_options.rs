@@ -62,3 +62,30 @@ fn pool_sizes_outside_the_range_are_refused_with_a_cause() {
     let e = Runner::with_host_options(&test_policy(), HostOptions { pool_slots: 0 }).unwrap_err();
     assert!(e.to_string().contains("pool_slots 0"), "{e}");
 }
+
+#[test]
+fn a_slot_that_held_a_grown_memory_gives_the_next_instance_only_its_own_pages() {
+    // One slot, so every run reuses it. The bounds are checked in the compiled code (no guard
+    // pages), and wasmtime leaves a grown page mapped across reuse: the check must still stop
+    // the next instance at its own size, whichever module it is.
+    let one = Runner::with_host_options(&test_policy(), HostOptions { pool_slots: 1 })
+        .expect("a one-slot runner");
+    let grow = one.prepare(&hostile("grow_and_write")).expect("prepare");
+    let load = one.prepare(&hostile("load_second_page")).expect("prepare");
+    for round in 0..5 {
+        for (module, expected, detail) in [
+            (&grow, runner::Outcome::InvalidOutput, "not-json"),
+            (&grow, runner::Outcome::InvalidOutput, "not-json"),
+            (&load, runner::Outcome::Trap, "out of bounds"),
+        ] {
+            let rep = one.run(module, &support::request()).expect("run");
+            assert_eq!(
+                (rep.outcome, rep.detail.contains(detail)),
+                (expected, true),
+                "round {round}: {} ({})",
+                rep.outcome,
+                rep.detail
+            );
+        }
+    }
+}

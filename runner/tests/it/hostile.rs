@@ -19,6 +19,8 @@ const CASES: &[(&str, Outcome, &str)] = &[
     ("unreachable", Outcome::Trap, "unreachable"),
     ("divide_by_zero", Outcome::Trap, "divide by zero"),
     ("out_of_bounds_load", Outcome::Trap, "out of bounds"),
+    ("load_second_page", Outcome::Trap, "out of bounds"),
+    ("grow_and_write", Outcome::InvalidOutput, "not-json"),
     (
         "stdout_flood",
         Outcome::OutputTooLarge,
