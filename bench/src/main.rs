@@ -38,7 +38,7 @@ const USAGE: &str = "usage: airlock-bench [--json FILE] [--iterations N] [--only
 
 environment:
   AIRLOCK_POOL_SLOTS=N   instance slots of the runner's pooling allocator (default 64, each
-                         reserving 4 GiB of address space); 2 lets valgrind run the bench
+                         reserving the policy's memory_bytes, 64 MiB); 2 keeps valgrind small
 ";
 
 type Res<T> = Result<T, String>;
@@ -337,7 +337,11 @@ impl Ctx {
 fn run(args: Args) -> Res<()> {
     let started = Instant::now();
     let load_before = proc::loadavg();
-    let command = std::env::args().collect::<Vec<_>>().join(" ");
+    // The binary by name only: the report is committed, and a machine's paths stay out of it.
+    let command = std::iter::once("airlock-bench".to_owned())
+        .chain(std::env::args().skip(1))
+        .collect::<Vec<_>>()
+        .join(" ");
     let root = args.root.clone();
     let policies =
         policy::Policies::builtin().map_err(|e| format!("cannot read the policies: {e}"))?;

@@ -9,9 +9,10 @@
 //!     guests/wasm/baseline_fsm.wasm corpus/held-out --rounds 50
 //! ```
 //!
-//! `AIRLOCK_POOL_SLOTS` (see `runner::HostOptions`) shrinks the runner's pooling allocator: the
-//! default 64 slots reserve about 258 GiB of address space, which valgrind cannot map. The
-//! sandbox, its limits and the reports are the same whatever the pool size.
+//! `AIRLOCK_POOL_SLOTS` (see `runner::HostOptions`) sets the size of the runner's pooling
+//! allocator (default 64 slots, each reserving `memory_bytes` of address space, about 4 GiB in
+//! all); a small pool keeps valgrind's own address space small. The sandbox, its limits and
+//! the reports are the same whatever the pool size.
 
 use std::path::PathBuf;
 use std::process::ExitCode;

@@ -21,8 +21,9 @@
 //! cache directory (a new runner: deserialize only) and from memory, with where the code came
 //! from ([`runner::CodeSource`]): a hit must not say `Compiled`.
 //!
-//! `AIRLOCK_POOL_SLOTS=N` (see [`runner::HostOptions`]) sets the runner's pool size; `2` lets
-//! `valgrind --tool=callgrind` map it (the default 64 slots reserve about 258 GiB).
+//! `AIRLOCK_POOL_SLOTS=N` (see [`runner::HostOptions`]) sets the runner's pool size (default 64
+//! slots of `memory_bytes` each, about 4 GiB of address space); `2` keeps
+//! `valgrind --tool=callgrind` small.
 
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
