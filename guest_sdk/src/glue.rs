@@ -11,6 +11,19 @@ pub const EXIT_PLAN_ERROR: i32 = 1;
 /// Exit status when stdout could not be written.
 pub const EXIT_WRITE_FAILED: i32 = 3;
 
+/// Bytes reserved for the request before stdin is read: a request up to this size arrives in
+/// one `fd_read` (then one more for end of file). `read_to_end` on an empty `Vec` starts with a
+/// 32-byte probe and doubles from there, about eight host calls for a 2 KB request, each one a
+/// trip through the WASI layer.
+pub const REQUEST_READ_CAPACITY: usize = 64 * 1024;
+
+/// Reads stdin (the request) to end of file, in as few host calls as the request's size allows.
+pub fn read_request() -> std::io::Result<Vec<u8>> {
+    let mut input = Vec::with_capacity(REQUEST_READ_CAPACITY);
+    std::io::stdin().lock().read_to_end(&mut input)?;
+    Ok(input)
+}
+
 /// Runs one planner invocation over stdin/stdout and returns the process exit status.
 ///
 /// Reads stdin to EOF, parses one `airlock.plan-request/v1` strictly (see [`from_json`]),
@@ -18,11 +31,13 @@ pub const EXIT_WRITE_FAILED: i32 = 3;
 /// and returns 0. A bad request (status 2), a planner error (status 1) or a failed write
 /// (status 3) is reported as one line on stderr. The whole ABI is in `guest_sdk/ABI.md`.
 pub fn run_planner(plan: fn(&PlanRequest) -> Result<PlanOutput, PlanError>) -> i32 {
-    let mut input = Vec::new();
-    if let Err(e) = std::io::stdin().read_to_end(&mut input) {
-        eprintln!("planner: cannot read request: {e}");
-        return EXIT_BAD_REQUEST;
-    }
+    let input = match read_request() {
+        Ok(bytes) => bytes,
+        Err(e) => {
+            eprintln!("planner: cannot read request: {e}");
+            return EXIT_BAD_REQUEST;
+        }
+    };
     let request: PlanRequest = match from_json(&input) {
         Ok(r) => r,
         Err(e) => {

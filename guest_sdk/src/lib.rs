@@ -37,7 +37,7 @@ use serde::{Deserialize, Serialize};
 
 pub use doc::{DocError, DocErrorKind, from_json, from_json_str};
 #[cfg(feature = "glue")]
-pub use glue::run_planner;
+pub use glue::{REQUEST_READ_CAPACITY, read_request, run_planner};
 pub use output::{Completion, Decision, FailurePolicy, PlanOutput, SceneReceipt, SkillCall};
 pub use request::{
     Approval, Frame, Note, PlanRequest, Predicate, RetryBudget, Scene, SceneObject, Task,

@@ -6,7 +6,7 @@
 //! otherwise one line on stderr and exit 1 (planner error), 2 (bad request) or 3 (write failed).
 #![forbid(unsafe_code)]
 
-use std::io::{Read, Write};
+use std::io::Write;
 
 const EXIT_PLAN_ERROR: i32 = 1;
 const EXIT_BAD_REQUEST: i32 = 2;
@@ -17,11 +17,13 @@ fn main() {
 }
 
 fn run() -> i32 {
-    let mut input = Vec::new();
-    if let Err(e) = std::io::stdin().read_to_end(&mut input) {
-        eprintln!("planner: cannot read request: {e}");
-        return EXIT_BAD_REQUEST;
-    }
+    let input = match guest_sdk::read_request() {
+        Ok(bytes) => bytes,
+        Err(e) => {
+            eprintln!("planner: cannot read request: {e}");
+            return EXIT_BAD_REQUEST;
+        }
+    };
     let mut bytes = match echo::respond(&input) {
         Ok(b) => b,
         Err(e) => {
