@@ -89,8 +89,8 @@ pub trait Planner: Sync {
 /// Checks a planner output against the policies (the broker in production, fakes in tests).
 pub trait Checker: Sync {
     /// The check of `output` (the planner's stdout) for `request`. A pure function of its
-    /// arguments: the replay checks the second, determinism run of a checkpoint only when its
-    /// bytes differ from the first's.
+    /// arguments: the replay does not check a checkpoint's second, determinism run, whose
+    /// bytes must equal the first's (and so would get the same check).
     fn check(&self, request: &PlanRequest, output: &[u8]) -> Check;
 
     /// [`Checker::check`] when the planner also returned `parsed`, the strict parse of
