@@ -250,3 +250,52 @@ fn non_finite_token_at(bytes: &[u8], line: usize, column: usize) -> bool {
         .iter()
         .any(|t| window.contains(t))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::{from_json, from_json_tracked};
+    use crate::{PlanOutput, PlanRequest};
+
+    /// Every one-byte change and every truncation of `doc`: the fast path and the tracked pass
+    /// accept exactly the same documents, and on a refusal `from_json` gives the tracked error.
+    fn same_acceptance<T: serde::de::DeserializeOwned + PartialEq + std::fmt::Debug>(doc: &[u8]) {
+        let mut variants: Vec<Vec<u8>> = (0..doc.len()).map(|n| doc[..n].to_vec()).collect();
+        for i in 0..doc.len() {
+            for b in [b'"', b'}', b'0', b'x', b' ', b'\\', 0xFF] {
+                let mut v = doc.to_vec();
+                v[i] = b;
+                variants.push(v);
+            }
+        }
+        let mut accepted = 0;
+        for v in &variants {
+            let fast = serde_json::from_slice::<T>(v);
+            let tracked = from_json_tracked::<T>(v);
+            assert_eq!(
+                fast.is_ok(),
+                tracked.is_ok(),
+                "fast and tracked passes disagree on {:?}",
+                String::from_utf8_lossy(v)
+            );
+            match (from_json::<T>(v), tracked) {
+                (Ok(a), Ok(b)) => {
+                    assert_eq!(a, b);
+                    accepted += 1;
+                }
+                (Err(a), Err(b)) => assert_eq!(a, b),
+                (a, b) => panic!("from_json {a:?} but tracked {b:?}"),
+            }
+        }
+        // The mutations must exercise both sides (whitespace and digit swaps are often valid).
+        assert!(
+            accepted > 0 && accepted < variants.len(),
+            "{accepted} accepted"
+        );
+    }
+
+    #[test]
+    fn the_fast_path_accepts_exactly_what_the_tracked_pass_accepts() {
+        same_acceptance::<PlanRequest>(include_bytes!("../tests/examples/plan-request.json"));
+        same_acceptance::<PlanOutput>(include_bytes!("../tests/examples/plan-output.json"));
+    }
+}
