@@ -14,6 +14,7 @@
 
 mod authority;
 mod cell;
+mod envelope;
 mod error;
 mod promotion;
 mod registry;
@@ -23,21 +24,23 @@ use sha2::{Digest, Sha256};
 
 pub use authority::{Actor, Authority, Reviewer};
 pub use cell::{Cell, ContactLimits, Obstacle, Workspace};
+pub use envelope::{Envelope, EnvelopeViolation, OUTSIDE_ENVELOPE, RequestShape};
 pub use error::PolicyError;
 pub use promotion::{ComparisonTolerances, PromotionPolicy, PropertyPolicy, ResourcePolicy};
 pub use registry::{ArgType, ArgumentSpec, Registry, SideEffect, SkillSpec};
 pub use runner::{Imports, RunLimits, RunnerPolicy};
 
 /// The policy file names, in the order they are read.
-pub const FILES: [&str; 5] = [
+pub const FILES: [&str; 6] = [
     "registry.toml",
     "cell.toml",
     "runner.toml",
     "authority.toml",
     "promotion.toml",
+    "envelope.toml",
 ];
 
-const BUILTIN: [(&str, &str); 5] = [
+const BUILTIN: [(&str, &str); 6] = [
     (
         "registry.toml",
         include_str!("../../policies/registry.toml"),
@@ -51,6 +54,10 @@ const BUILTIN: [(&str, &str); 5] = [
     (
         "promotion.toml",
         include_str!("../../policies/promotion.toml"),
+    ),
+    (
+        "envelope.toml",
+        include_str!("../../policies/envelope.toml"),
     ),
 ];
 
@@ -67,6 +74,8 @@ pub struct Policies {
     pub authority: Authority,
     /// Settings of the promotion gates after intake.
     pub promotion: PromotionPolicy,
+    /// What one plan request to the cell may hold (refused beyond it before any run).
+    pub envelope: Envelope,
     /// Where the policies came from (`builtin` or the directory given).
     pub origin: String,
     /// `sha256:` over the file names and contents, in [`FILES`] order.
@@ -121,6 +130,13 @@ impl Policies {
             &risk_classes,
         )?;
         let promotion = promotion::parse(&file("promotion.toml"), text("promotion.toml")?)?;
+        let skill_ids: Vec<String> = registry.skills.iter().map(|s| s.id()).collect();
+        let envelope = envelope::parse(
+            &file("envelope.toml"),
+            text("envelope.toml")?,
+            runner.limits.request_bytes,
+            &skill_ids,
+        )?;
         let mut h = Sha256::new();
         for name in FILES {
             let t = text(name)?;
@@ -135,6 +151,7 @@ impl Policies {
             runner,
             authority,
             promotion,
+            envelope,
             origin: origin.to_owned(),
             digest: format!("sha256:{}", hex::encode(h.finalize())),
         })
@@ -277,6 +294,64 @@ mod tests {
         let changed = builtin_with(
             "promotion.toml",
             &BUILTIN[4].1.replace("cases = 256", "cases = 257"),
+        )
+        .unwrap();
+        assert_ne!(changed.digest, p.digest);
+    }
+
+    #[test]
+    fn envelope_is_read_and_validated_with_file_line_and_field() {
+        let p = Policies::builtin().unwrap();
+        assert_eq!(p.envelope.max_objects, 16);
+        assert!(p.envelope.max_bytes <= p.runner.limits.request_bytes);
+        let offered = p.envelope.offered_skills.as_ref().unwrap();
+        assert!(offered.contains(&"insert_part@2.3.1".to_owned()));
+        let text = BUILTIN[5].1;
+        let line = |key: &str| text.lines().position(|l| l.starts_with(key)).unwrap() + 1;
+        let msg = builtin_with(
+            "envelope.toml",
+            &text.replace("max_objects = 16", "max_objects = 0"),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            msg.contains(&format!("envelope.toml:{}:", line("max_objects")))
+                && msg.contains("request.max_objects"),
+            "{msg}"
+        );
+        // Beyond what the sandbox would even read.
+        let msg = builtin_with(
+            "envelope.toml",
+            &text.replace("max_bytes = 262_144", "max_bytes = 8_388_608"),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            msg.contains(&format!("envelope.toml:{}:", line("max_bytes")))
+                && msg.contains("limits.request_bytes"),
+            "{msg}"
+        );
+        // Fewer offered entries than the registry has skills.
+        let msg = builtin_with(
+            "envelope.toml",
+            &text.replace("max_skills = 16", "max_skills = 3"),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(msg.contains("request.max_skills"), "{msg}");
+        let msg = builtin_with(
+            "envelope.toml",
+            &text.replace("[request]\n", "[request]\nmax_calls = 3\n"),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            msg.contains("envelope.toml:") && msg.contains("max_calls"),
+            "{msg}"
+        );
+        let changed = builtin_with(
+            "envelope.toml",
+            &text.replace("max_notes = 8", "max_notes = 9"),
         )
         .unwrap();
         assert_ne!(changed.digest, p.digest);
