@@ -13,6 +13,8 @@
 //!   workspace for wasm32-wasip1 into `bench/wasm/`, then
 //!   `cargo run --release --locked --manifest-path bench/Cargo.toml -- ARGS…` (see
 //!   BENCHMARKS.md).
+//! - `mutants [--sample N] [--seed S] [--json FILE]`: the airlock's mutation score on the
+//!   bundled candidate planner (see the `mutants` module).
 
 use std::ffi::OsString;
 use std::fmt::Write as _;
@@ -20,6 +22,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, ExitCode};
 
 use sha2::{Digest, Sha256};
+
+mod mutants;
 
 const TARGET: &str = "wasm32-wasip1";
 
@@ -34,6 +38,7 @@ fn main() -> ExitCode {
         Some("repro") if rest.is_empty() => repro(),
         Some("test") => test(&rest),
         Some("bench") => bench(&rest),
+        Some("mutants") => mutants::mutants(&rest),
         Some("help" | "--help" | "-h") => {
             print!("{USAGE}");
             Ok(())
@@ -62,6 +67,9 @@ commands:
   test [ARGS]    build-guests, then `cargo test --workspace --locked ARGS`
   bench [ARGS]   build-guests and the Extism echo plugin, then run the benchmark suite
                  (`bench/`, its own workspace) with ARGS, e.g. `--json bench.json`
+  mutants [--sample N] [--seed S] [--json FILE]
+                 mutants of guests/candidate_planner (cargo-mutants, installed when missing)
+                 built to wasm and submitted with the default gates; prints the score
 ";
 
 /// One built guest.
