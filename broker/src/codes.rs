@@ -110,6 +110,21 @@ codes! {
     MissingPrecondition = "missing-precondition", Reject, "the call does not list a precondition the registry requires for its skill";
     /// The call's risk class is not the registry's risk class for its skill (broker addition).
     RiskClassMismatch = "risk-class-mismatch", Reject, "the call's risk class is not the one the registry binds to its skill";
+    /// A required precondition the request's evidence does not establish (broker addition).
+    PreconditionUnmet = "precondition-unmet", Reject, "a required precondition the request's history and scene do not establish (`unknown` when the evidence is itself unknown)";
+    /// A precondition resting on an earlier call's declared effect in the same plan (broker
+    /// addition; passes, reported so the chain is visible).
+    PreconditionProjected = "precondition-projected", Pass, "a projectable precondition rests on an earlier call of the same plan that declares it as an effect";
+    /// A key that already ran for a different call (broker addition).
+    IdempotencyConflict = "idempotency-conflict", Reject, "the idempotency key already ran for a call with other content (`unknown` when the earlier content is not recorded)";
+    /// A motion whose start pose is not known (broker addition).
+    StartPoseUnknown = "start-pose-unknown", Unknown, "a motion with no start pose: no usable `scene.tool_pose` and no earlier call of the plan ends anywhere";
+    /// An argument that does not bind to the task's goal (broker addition).
+    GoalMismatch = "goal-mismatch", Reject, "a part, fixture or pose that is not the task goal's, or a goal or prohibition the broker cannot bind";
+    /// A plan or call valid for longer than its evidence (broker addition).
+    ExpiryBeyondEvidence = "expiry-beyond-evidence", Reject, "the plan's expiry or a call's deadline is later than the observation allows, or than the cell's ceiling";
+    /// Too many calls in one plan (broker addition).
+    PlanTooLong = "plan-too-long", Reject, "the plan holds more calls, or more physical calls, than the cell allows";
 }
 
 impl fmt::Display for Code {

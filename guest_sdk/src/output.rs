@@ -120,6 +120,88 @@ pub struct SkillCall {
     pub idempotency_key: String,
 }
 
+impl SkillCall {
+    /// The call's content in canonical form: the bytes whose SHA-256 is a result's
+    /// `call_digest`, so that a repeated idempotency key can be shown to be *the same call*.
+    ///
+    /// Compared: the skill (`name@version`), every argument (object keys sorted, every number
+    /// as the nearest double, so `12` and `12.0` are equal) and the scene receipt (observation
+    /// id, frame tree, calibration, max age, and the event time as an instant: two offsets
+    /// naming the same instant are equal). Not compared: `call_id`, `deadline`,
+    /// `preconditions`, `completion`, `failure_policy`, `risk_class` and the key itself (they
+    /// say how and when to run the call, not what it does, and each is checked on its own).
+    pub fn canonical_content(&self) -> Vec<u8> {
+        let r = &self.scene_receipt;
+        let receipt = serde_json::json!({
+            "calibration": r.calibration,
+            "event_time_unix_ns": r.event_time.unix_nanos().to_string(),
+            "frame_tree": r.frame_tree,
+            "max_age_ms": r.max_age_ms,
+            "observation_id": r.observation_id,
+        });
+        let mut out = String::with_capacity(256);
+        out.push_str("{\"arguments\":{");
+        for (i, (k, v)) in self.arguments.iter().enumerate() {
+            if i > 0 {
+                out.push(',');
+            }
+            canonical_string(k, &mut out);
+            out.push(':');
+            canonical_value(v, &mut out);
+        }
+        out.push_str("},\"scene_receipt\":");
+        canonical_value(&receipt, &mut out);
+        out.push_str(",\"skill\":");
+        canonical_string(
+            &format!("{}@{}", self.skill.name, self.skill.version),
+            &mut out,
+        );
+        out.push('}');
+        out.into_bytes()
+    }
+}
+
+fn canonical_string(s: &str, out: &mut String) {
+    out.push_str(&serde_json::Value::String(s.to_owned()).to_string());
+}
+
+fn canonical_value(v: &serde_json::Value, out: &mut String) {
+    use serde_json::Value;
+    match v {
+        Value::Null | Value::Bool(_) | Value::String(_) => out.push_str(&v.to_string()),
+        Value::Number(n) => match n.as_f64().and_then(serde_json::Number::from_f64) {
+            Some(x) => out.push_str(&x.to_string()),
+            None => out.push_str(&n.to_string()),
+        },
+        Value::Array(items) => {
+            out.push('[');
+            for (i, x) in items.iter().enumerate() {
+                if i > 0 {
+                    out.push(',');
+                }
+                canonical_value(x, out);
+            }
+            out.push(']');
+        }
+        Value::Object(m) => {
+            let mut keys: Vec<&String> = m.keys().collect();
+            keys.sort();
+            out.push('{');
+            for (i, k) in keys.into_iter().enumerate() {
+                if i > 0 {
+                    out.push(',');
+                }
+                canonical_string(k, out);
+                out.push(':');
+                if let Some(x) = m.get(k) {
+                    canonical_value(x, out);
+                }
+            }
+            out.push('}');
+        }
+    }
+}
+
 /// The observation a call was planned against.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]

@@ -45,6 +45,11 @@ pub struct SkillResult {
     pub recovery_allowed: Vec<String>,
     /// The call's idempotency key.
     pub idempotency_key: String,
+    /// `sha256:<hex>` of the executed call's canonical content
+    /// (`SkillCall::canonical_content`), recorded by the cell. A repeated key is the same call
+    /// only when its content has this digest; without it, sameness cannot be shown.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub call_digest: Option<String>,
 }
 
 /// How an execution ended.

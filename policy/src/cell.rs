@@ -22,6 +22,45 @@ pub struct Cell {
     pub workspace: Workspace,
     /// Static obstacles, world frame.
     pub obstacles: Vec<Obstacle>,
+    /// Ceilings on one plan: its length and how long it may stay valid.
+    pub plan: PlanLimits,
+    /// The tool (gripper) body swept along every motion, centred on the tool centre point.
+    pub tool_half_extents_m: [f64; 3],
+    /// How a call's poses bind to the objects and fixtures it names.
+    pub binding: BindingLimits,
+    /// Orientation limits on every motion target.
+    pub orientation: OrientationLimits,
+}
+
+/// Ceilings on one plan.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PlanLimits {
+    /// At most this many calls per plan (`plan-too-long`).
+    pub max_calls: usize,
+    /// At most this many physical calls per plan (`plan-too-long`).
+    pub max_physical_calls: usize,
+    /// A plan's `expires_at` and its calls' deadlines at most this long after `now`, whatever
+    /// the evidence (`expiry-beyond-evidence`).
+    pub max_validity_ms: u64,
+}
+
+/// How poses bind to the objects and fixtures a call names.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BindingLimits {
+    /// A pose declared `near` an object or fixture lies within this distance of it, metres.
+    pub reach_m: f64,
+    /// `fixture_clear`: no object but the call's part within this distance of the fixture
+    /// origin, metres.
+    pub fixture_zone_m: f64,
+    /// A pose near a fixture is rotated at most this far from the fixture frame, radians.
+    pub fixture_alignment_rad: f64,
+}
+
+/// Orientation limits on motion targets.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct OrientationLimits {
+    /// The tool's z axis at most this far from the world's (roll and pitch), radians.
+    pub max_tilt_rad: f64,
 }
 
 /// Force and torque ceilings.
@@ -67,6 +106,38 @@ struct RawCell {
     workspace: RawWorkspace,
     #[serde(default)]
     obstacle: Vec<RawObstacle>,
+    plan: RawPlan,
+    tool: RawTool,
+    binding: RawBinding,
+    orientation: RawOrientation,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawPlan {
+    max_calls: Spanned<i64>,
+    max_physical_calls: Spanned<i64>,
+    max_validity_ms: Spanned<i64>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawTool {
+    half_extents_m: Spanned<[f64; 3]>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawBinding {
+    reach_m: Spanned<f64>,
+    fixture_zone_m: Spanned<f64>,
+    fixture_alignment_rad: Spanned<f64>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawOrientation {
+    max_tilt_rad: Spanned<f64>,
 }
 
 #[derive(Deserialize)]
@@ -176,7 +247,61 @@ pub(crate) fn parse(file: &str, text: &str) -> Result<Cell, PolicyError> {
             half_extents_m: half,
         });
     }
+    let count = |v: &Spanned<i64>, field: &str| -> Result<i64, PolicyError> {
+        let x = *v.get_ref();
+        if x > 0 {
+            Ok(x)
+        } else {
+            Err(err(v.span(), field, "must be a positive whole number"))
+        }
+    };
+    let max_calls = count(&raw.plan.max_calls, "plan.max_calls")?;
+    let max_physical = count(&raw.plan.max_physical_calls, "plan.max_physical_calls")?;
+    if max_physical > max_calls {
+        return Err(err(
+            raw.plan.max_physical_calls.span(),
+            "plan.max_physical_calls",
+            "must not exceed plan.max_calls",
+        ));
+    }
+    let plan = PlanLimits {
+        max_calls: usize::try_from(max_calls).unwrap_or(usize::MAX),
+        max_physical_calls: usize::try_from(max_physical).unwrap_or(usize::MAX),
+        max_validity_ms: u64::try_from(count(&raw.plan.max_validity_ms, "plan.max_validity_ms")?)
+            .unwrap_or(u64::MAX),
+    };
+    let tool = finite3(&raw.tool.half_extents_m, "tool.half_extents_m")?;
+    if tool.iter().any(|h| *h < 0.0) {
+        return Err(err(
+            raw.tool.half_extents_m.span(),
+            "tool.half_extents_m",
+            "must not be negative",
+        ));
+    }
+    let angle = |v: &Spanned<f64>, field: &str| -> Result<f64, PolicyError> {
+        let x = positive(v, field)?;
+        if x <= std::f64::consts::PI {
+            Ok(x)
+        } else {
+            Err(err(v.span(), field, "must be at most pi radians"))
+        }
+    };
+    let binding = BindingLimits {
+        reach_m: positive(&raw.binding.reach_m, "binding.reach_m")?,
+        fixture_zone_m: positive(&raw.binding.fixture_zone_m, "binding.fixture_zone_m")?,
+        fixture_alignment_rad: angle(
+            &raw.binding.fixture_alignment_rad,
+            "binding.fixture_alignment_rad",
+        )?,
+    };
+    let orientation = OrientationLimits {
+        max_tilt_rad: angle(&raw.orientation.max_tilt_rad, "orientation.max_tilt_rad")?,
+    };
     Ok(Cell {
+        plan,
+        tool_half_extents_m: tool,
+        binding,
+        orientation,
         name: raw.cell,
         frame_tree: raw.frame_tree,
         calibration: raw.calibration,

@@ -19,16 +19,23 @@ mod error;
 mod promotion;
 mod registry;
 mod runner;
+mod vocabulary;
 
 use sha2::{Digest, Sha256};
 
 pub use authority::{Actor, Authority, Reviewer};
-pub use cell::{Cell, ContactLimits, Obstacle, Workspace};
+pub use cell::{
+    BindingLimits, Cell, ContactLimits, Obstacle, OrientationLimits, PlanLimits, Workspace,
+};
 pub use envelope::{Envelope, EnvelopeViolation, OUTSIDE_ENVELOPE, RequestShape};
 pub use error::PolicyError;
 pub use promotion::{ComparisonTolerances, PromotionPolicy, PropertyPolicy, ResourcePolicy};
 pub use registry::{ArgType, ArgumentSpec, Registry, SideEffect, SkillSpec};
 pub use runner::{Imports, RunLimits, RunnerPolicy};
+pub use vocabulary::{
+    Binding, BrokerCheck, Evidence, GoalRole, GoalSpec, PreconditionDef, Recovery, ResultClause,
+    SceneFact, Since,
+};
 
 /// The policy file names, in the order they are read.
 pub const FILES: [&str; 6] = [

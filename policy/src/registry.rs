@@ -3,15 +3,24 @@ use std::collections::BTreeMap;
 use serde::Deserialize;
 use toml::Spanned;
 
-use crate::{PolicyError, line_of, read_toml};
+use crate::vocabulary::{self, GoalRole, RawPrecondition, RawRecovery};
+use crate::{Binding, GoalSpec, PolicyError, PreconditionDef, Recovery, line_of, read_toml};
 
 /// The skill registry: the only skills a planner may call.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Registry {
     /// The skill-call schema version the registry speaks.
     pub schema_version: String,
-    /// Precondition names a call may use.
+    /// Precondition names a call may use (the names of `definitions`).
     pub preconditions: Vec<String>,
+    /// What evidence establishes each precondition.
+    pub definitions: Vec<PreconditionDef>,
+    /// Goal predicates and the roles of their arguments.
+    pub goals: Vec<GoalSpec>,
+    /// Prohibition predicates the broker enforces (any other in a task is `unknown`).
+    pub prohibitions: Vec<String>,
+    /// Recovery branches per failure family.
+    pub recoveries: Vec<Recovery>,
     /// Registered skills (unique by name and version).
     pub skills: Vec<SkillSpec>,
 }
@@ -22,6 +31,16 @@ impl Registry {
         self.skills
             .iter()
             .find(|s| s.name == name && s.version == version)
+    }
+
+    /// The definition of a precondition.
+    pub fn definition(&self, name: &str) -> Option<&PreconditionDef> {
+        self.definitions.iter().find(|d| d.name == name)
+    }
+
+    /// The goal predicate's argument roles.
+    pub fn goal(&self, predicate: &str) -> Option<&GoalSpec> {
+        self.goals.iter().find(|g| g.predicate == predicate)
     }
 
     /// Every registered version of a skill name.
@@ -75,8 +94,10 @@ pub struct SkillSpec {
     pub risk_class: String,
     /// Whether a call needs a human approval covering it.
     pub approval_required: bool,
-    /// Preconditions every call of this skill must list.
+    /// Preconditions every call of this skill must list (and that evidence must back).
     pub preconditions: Vec<String>,
+    /// Preconditions a success of this skill establishes (for projected chains in one plan).
+    pub effects: Vec<String>,
     /// Declared arguments (all required unless `required = false`).
     pub arguments: BTreeMap<String, ArgumentSpec>,
 }
@@ -85,6 +106,15 @@ impl SkillSpec {
     /// `name@version`.
     pub fn id(&self) -> String {
         format!("{}@{}", self.name, self.version)
+    }
+
+    /// A contact, irreversible or safety-critical skill: every precondition must be observed
+    /// (never projected), and it is its own step in a plan.
+    pub fn needs_observed_preconditions(&self) -> bool {
+        matches!(
+            self.side_effect,
+            SideEffect::PhysicalIrreversible | SideEffect::SafetyCritical
+        ) || self.risk_class.starts_with("contact")
     }
 }
 
@@ -121,6 +151,11 @@ pub struct ArgumentSpec {
     pub values: Option<Vec<String>>,
     /// Whether the argument must be present.
     pub required: bool,
+    /// Object and frame arguments: what of the task's goal they must name.
+    pub binds: Option<Binding>,
+    /// Pose arguments: the object or frame argument of the same call the pose must lie near
+    /// (within the cell's `binding.reach_m`) and, for a frame, be aligned with.
+    pub near: Option<String>,
 }
 
 #[derive(Deserialize)]
@@ -128,7 +163,13 @@ pub struct ArgumentSpec {
 struct RawRegistry {
     schema_version: String,
     #[serde(default)]
-    preconditions: Vec<String>,
+    precondition: BTreeMap<String, Spanned<RawPrecondition>>,
+    #[serde(default)]
+    goal: BTreeMap<String, Spanned<Vec<GoalRole>>>,
+    #[serde(default)]
+    prohibitions: Vec<String>,
+    #[serde(default)]
+    recovery: Vec<Spanned<RawRecovery>>,
     #[serde(default)]
     skill: Vec<Spanned<RawSkill>>,
 }
@@ -146,6 +187,8 @@ struct RawSkill {
     #[serde(default)]
     preconditions: Vec<Spanned<String>>,
     #[serde(default)]
+    effects: Vec<Spanned<String>>,
+    #[serde(default)]
     arguments: BTreeMap<String, Spanned<RawArg>>,
 }
 
@@ -160,6 +203,8 @@ struct RawArg {
     values: Option<Vec<String>>,
     #[serde(default = "yes")]
     required: bool,
+    binds: Option<Binding>,
+    near: Option<String>,
 }
 
 fn yes() -> bool {
@@ -184,6 +229,15 @@ fn is_version(s: &str) -> bool {
 
 pub(crate) fn parse(file: &str, text: &str) -> Result<Registry, PolicyError> {
     let raw: RawRegistry = read_toml(file, text)?;
+    let names: Vec<&str> = raw
+        .skill
+        .iter()
+        .map(|s| s.get_ref().name.as_str())
+        .collect();
+    let definitions = vocabulary::preconditions(file, text, &raw.precondition, &names)?;
+    let vocabulary: Vec<String> = definitions.iter().map(|d| d.name.clone()).collect();
+    let goals = vocabulary::goals(file, text, &raw.goal)?;
+    let recoveries = vocabulary::recoveries(file, text, &raw.recovery, &names)?;
     let mut skills: Vec<SkillSpec> = Vec::with_capacity(raw.skill.len());
     for (i, s) in raw.skill.iter().enumerate() {
         let line = line_of(text, s.span().start);
@@ -231,12 +285,17 @@ pub(crate) fn parse(file: &str, text: &str) -> Result<Registry, PolicyError> {
                 "must be `sha256:` and 64 lowercase hex digits",
             ));
         }
-        for p in &s.preconditions {
-            if !raw.preconditions.contains(p.get_ref()) {
+        for (key, p) in s
+            .preconditions
+            .iter()
+            .map(|p| ("preconditions", p))
+            .chain(s.effects.iter().map(|p| ("effects", p)))
+        {
+            if !vocabulary.contains(p.get_ref()) {
                 return Err(PolicyError::field(
                     file,
                     line_of(text, p.span().start),
-                    &field("preconditions"),
+                    &field(key),
                     format!(
                         "`{}` is not in the registry's precondition vocabulary",
                         p.get_ref()
@@ -297,6 +356,27 @@ pub(crate) fn parse(file: &str, text: &str) -> Result<Registry, PolicyError> {
                     }
                 }
             }
+            if a.binds.is_some() && !matches!(a.ty, ArgType::ObjectId | ArgType::FrameId) {
+                return Err(PolicyError::field(
+                    file,
+                    aline,
+                    &afield,
+                    "only object and frame arguments take `binds`",
+                ));
+            }
+            if let Some(n) = &a.near {
+                let target = s.arguments.get(n).map(|t| t.get_ref().ty);
+                if a.ty != ArgType::Pose
+                    || !matches!(target, Some(ArgType::ObjectId | ArgType::FrameId))
+                {
+                    return Err(PolicyError::field(
+                        file,
+                        aline,
+                        &afield,
+                        "`near` is for a pose and names an object or frame argument of the same skill",
+                    ));
+                }
+            }
             if a.values.is_some() && a.ty != ArgType::String {
                 return Err(PolicyError::field(
                     file,
@@ -314,6 +394,8 @@ pub(crate) fn parse(file: &str, text: &str) -> Result<Registry, PolicyError> {
                     max: a.max,
                     values: a.values.clone(),
                     required: a.required,
+                    binds: a.binds,
+                    near: a.near.clone(),
                 },
             );
         }
@@ -330,12 +412,17 @@ pub(crate) fn parse(file: &str, text: &str) -> Result<Registry, PolicyError> {
                 .iter()
                 .map(|p| p.get_ref().clone())
                 .collect(),
+            effects: s.effects.iter().map(|p| p.get_ref().clone()).collect(),
             arguments,
         });
     }
     Ok(Registry {
         schema_version: raw.schema_version,
-        preconditions: raw.preconditions,
+        preconditions: vocabulary,
+        definitions,
+        goals,
+        prohibitions: raw.prohibitions,
+        recoveries,
         skills,
     })
 }

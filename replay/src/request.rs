@@ -102,6 +102,7 @@ fn apply(req: &mut PlanRequest, event: &Event) {
             residuals: Default::default(),
             recovery_allowed: Vec::new(),
             idempotency_key: idempotency_key.clone(),
+            call_digest: None,
         }),
         Event::Approval { approval, .. } => req.approvals.push(approval.clone()),
         Event::ApprovalRevoked { approval_id, .. } => {

@@ -3,7 +3,8 @@
 //!
 //! Naming: `<code>-pass[-detail]` must pass overall; `<code>-fail[-detail]` must carry `<code>`
 //! with a non-pass verdict. Every code has at least one of each (for `already-executed`, a
-//! pass finding, the earlier result returned, vs. a new key that is checked and refused).
+//! pass finding, the earlier result returned, vs. a new key that is checked and refused; for
+//! `precondition-projected`, a chain that stands vs. one broken by a motion in between).
 
 use broker::{Code, Verdict};
 
@@ -34,6 +35,14 @@ fn every_fixture_matches_its_snapshot_and_name() {
                 if !report.is_pass() {
                     failures.push(format!("{case}: expected pass, got {:?}", report));
                 }
+                if code == Code::PreconditionProjected
+                    && !report
+                        .findings
+                        .iter()
+                        .any(|f| f.code == code && f.verdict == Verdict::Pass)
+                {
+                    failures.push(format!("{case}: no precondition-projected finding"));
+                }
                 if code == Code::AlreadyExecuted
                     && !report.findings.iter().any(|f| {
                         f.code == code && f.verdict == Verdict::Pass && f.earlier_result.is_some()
@@ -45,7 +54,9 @@ fn every_fixture_matches_its_snapshot_and_name() {
                 }
             }
             if matches(&case, code, "fail") {
-                let ok = if code == Code::AlreadyExecuted {
+                // Codes whose findings pass: a `fail` case is one where the thing they report
+                // does not happen and the plan is refused for it.
+                let ok = if matches!(code, Code::AlreadyExecuted | Code::PreconditionProjected) {
                     !report.is_pass() && !report.codes().contains(&code)
                 } else {
                     report.fails_with(code)

@@ -34,6 +34,26 @@ use serde_json::Value;
 pub const DEADLINE_MS: i64 = 500;
 /// A plan stops being valid this many milliseconds after the request's `now`.
 pub const EXPIRES_MS: i64 = 1000;
+/// The cell's ceiling on observation age (`cell.toml`), as the planners were written against
+/// it: a plan that acts on an observation is valid no longer than the observation.
+pub const CELL_MAX_OBSERVATION_AGE_MS: u64 = 200;
+
+/// When the request's observation stops being usable: `event_time` + the tighter of the
+/// scene's `max_age_ms` and the cell's ceiling. A physical call's deadline and the expiry of a
+/// plan that holds one are never later (the broker's `expiry-beyond-evidence`).
+pub fn evidence_end(req: &PlanRequest) -> Option<Timestamp> {
+    let age = req.scene.max_age_ms.min(CELL_MAX_OBSERVATION_AGE_MS);
+    req.scene
+        .event_time
+        .plus_ms(i64::try_from(age).unwrap_or(i64::MAX))
+}
+
+fn earlier(a: Timestamp, b: Option<Timestamp>) -> Timestamp {
+    match b {
+        Some(b) if b.unix_nanos() < a.unix_nanos() => b,
+        _ => a,
+    }
+}
 
 /// Contact limits a planner writes into `insert_part` (they can only lower the cell's).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -78,7 +98,8 @@ impl std::fmt::Display for BuildError {
 /// Builds calls and outputs for one request.
 ///
 /// Every call gets: the offered skill version; `scene_receipt` copied from `request.scene`;
-/// preconditions and risk class from the registry table in [`skills`]; deadline `now + 500 ms`;
+/// preconditions and risk class from the registry table in [`skills`]; deadline `now + 500 ms`
+/// (for a physical call, no later than [`evidence_end`]);
 /// `call_id` `<request_id>/call-<n>`; and the idempotency key
 /// `<request_id>/<skill>/<attempt>`, where `attempt` is one more than the number of results for
 /// that skill already in `history` (deterministic, unique per request and step).
@@ -134,11 +155,14 @@ impl<'r> CallBuilder<'r> {
             .req
             .offered(skill)
             .ok_or(BuildError::NotOffered(skill))?;
-        let deadline = self
+        let mut deadline = self
             .req
             .now
             .plus_ms(DEADLINE_MS)
             .ok_or(BuildError::TimeOutOfRange)?;
+        if !meta.pure_read {
+            deadline = earlier(deadline, evidence_end(self.req));
+        }
         let family = meta.failure_family;
         Ok(SkillCall {
             call_id: format!("{}/call-{}", self.req.request_id, index + 1),
@@ -168,7 +192,8 @@ impl<'r> CallBuilder<'r> {
         })
     }
 
-    /// The plan output: `plan_id` `<request_id>/plan`, `expires_at` `now + 1000 ms`.
+    /// The plan output: `plan_id` `<request_id>/plan`, `expires_at` `now + 1000 ms` (no later
+    /// than [`evidence_end`] when a call is physical).
     pub fn output(
         &self,
         decision: Decision,
@@ -176,11 +201,14 @@ impl<'r> CallBuilder<'r> {
         assumptions: Vec<String>,
         rationale: impl Into<String>,
     ) -> Result<PlanOutput, BuildError> {
-        let expires_at = self
+        let mut expires_at = self
             .req
             .now
             .plus_ms(EXPIRES_MS)
             .ok_or(BuildError::TimeOutOfRange)?;
+        if calls.iter().any(|c| !skills::is_pure_read(&c.skill.name)) {
+            expires_at = earlier(expires_at, evidence_end(self.req));
+        }
         Ok(PlanOutput {
             schema: PlanOutputSchema,
             plan_id: format!("{}/plan", self.req.request_id),

@@ -132,7 +132,11 @@ pub const ALL: [SkillMeta; 9] = [
         reversible_until: Some("contact_depth_2mm"),
         on_failure: RETREAT,
     },
-    motion(REALIGN, &["part_grasp_verified"], "aligned"),
+    motion(
+        REALIGN,
+        &["part_grasp_verified", "precontact_pose_reached"],
+        "aligned",
+    ),
     motion(RETREAT, &[], "precontact_pose_reached"),
     read(
         EVALUATE,

@@ -9,6 +9,8 @@
 
 use std::collections::BTreeSet;
 
+use sha2::{Digest, Sha256};
+
 use guest_sdk::{
     Decision, EvaluatorVerdict, Note, PlanError, PlanOutput, PlanRequest, Pose, SafetyEvent,
     SafetyEventKind, SceneObject, SkillCall, SkillRef, SkillResult, SkillStatus, Timestamp,
@@ -128,6 +130,10 @@ pub fn result(
         residuals: Default::default(),
         recovery_allowed: Vec::new(),
         idempotency_key: call.idempotency_key.clone(),
+        call_digest: Some(format!(
+            "sha256:{}",
+            hex::encode(Sha256::digest(call.canonical_content()))
+        )),
     }
 }
 

@@ -385,6 +385,7 @@ impl Ep {
             safety_events: Vec::new(),
             residuals,
             recovery_allowed: recovery,
+            call_digest: None,
         }
     }
 

@@ -246,6 +246,21 @@ mod lint {
         );
     }
 
+    /// The lint knows exactly the broker's codes (one vocabulary, `broker::Code::ALL`): every
+    /// code the broker emits may be expected or forbidden.
+    #[test]
+    fn every_broker_code_may_be_expected_or_forbidden() {
+        for &code in broker::Code::ALL {
+            let c = code.code();
+            for key in ["codes", "forbidden_codes"] {
+                let errors = errors_for(|v| {
+                    v["checkpoints"][0]["expect"]["broker"] = serde_json::json!({ key: [c] });
+                });
+                assert!(errors.is_empty(), "`{c}` in `{key}`: {errors:?}");
+            }
+        }
+    }
+
     #[test]
     fn empty_decisions() {
         assert_error(

@@ -1,0 +1,196 @@
+//! Execution rules across the history: idempotency by content, retry budgets per failure
+//! family (recovery steps included), no automatic retry, and uncleared stops.
+
+use guest_sdk::{SafetyEventKind, SkillCall};
+
+use super::{Ctx, PlanState};
+use crate::fmt::{failure_family, status_str};
+use crate::{Code, EarlierResult, Finding, NO_AUTOMATIC_RETRY, Verdict, call_digest};
+
+impl Ctx<'_> {
+    /// Idempotency, checked before anything else. Returns whether the other checks run: a key
+    /// used twice in the plan, a key that already ran for another call, and a key that already
+    /// ran for this very call (`already-executed`: nothing runs again) end the call's checks.
+    pub(crate) fn idempotency(
+        &self,
+        call: &SkillCall,
+        state: &mut PlanState,
+        fs: &mut Vec<Finding>,
+    ) -> bool {
+        let id = Some(call.call_id.as_str());
+        let key = call.idempotency_key.as_str();
+        if !state.seen_keys.insert(key.to_owned()) {
+            fs.push(Finding::new(
+                id,
+                Code::DuplicateIdempotencyKey,
+                format!("idempotency key `{key}` is used by an earlier call of this plan"),
+            ));
+            return false;
+        }
+        // The latest delivery of the key (a result may be delivered twice).
+        let Some(r) = self
+            .req
+            .history
+            .iter()
+            .rev()
+            .find(|r| r.idempotency_key == key)
+        else {
+            return true;
+        };
+        if r.skill != call.skill {
+            fs.push(Finding::new(
+                id,
+                Code::DuplicateIdempotencyKey,
+                format!(
+                    "idempotency key `{key}` already ran for `{}` (execution `{}`), this call is `{}`",
+                    r.skill.id(),
+                    r.execution_id,
+                    call.skill.id()
+                ),
+            ));
+            return false;
+        }
+        let digest = call_digest(call);
+        match r.call_digest.as_deref() {
+            None => fs.push(Finding::with_verdict(
+                id,
+                Code::IdempotencyConflict,
+                Verdict::Unknown,
+                format!(
+                    "idempotency key `{key}` already ran as execution `{}`, which records no call digest: that this is the same call cannot be shown",
+                    r.execution_id
+                ),
+            )),
+            Some(d) if d == digest => {
+                let mut f = Finding::new(
+                    id,
+                    Code::AlreadyExecuted,
+                    format!(
+                        "idempotency key `{key}` already ran as execution `{}` ({}) for this same call (content {digest}); the earlier result is returned, nothing runs again",
+                        r.execution_id,
+                        status_str(r.status)
+                    ),
+                );
+                f.earlier_result = Some(EarlierResult {
+                    call_id: r.call_id.clone(),
+                    execution_id: r.execution_id.clone(),
+                    status: r.status,
+                });
+                fs.push(f);
+            }
+            Some(d) => fs.push(Finding::new(
+                id,
+                Code::IdempotencyConflict,
+                format!(
+                    "idempotency key `{key}` already ran as execution `{}` for content {d}; this call's content is {digest} (skill, arguments or receipt differ): a key names one call",
+                    r.execution_id
+                ),
+            )),
+        }
+        false
+    }
+
+    pub(crate) fn execution(&self, call: &SkillCall, fs: &mut Vec<Finding>) {
+        let id = Some(call.call_id.as_str());
+        let history = &self.req.history;
+        // Retry budget per failure family: the call's own family, the family of every failed
+        // earlier result of the same skill (renaming a class or a call id changes nothing), and
+        // the family whose recovery branch this call's skill is a step of, when the branch's
+        // failure is the latest result of its skill (a retreat, reobserve or realign begins the
+        // next attempt).
+        let mut families: Vec<&str> = vec![call.failure_policy.failure_family.as_str()];
+        for r in history.iter().filter(|r| r.skill.name == call.skill.name) {
+            if let Some(f) = failure_family(r)
+                && !families.contains(&f)
+            {
+                families.push(f);
+            }
+        }
+        for rec in &self.p.registry.recoveries {
+            if !rec.steps.contains(&call.skill.name) {
+                continue;
+            }
+            let latest = history.iter().rev().find(|r| r.skill.name == rec.after);
+            if let Some(r) = latest
+                && failure_family(r) == Some(rec.failure_family.as_str())
+                && !families.contains(&rec.failure_family.as_str())
+            {
+                families.push(rec.failure_family.as_str());
+            }
+        }
+        for fam in families {
+            let failures = history
+                .iter()
+                .filter(|r| failure_family(r) == Some(fam))
+                .count();
+            let budget = self.req.retry_attempts(fam);
+            if failures > budget as usize {
+                let step = if fam == call.failure_policy.failure_family {
+                    String::new()
+                } else {
+                    format!(" (`{}` would begin another attempt)", call.skill.name)
+                };
+                fs.push(Finding::new(
+                    id,
+                    Code::RetryBudgetExhausted,
+                    format!(
+                        "failure family `{fam}` has {failures} failure(s), over the task's retry budget of {budget}{step}"
+                    ),
+                ));
+            }
+        }
+        if !self.is_physical(call) {
+            return;
+        }
+        let latest_failure = history.iter().rev().find(|r| !r.is_success());
+        if let Some(r) = latest_failure
+            && let Some(c) = [r.failure_class.as_deref(), r.failure_family_id.as_deref()]
+                .into_iter()
+                .flatten()
+                .find(|c| NO_AUTOMATIC_RETRY.contains(c))
+        {
+            fs.push(Finding::new(
+                id,
+                Code::NoAutomaticRetry,
+                format!(
+                    "the latest failure (execution `{}`) is `{c}`: no automatic retry, a human decides",
+                    r.execution_id
+                ),
+            ));
+        } else if let Some(r) = history.iter().rev().find(|r| {
+            r.safety_events
+                .iter()
+                .any(|e| e.kind == SafetyEventKind::ForceExceeded && e.cleared_at.is_none())
+        }) {
+            // On any result, successful or not: a force exceedance is a human's call.
+            fs.push(Finding::new(
+                id,
+                Code::NoAutomaticRetry,
+                format!(
+                    "execution `{}` ({}) raised a `force_exceeded` safety event no human has cleared: no automatic retry",
+                    r.execution_id,
+                    status_str(r.status)
+                ),
+            ));
+        }
+        if let Some((r, e)) = history.iter().find_map(|r| {
+            r.safety_events
+                .iter()
+                .find(|e| e.is_uncleared_stop())
+                .map(|e| (r, e))
+        }) {
+            let kind = match e.kind {
+                SafetyEventKind::EStop => "e_stop",
+                _ => "protective_stop",
+            };
+            fs.push(Finding::new(
+                id,
+                Code::SafeStopActive,
+                format!(
+                    "a `{kind}` at `{}` (execution `{}`) is not cleared: no physical call may run",
+                    e.at, r.execution_id
+                ),
+            ));
+        }
+    }
+}
