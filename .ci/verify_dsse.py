@@ -10,7 +10,9 @@ implementation:
   - attestations against the store's pipeline key (keys/pipeline.pub), and each must be an
     in-toto Statement v1 about the candidate module that names a receipt attached to it;
   - approvals against the reviewer's key registered in authority.toml ([[reviewer]]), bound
-    to the candidate module and manifest.
+    to the candidate module and manifest;
+  - submissions (kind `submission`) against the submitter's key registered in authority.toml
+    ([[submitter]]), about the candidate module.
 Every receipt must be covered by a verified attestation. Prints one line per problem and a
 closing `dsse: N passed, M failed`; exits 1 when anything fails, 2 on bad usage.
 """
@@ -32,6 +34,7 @@ from securesystemslib.signer import SSlibKey
 STATEMENT = "https://in-toto.io/Statement/v1"
 PAYLOAD_TYPE = "application/vnd.in-toto+json"
 APPROVAL = "https://airlock.invalid/attestations/approval/v1"
+SUBMISSION = "https://airlock.invalid/attestations/submission/v1"
 KIND = "dev.airlock.kind"
 SUBJECT = "dev.airlock.subject"
 MODULE = "dev.airlock.module.digest"
@@ -119,9 +122,12 @@ def main():
         if not args.authority:
             args.authority = [os.path.join(here, "..", "policies", "authority.toml")]
         reviewers = {}
+        submitters = {}
         for path in args.authority:
             with open(path, "rb") as f:
-                reviewers.update({r["name"]: r for r in tomllib.load(f).get("reviewer", [])})
+                doc = tomllib.load(f)
+                reviewers.update({r["name"]: r for r in doc.get("reviewer", [])})
+                submitters.update({r["name"]: r for r in doc.get("submitter", [])})
     except (OSError, ValueError, KeyError) as e:
         print(f"verify_dsse: cannot read store: {e}", file=sys.stderr)
         return 2
@@ -144,7 +150,7 @@ def main():
     for d in entries:
         ann = d.get("annotations") or {}
         kind, subject = ann.get(KIND), ann.get(SUBJECT)
-        if kind not in ("receipt", "attestation", "approval"):
+        if kind not in ("receipt", "attestation", "approval", "submission"):
             continue
         name = f"{kind} {d['digest']}"
         module = candidates.get(subject)
@@ -161,6 +167,17 @@ def main():
                     negative_controls(data, pipeline)
                 receipt = st["predicate"]["airlock"]["receipt"]
                 signed.add((subject, receipt))
+            elif kind == "submission":
+                # The submitter's registered key (found by name, unverified), then the signature.
+                pred = json.loads(Envelope.from_dict(json.loads(data)).payload)["predicate"]
+                r = submitters.get(pred["submitter"])
+                if r is None:
+                    raise ValueError(f"submitter {pred['submitter']} is not in {', '.join(args.authority)}")
+                if r["public_key"] != pred["submitter_key"]:
+                    raise ValueError(f"signed with {pred['submitter_key']}, not {pred['submitter']}'s registered key")
+                st = verify(data, key_for(r["public_key"]))
+                if st.get("predicateType") != SUBMISSION:
+                    raise ValueError(f"predicate {st.get('predicateType')}")
             else:
                 # Find the reviewer first (unverified), then verify with their registered key.
                 pred = json.loads(Envelope.from_dict(json.loads(data)).payload)["predicate"]

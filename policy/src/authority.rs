@@ -10,6 +10,21 @@ pub struct Authority {
     pub actors: Vec<Actor>,
     /// Named human reviewers who may sign approvals, in file order.
     pub reviewers: Vec<Reviewer>,
+    /// Registered submitters (a person, or a code-generating agent with its own key), in file
+    /// order: a submission is signed with one of these keys, and the key's owner is the
+    /// submitter, whatever the environment says.
+    pub submitters: Vec<Submitter>,
+    /// The longest an approval may be valid, hours (`max_approval_hours`, default 168).
+    pub max_approval_hours: u32,
+}
+
+/// A registered submitter: the ed25519 key its submissions are signed with.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Submitter {
+    /// The owner's name, e.g. `agent-7`.
+    pub name: String,
+    /// The ed25519 public key, 64 lowercase hex digits.
+    pub public_key: String,
 }
 
 /// A named human reviewer: the ed25519 key their approvals are signed with and the risk classes
@@ -62,6 +77,14 @@ impl Authority {
     pub fn reviewer(&self, name: &str) -> Option<&Reviewer> {
         self.reviewers.iter().find(|r| r.name == name)
     }
+
+    /// The submitter whose public key is `public_key` (hex).
+    pub fn submitter_by_key(&self, public_key: &str) -> Option<&Submitter> {
+        self.submitters.iter().find(|s| s.public_key == public_key)
+    }
+
+    /// The default of `max_approval_hours`.
+    pub const DEFAULT_MAX_APPROVAL_HOURS: u32 = 168;
 }
 
 #[derive(Deserialize)]
@@ -70,6 +93,22 @@ struct RawAuthority {
     actor: Vec<Spanned<RawActor>>,
     #[serde(default)]
     reviewer: Vec<Spanned<RawReviewer>>,
+    #[serde(default)]
+    submitter: Vec<Spanned<RawSubmitter>>,
+    max_approval_hours: Option<Spanned<i64>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawSubmitter {
+    name: String,
+    public_key: String,
+}
+
+fn is_key_hex(k: &str) -> bool {
+    k.len() == 64
+        && k.bytes()
+            .all(|b| b.is_ascii_digit() || (b'a'..=b'f').contains(&b))
 }
 
 #[derive(Deserialize)]
@@ -150,11 +189,7 @@ pub(crate) fn parse(
                 format!("`{}` defined twice", r.name),
             ));
         }
-        let key_ok = r.public_key.len() == 64
-            && r.public_key
-                .bytes()
-                .all(|b| b.is_ascii_digit() || (b'a'..=b'f').contains(&b));
-        if !key_ok {
+        if !is_key_hex(&r.public_key) {
             return Err(PolicyError::field(
                 file,
                 line,
@@ -213,5 +248,96 @@ pub(crate) fn parse(
             risk_classes: r.risk_classes.clone(),
         });
     }
-    Ok(Authority { actors, reviewers })
+    let mut submitters: Vec<Submitter> = Vec::new();
+    for (i, sub) in raw.submitter.iter().enumerate() {
+        let line = line_of(text, sub.span().start);
+        let sub = sub.get_ref();
+        let field = |f: &str| format!("submitter[{i}].{f}");
+        let name_ok = !sub.name.is_empty()
+            && sub.name.len() <= 64
+            && sub
+                .name
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.' | '@'));
+        if !name_ok {
+            return Err(PolicyError::field(
+                file,
+                line,
+                &field("name"),
+                format!(
+                    "`{}` is not a submitter name (1 to 64 letters, digits, `-`, `_`, `.`, `@`)",
+                    sub.name
+                ),
+            ));
+        }
+        if submitters.iter().any(|x| x.name == sub.name) {
+            return Err(PolicyError::field(
+                file,
+                line,
+                &field("name"),
+                format!("`{}` defined twice", sub.name),
+            ));
+        }
+        if !is_key_hex(&sub.public_key) {
+            return Err(PolicyError::field(
+                file,
+                line,
+                &field("public_key"),
+                format!(
+                    "`{}` is not an ed25519 public key (64 lowercase hex digits)",
+                    sub.public_key
+                ),
+            ));
+        }
+        if let Some(other) = submitters.iter().find(|x| x.public_key == sub.public_key) {
+            return Err(PolicyError::field(
+                file,
+                line,
+                &field("public_key"),
+                format!("the same key as submitter `{}`", other.name),
+            ));
+        }
+        // One key, two names: the submitter could approve their own submission under the other.
+        if let Some(r) = reviewers
+            .iter()
+            .find(|r| r.public_key == sub.public_key && r.name != sub.name)
+        {
+            return Err(PolicyError::field(
+                file,
+                line,
+                &field("public_key"),
+                format!(
+                    "the key of reviewer `{}`: one key is one person, under one name",
+                    r.name
+                ),
+            ));
+        }
+        submitters.push(Submitter {
+            name: sub.name.clone(),
+            public_key: sub.public_key.clone(),
+        });
+    }
+    let max_approval_hours = match &raw.max_approval_hours {
+        None => Authority::DEFAULT_MAX_APPROVAL_HOURS,
+        Some(h) => {
+            let v = *h.get_ref();
+            u32::try_from(v)
+                .ok()
+                .filter(|v| (1..=8_760).contains(v))
+                .ok_or_else(|| {
+                    PolicyError::field(
+                        file,
+                        line_of(text, h.span().start),
+                        "max_approval_hours",
+                        format!("{v} is outside 1..=8760 (one year)"),
+                    )
+                })?
+        }
+    };
+    Ok(Authority {
+        actors,
+        reviewers,
+        submitters,
+        max_approval_hours,
+    })
 }

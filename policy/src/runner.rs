@@ -148,12 +148,89 @@ pub(crate) fn parse(file: &str, text: &str) -> Result<RunnerPolicy, PolicyError>
         module_bytes: pos(&l.module_bytes, "limits.module_bytes")?,
         table_elements: pos(&l.table_elements, "limits.table_elements")?,
     };
-    if limits.memory_bytes > 4 * 1024 * 1024 * 1024 {
+    // What the runner and wasmtime accept, checked here so `airlock policies` refuses what
+    // would only fail at run time: 32-bit memories; a wasm stack the runner can give its
+    // threads (`max_wasm_stack`, plus 1 MiB of host stack); a table the pooling allocator can
+    // reserve for every slot (8 bytes an element); a deadline an `Instant` can hold; byte
+    // limits the host can buffer.
+    let ceilings: [(&str, u64, &Spanned<i64>, u64, &str); 7] = [
+        (
+            "limits.memory_bytes",
+            limits.memory_bytes,
+            &l.memory_bytes,
+            4 << 30,
+            "4 GiB (32-bit memories only)",
+        ),
+        (
+            "limits.stack_bytes",
+            limits.stack_bytes,
+            &l.stack_bytes,
+            256 << 20,
+            "256 MiB (the runner's thread stack holds it)",
+        ),
+        (
+            "limits.table_elements",
+            limits.table_elements,
+            &l.table_elements,
+            10_000_000,
+            "10,000,000 (the pooling allocator reserves 8 bytes an element in every slot)",
+        ),
+        (
+            "limits.deadline_ms",
+            limits.deadline_ms,
+            &l.deadline_ms,
+            3_600_000,
+            "one hour",
+        ),
+        (
+            "limits.stdout_bytes",
+            limits.stdout_bytes,
+            &l.stdout_bytes,
+            1 << 30,
+            "1 GiB",
+        ),
+        (
+            "limits.stderr_bytes",
+            limits.stderr_bytes,
+            &l.stderr_bytes,
+            1 << 30,
+            "1 GiB",
+        ),
+        (
+            "limits.request_bytes",
+            limits.request_bytes,
+            &l.request_bytes,
+            1 << 30,
+            "1 GiB",
+        ),
+    ];
+    for (field, value, spanned, max, what) in ceilings {
+        if value > max {
+            return Err(PolicyError::field(
+                file,
+                line_of(text, spanned.span().start),
+                field,
+                format!("{value} is more than the runner accepts: at most {what}"),
+            ));
+        }
+    }
+    if limits.module_bytes > 1 << 30 {
         return Err(PolicyError::field(
             file,
-            line_of(text, l.memory_bytes.span().start),
-            "limits.memory_bytes",
-            "must be at most 4 GiB (32-bit memories only)",
+            line_of(text, l.module_bytes.span().start),
+            "limits.module_bytes",
+            format!(
+                "{} is more than the runner accepts: at most 1 GiB",
+                limits.module_bytes
+            ),
+        ));
+    }
+    if limits.stack_bytes < 64 * 1024 {
+        return Err(PolicyError::field(
+            file,
+            line_of(text, l.stack_bytes.span().start),
+            "limits.stack_bytes",
+            "must be at least 64 KiB (a guest's first frames need it)",
         ));
     }
     let mut allow: Vec<String> = Vec::new();

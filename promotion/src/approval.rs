@@ -6,9 +6,11 @@
 //! digest, the candidate manifest, `skill@version`, the risk classes and the expiry.
 //!
 //! [`approve`] refuses (a [`Refusal`], exit 1) when the reviewer is not in the authority
-//! policy, may not approve one of the risk classes, is the submitter, signs with a key other
-//! than their registered one, gives an expiry already past, or when the candidate has no
-//! receipts, an unsigned receipt or any gate whose verdict is not `pass`.
+//! policy, may not approve one of the risk classes, is the submitter (by registered name or by
+//! key: the submitter is the owner of the key that signed the submission, see
+//! [`crate::submitter`]), signs with a key other than their registered one, gives an expiry
+//! already past or beyond the policy's `max_approval_hours`, or when the candidate has no
+//! signed submission, no receipts, an unsigned receipt or any gate whose verdict is not `pass`.
 //! [`check_approval`] re-checks a stored approval (at promote and at verify).
 
 use ed25519_dalek::SigningKey;
@@ -20,6 +22,7 @@ use crate::PromotionError;
 use crate::attest::{self, DSSE_MEDIA_TYPE, IN_TOTO_PAYLOAD_TYPE, Statement, StoredEnvelope};
 use crate::receipt::Verdict;
 use crate::store::{CandidateEntry, Store, canonical_json, sha256};
+use crate::submitter::{SignedBy, signed_submitters};
 
 /// The in-toto predicate type of an approval.
 pub const APPROVAL_PREDICATE: &str = "https://airlock.invalid/attestations/approval/v1";
@@ -29,7 +32,7 @@ pub const APPROVAL_SCHEMA: &str = "airlock.approval/v1";
 pub const KIND_APPROVAL: &str = "approval";
 
 /// Refusal codes of the approval and promotion path, with descriptions (stable, kebab-case).
-pub const REFUSAL_CODES: [(&str, &str); 19] = [
+pub const REFUSAL_CODES: [(&str, &str); 22] = [
     (
         "unknown-candidate",
         "no candidate in the store has this digest",
@@ -59,7 +62,22 @@ pub const REFUSAL_CODES: [(&str, &str); 19] = [
         "unknown-risk-class",
         "the risk class is not one the cell registry uses",
     ),
-    ("self-approval", "the reviewer submitted the candidate"),
+    (
+        "self-approval",
+        "the reviewer submitted the candidate (the same registered name or the same key as a signed submission)",
+    ),
+    (
+        "submitter-unknown",
+        "the submission is signed with a key that is not a registered submitter in authority.toml",
+    ),
+    (
+        "submission-unsigned",
+        "the candidate carries no submission signed by a registered submitter",
+    ),
+    (
+        "approval-too-long",
+        "the approval's lifetime exceeds the authority policy's `max_approval_hours`",
+    ),
     (
         "key-mismatch",
         "the key is not the reviewer's registered public key",
@@ -201,30 +219,36 @@ pub fn parse_time(text: &str) -> Option<OffsetDateTime> {
 }
 
 /// Parses an `--expires` value: RFC 3339 with offset, or a duration from `now` such as `30m`,
-/// `8h`, `2d` (optionally with a leading `+`).
+/// `8h`, `2d` (optionally with a leading `+`). Every step is checked: a duration whose end is
+/// not a representable time is a usage error, never a panic.
 pub fn parse_expiry(text: &str, now: OffsetDateTime) -> Result<OffsetDateTime, PromotionError> {
     if let Some(t) = parse_time(text) {
         return Ok(t);
     }
+    let usage = |message: String| PromotionError::Usage { message };
+    let shown = crate::sanitize::line(text);
     let t = text.strip_prefix('+').unwrap_or(text);
     let split = t.len().saturating_sub(1);
     let (n, unit) = (t.get(..split).unwrap_or(""), t.get(split..).unwrap_or(""));
-    let n: i64 = n.parse().map_err(|_| PromotionError::Usage {
-        message: format!(
-            "`{text}` is neither an RFC 3339 time nor a duration like `30m`, `8h`, `2d`"
-        ),
+    let n: i64 = n.parse().map_err(|_| {
+        usage(format!(
+            "`{shown}` is neither an RFC 3339 time nor a duration like `30m`, `8h`, `2d`"
+        ))
     })?;
-    let d = match unit {
-        "m" => time::Duration::minutes(n),
-        "h" => time::Duration::hours(n),
-        "d" => time::Duration::days(n),
+    let unit_s: i64 = match unit {
+        "m" => 60,
+        "h" => 3_600,
+        "d" => 86_400,
         _ => {
-            return Err(PromotionError::Usage {
-                message: format!("`{text}`: a duration ends in `m`, `h` or `d`"),
-            });
+            return Err(usage(format!(
+                "`{shown}`: a duration ends in `m`, `h` or `d`"
+            )));
         }
     };
-    Ok(now + d)
+    n.checked_mul(unit_s)
+        .map(time::Duration::seconds)
+        .and_then(|d| now.checked_add(d))
+        .ok_or_else(|| usage(format!("`{shown}` is too far from now to be a time")))
 }
 
 /// The candidate named by `digest` (manifest or module digest), or a refusal.
@@ -234,7 +258,9 @@ pub fn candidate(store: &Store, digest: &str) -> Result<CandidateEntry, ReviewEr
         .ok_or_else(|| Refusal::new("unknown-candidate", format!("no candidate `{digest}`")).into())
 }
 
-/// Everyone who submitted the candidate: the manifest's author and every receipt's actor.
+/// Everyone the store records as a submitter of the candidate: the manifest's author and every
+/// receipt's actor (for display; the authority checks use the signed submissions,
+/// [`crate::submitter::signed_submitters`]).
 pub fn submitters(store: &Store, c: &CandidateEntry) -> Result<Vec<String>, PromotionError> {
     let mut out: Vec<String> = Vec::new();
     let manifest = store.manifest(&c.manifest_digest)?;
@@ -332,24 +358,33 @@ fn registry_risk_classes(policies: &policy::Policies) -> Vec<String> {
 }
 
 /// Checks the reviewer side: in the policy, with this key, for these risk classes, not a
-/// submitter.
+/// submitter (neither the registered name nor the key of a signed submission).
 fn check_reviewer(
     policies: &policy::Policies,
     reviewer: &str,
     key_hex: &str,
     risk_classes: &[String],
-    submitters: &[String],
+    submitters: &[SignedBy],
 ) -> Result<(), Refusal> {
     let r = policies.authority.reviewer(reviewer).ok_or_else(|| {
         Refusal::new(
             "reviewer-unknown",
-            format!("`{reviewer}` is not a reviewer in the authority policy"),
+            format!(
+                "`{}` is not a reviewer in the authority policy",
+                crate::sanitize::line(reviewer)
+            ),
         )
     })?;
-    if submitters.iter().any(|s| s == reviewer) {
+    if let Some(s) = submitters
+        .iter()
+        .find(|s| s.name == reviewer || s.public_key == key_hex || s.public_key == r.public_key)
+    {
         return Err(Refusal::new(
             "self-approval",
-            format!("`{reviewer}` submitted this candidate and may not approve it"),
+            format!(
+                "`{reviewer}` may not approve this candidate: it was submitted by `{}` with key `{}`",
+                s.name, s.public_key
+            ),
         ));
     }
     if r.public_key != key_hex {
@@ -367,7 +402,30 @@ fn check_reviewer(
     if let Some(c) = risk_classes.iter().find(|c| !r.may_approve(c)) {
         return Err(Refusal::new(
             "reviewer-scope",
-            format!("`{reviewer}` may not approve risk class `{c}`"),
+            format!(
+                "`{reviewer}` may not approve risk class `{}`",
+                crate::sanitize::line(c)
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// Refuses an approval valid longer than the policy allows.
+fn check_lifetime(
+    policies: &policy::Policies,
+    issued: OffsetDateTime,
+    expires: OffsetDateTime,
+) -> Result<(), Refusal> {
+    let max_h = policies.authority.max_approval_hours;
+    if expires - issued > time::Duration::hours(i64::from(max_h)) {
+        return Err(Refusal::new(
+            "approval-too-long",
+            format!(
+                "valid from `{}` to `{}`: longer than the policy's {max_h} hours",
+                rfc3339(issued),
+                rfc3339(expires)
+            ),
         ));
     }
     Ok(())
@@ -403,7 +461,7 @@ pub fn approve(
         v
     };
     let key_hex = attest::key_hex(&req.key.verifying_key());
-    let subs = submitters(store, &c)?;
+    let subs = signed_submitters(store, policies, &c)??;
     check_reviewer(policies, req.reviewer, &key_hex, &risk_classes, &subs)?;
     if req.expires_at <= req.now {
         return Err(Refusal::new(
@@ -412,6 +470,7 @@ pub fn approve(
         )
         .into());
     }
+    check_lifetime(policies, req.now, req.expires_at)?;
     check_gates(store, &c)?;
     let issued_at = rfc3339(req.now);
     let skill = format!("{}@{}", c.skill_name, c.skill_version);
@@ -440,7 +499,7 @@ pub fn approve(
         risk_classes,
         reviewer: req.reviewer.to_owned(),
         reviewer_key: key_hex,
-        submitter: subs.first().cloned().unwrap_or_default(),
+        submitter: subs.first().map(|s| s.name.clone()).unwrap_or_default(),
         issued_at,
         expires_at: rfc3339(req.expires_at),
     };
@@ -509,7 +568,8 @@ pub fn check_approval(
         )
         .into());
     }
-    let subs = submitters(store, c)?;
+    let subs = signed_submitters(store, policies, c)?
+        .map_err(|r| Refusal::new(r.code, format!("{what}: {}", r.message)))?;
     check_reviewer(
         policies,
         &approval.reviewer,
@@ -520,6 +580,10 @@ pub fn check_approval(
     .map_err(|r| Refusal::new(r.code, format!("{what}: {}", r.message)))?;
     let issued = parse_time(&approval.issued_at);
     let expires = parse_time(&approval.expires_at);
+    if let (Some(i), Some(e)) = (issued, expires) {
+        check_lifetime(policies, i, e)
+            .map_err(|r| Refusal::new(r.code, format!("{what}: {}", r.message)))?;
+    }
     match (issued, expires) {
         (Some(i), Some(e)) if i <= at && at < e => Ok(approval),
         (Some(i), Some(_)) if at < i => Err(Refusal::new(

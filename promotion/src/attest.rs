@@ -664,14 +664,44 @@ pub fn parse_key_file(bytes: &[u8]) -> Result<SigningKey, BadSignature> {
     Ok(key)
 }
 
-/// Reads a key file from an ambient path.
+/// Largest key file read (a key file is one line of about 200 bytes).
+pub const MAX_KEY_FILE_BYTES: u64 = 4096;
+
+/// Reads a private key file from an ambient path: a regular file (opened without blocking, so a
+/// FIFO cannot hang the verb), at most [`MAX_KEY_FILE_BYTES`], and readable by its owner only
+/// (a key that others can read is refused: it may no longer be only its owner's).
 pub fn read_key_file(path: &std::path::Path) -> Result<SigningKey, PromotionError> {
-    let bytes = std::fs::read(path).map_err(|e| PromotionError::Usage {
-        message: format!("cannot read key `{}`: {e}", path.display()),
-    })?;
-    parse_key_file(&bytes).map_err(|e| PromotionError::Usage {
-        message: format!("key `{}`: {e}", path.display()),
-    })
+    use std::os::unix::fs::{OpenOptionsExt as _, PermissionsExt as _};
+    let usage = |why: String| PromotionError::Usage {
+        message: format!("key `{}`: {why}", path.display()),
+    };
+    let f = std::fs::OpenOptions::new()
+        .read(true)
+        .custom_flags(i32::try_from(rustix::fs::OFlags::NONBLOCK.bits()).unwrap_or(0))
+        .open(path)
+        .map_err(|e| usage(format!("cannot read: {e}")))?;
+    let meta = f
+        .metadata()
+        .map_err(|e| usage(format!("cannot read: {e}")))?;
+    if !meta.is_file() {
+        return Err(usage("not a regular file".to_owned()));
+    }
+    let mode = meta.permissions().mode() & 0o777;
+    if mode & 0o077 != 0 {
+        return Err(usage(format!(
+            "readable or writable by others (mode {mode:04o}): `chmod 600` it, or make a new key if others may have read it"
+        )));
+    }
+    let mut bytes = Vec::new();
+    f.take(MAX_KEY_FILE_BYTES + 1)
+        .read_to_end(&mut bytes)
+        .map_err(|e| usage(format!("cannot read: {e}")))?;
+    if bytes.len() as u64 > MAX_KEY_FILE_BYTES {
+        return Err(usage(format!(
+            "larger than {MAX_KEY_FILE_BYTES} bytes: not an airlock key file"
+        )));
+    }
+    parse_key_file(&bytes).map_err(|e| usage(e.to_string()))
 }
 
 /// Writes a new key file at `path` (mode 0600; refuses to overwrite).

@@ -2,7 +2,7 @@
 //! codes of [`analysis::Code`]; the codes below are the other gates'.
 
 /// Every intake gate finding code with its description, gate by gate.
-pub const CODES: [(&str, &str); 24] = [
+pub const CODES: [(&str, &str); 29] = [
     // source-tree
     (
         "missing-lockfile",
@@ -25,6 +25,10 @@ pub const CODES: [(&str, &str); 24] = [
         "the crate carries a `rust-toolchain` file that would choose the compiler",
     ),
     (
+        "special-file",
+        "the crate holds a FIFO, socket or device (or a symlink to one): only regular files and directories are taken in",
+    ),
+    (
         "source-too-large",
         "the crate has more files or bytes than the intake accepts",
     ),
@@ -40,7 +44,11 @@ pub const CODES: [(&str, &str); 24] = [
         "workspace-outside-submission",
         "the root manifest has no `[workspace]`, so cargo would take a workspace (and inherited keys) from the directories above the submission",
     ),
-    // dependencies
+    // dependencies (and every later source gate)
+    (
+        "jail-unavailable",
+        "the build jail (bubblewrap, uid 65534, no network, only the submission, its locked sources and the toolchain) cannot be made here: nothing of the submission was run, so the gate is not measured",
+    ),
     (
         "metadata-failed",
         "`cargo metadata --locked --offline` failed: the lock is stale or a dependency is not available offline",
@@ -61,6 +69,14 @@ pub const CODES: [(&str, &str); 24] = [
     (
         "unsafe-not-forbidden",
         "the crate root does not have `#![forbid(unsafe_code)]`",
+    ),
+    (
+        "unsafe-token",
+        "a first-party file holds an `unsafe` token (macro bodies included), named by file and line",
+    ),
+    (
+        "unlexable-source",
+        "a first-party `.rs` file is not Rust tokens (or not UTF-8), so it cannot be checked for `unsafe`",
     ),
     // cargo-deny
     (
@@ -90,6 +106,10 @@ pub const CODES: [(&str, &str); 24] = [
         "the crate does not build `--locked --offline` for wasm32-wasip1",
     ),
     (
+        "path-outside-jail",
+        "the build reads a path outside the submission (`include_str!`, `include_bytes!`, `#[path]` …): it does not exist in the build jail",
+    ),
+    (
         "source-changed",
         "the submitted directory changed between the two copies taken for the builds",
     ),
@@ -115,4 +135,32 @@ pub fn description(code: &str) -> Option<&'static str> {
                 .find(|c| c.as_str() == code)
                 .map(|c| c.description())
         })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::CODES;
+
+    #[test]
+    fn codes_are_unique_kebab_case_and_described() {
+        let mut seen = Vec::new();
+        for (code, description) in CODES {
+            assert!(!seen.contains(&code), "`{code}` twice");
+            seen.push(code);
+            assert!(
+                code.bytes().all(|b| b.is_ascii_lowercase() || b == b'-'),
+                "{code}"
+            );
+            assert!(!description.is_empty(), "{code}");
+        }
+        for code in [
+            "special-file",
+            "jail-unavailable",
+            "unsafe-token",
+            "unlexable-source",
+            "path-outside-jail",
+        ] {
+            assert!(super::description(code).is_some(), "{code}");
+        }
+    }
 }

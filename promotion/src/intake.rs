@@ -8,6 +8,7 @@ use crate::PromotionError;
 use crate::receipt::{GateFinding, GateRun, Receipt, ReceiptSubject, Verdict};
 use crate::source::{SourcePolicy, intake_crate};
 use crate::store::{Recorded, Store, sha256};
+use crate::submitter::{KIND_SUBMISSION, Submitter};
 
 /// A skill id `NAME@VERSION` as submitted, validated so it can never name a path.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize)]
@@ -105,8 +106,27 @@ pub struct SubmitContext<'a> {
     pub policies: &'a policy::Policies,
     /// The source-intake policy.
     pub source_policy: &'a SourcePolicy,
-    /// Who submits (recorded in every receipt).
+    /// Who submits: the registered name of the submitter's key (recorded in every receipt).
+    /// [`submit`] refuses a context whose actor is not [`SubmitContext::submitter`]'s name.
     pub actor: String,
+    /// The authenticated submitter, who signs the submission.
+    pub submitter: &'a Submitter,
+}
+
+impl<'a> SubmitContext<'a> {
+    /// The context of `submitter`'s submissions (the actor is its registered name).
+    pub fn new(
+        policies: &'a policy::Policies,
+        source_policy: &'a SourcePolicy,
+        submitter: &'a Submitter,
+    ) -> Self {
+        Self {
+            policies,
+            source_policy,
+            actor: submitter.name().to_owned(),
+            submitter,
+        }
+    }
 }
 
 /// Version of the static-analysis gate.
@@ -154,6 +174,22 @@ pub fn submit(
     skill: &SkillId,
     ctx: &SubmitContext<'_>,
 ) -> Result<Submission, PromotionError> {
+    // The door: the submitter's key must (still) be registered under the actor's name.
+    let registered = ctx
+        .policies
+        .authority
+        .submitter_by_key(&ctx.submitter.public_key_hex());
+    if registered.map(|s| s.name.as_str()) != Some(ctx.actor.as_str())
+        || ctx.submitter.name() != ctx.actor
+    {
+        return Err(PromotionError::Usage {
+            message: format!(
+                "submitter-unknown: `{}` is not the registered owner of key `{}`",
+                crate::sanitize::line(&ctx.actor),
+                ctx.submitter.public_key_hex()
+            ),
+        });
+    }
     let meta = std::fs::metadata(source).map_err(|e| PromotionError::Usage {
         message: format!("cannot read `{}`: {e}", source.display()),
     })?;
@@ -212,15 +248,29 @@ pub fn submit(
             .first()
             .map(|f| format!("{}: {}: {}", g.gate.name, f.code, f.message))
     });
+    let (source_kind, source_digest) = if meta.is_dir() {
+        let tree = gates
+            .iter()
+            .find(|g| g.gate.name == "source-tree")
+            .and_then(|g| g.inputs.get("source-tree"))
+            .cloned()
+            .unwrap_or_default();
+        ("crate", tree)
+    } else {
+        ("module", subject.digest.clone().unwrap_or_default())
+    };
     let recorded = match (&module, recordable) {
         (Some(m), true) => {
+            let submission =
+                ctx.submitter
+                    .sign(&skill.id(), &sha256(m), source_kind, &source_digest)?;
             let store = Store::open_or_init(store_path)?;
             // Every receipt is signed (in-toto Statement in a DSSE envelope) as it lands, in
             // the same index write: a crash never leaves an unsigned receipt behind.
             let key = crate::attest::pipeline_key(&store)?;
             let signer = crate::attest::receipt_signer(&key);
             let sign: &crate::store::Signer<'_> = &signer;
-            let rec = store.record_candidate_signed(
+            let rec = store.record_candidate_with(
                 m,
                 &skill.name,
                 &skill.version,
@@ -228,6 +278,11 @@ pub fn submit(
                 &ctx.actor,
                 &gates,
                 Some(sign),
+                &[(
+                    KIND_SUBMISSION,
+                    crate::attest::DSSE_MEDIA_TYPE,
+                    submission.as_slice(),
+                )],
             )?;
             // Idempotent: signs nothing new (kept for receipts recorded before this change).
             crate::attest::attest_candidate(&store, &rec.candidate.manifest_digest)?;
@@ -244,7 +299,9 @@ pub fn submit(
     })
 }
 
-/// The submitting actor: `AIRLOCK_ACTOR`, else `USER`, else `unknown`.
+/// The acting user's name for records that need no authority (the registry's `actor` of a
+/// promote or rollback): `AIRLOCK_ACTOR`, else `USER`, else `unknown`. Never an identity for
+/// an authority check: submitters are the owners of registered keys ([`Submitter`]).
 pub fn default_actor() -> String {
     std::env::var("AIRLOCK_ACTOR")
         .or_else(|_| std::env::var("USER"))

@@ -40,14 +40,17 @@ pub mod codes;
 pub mod intake;
 pub mod receipt;
 pub mod registry;
+pub mod sanitize;
 pub mod source;
 pub mod store;
+pub mod submitter;
 pub mod verify;
 
 pub use intake::{SkillId, Status, Submission, SubmitContext, default_actor, submit};
 pub use receipt::{GateFinding, GateId, Receipt, ReceiptSubject, Verdict};
 pub use source::SourcePolicy;
 pub use store::{CandidateEntry, Recorded, Store};
+pub use submitter::Submitter;
 
 /// A host failure or bad input (never a guest's fault: refusals are receipts).
 #[derive(Debug, thiserror::Error)]

@@ -436,6 +436,26 @@ impl Store {
         receipts: &[Receipt],
         sign: Option<&Signer<'_>>,
     ) -> Result<Recorded, PromotionError> {
+        self.record_candidate_with(module, name, version, status, actor, receipts, sign, &[])
+    }
+
+    /// [`Store::record_candidate_signed`] that also attaches `artifacts` (`(kind, media type,
+    /// bytes)`, e.g. the signed submission) in the same index write.
+    #[allow(
+        clippy::too_many_arguments,
+        reason = "one atomic write of everything a submit records"
+    )]
+    pub fn record_candidate_with(
+        &self,
+        module: &[u8],
+        name: &str,
+        version: &str,
+        status: &str,
+        actor: &str,
+        receipts: &[Receipt],
+        sign: Option<&Signer<'_>>,
+        artifacts: &[(&str, &str, &[u8])],
+    ) -> Result<Recorded, PromotionError> {
         let _lock = self.lock()?;
         let mut index = self.index()?;
         let module_digest = sha256(module);
@@ -509,6 +529,16 @@ impl Store {
                 )?;
                 manifests.push(a);
             }
+        }
+        for (kind, media_type, bytes) in artifacts {
+            let a = self.write_artifact(
+                &entry,
+                media_type,
+                bytes,
+                &[(ANN_KIND, kind)],
+                &crate::receipt::now(),
+            )?;
+            manifests.push(a);
         }
         index.set_manifests(manifests);
         self.write_index(&index)?;

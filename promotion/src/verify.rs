@@ -1,8 +1,10 @@
 //! `airlock verify`: recompute everything the store and the registry claim.
 //!
-//! In order: every blob's digest against its name; every manifest the index lists (and every
+//! In order: the `oci-layout` file (exactly `{"imageLayoutVersion":"1.0.0"}`); every blob's
+//! digest against its name; every manifest the index lists (and every
 //! blob it references, with its size); every receipt's pipeline signature and every
-//! attestation; every approval's signature, binding and reviewer authority; the registry's hash
+//! attestation; every submission's signature by a registered submitter (a candidate must carry
+//! one); every approval's signature, binding and reviewer authority; the registry's hash
 //! chain and head; and every registry entry against the store (candidate, module digest,
 //! receipts, attestations, approval valid when the entry was written, rollbacks only to
 //! earlier good versions). Every problem names what is wrong; the first is the report's
@@ -21,7 +23,8 @@ use crate::store::{Store, digest_hex, sha256};
 /// One problem found.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize)]
 pub struct Problem {
-    /// `blob`, `index`, `receipt`, `attestation`, `approval` or `registry`.
+    /// `layout`, `blob`, `index`, `submission`, `receipt`, `attestation`, `approval` or
+    /// `registry`.
     pub kind: &'static str,
     /// What is bad: a digest, or `registry.jsonl:N`.
     pub name: String,
@@ -52,6 +55,8 @@ pub struct VerifyReport {
     pub attestations: usize,
     /// Approvals whose signature was checked.
     pub approvals: usize,
+    /// Submissions whose signature was checked.
+    pub submissions: usize,
     /// Registry entries.
     pub entries: usize,
     /// The registry head (seq and hash of the last entry).
@@ -85,8 +90,31 @@ pub fn verify(store: &Store, policies: &policy::Policies) -> Result<VerifyReport
     };
     let mut notes = Vec::new();
 
-    // 1. Blobs.
+    // 0. The layout marker.
     let root = open_root(store)?;
+    let mut layout = Vec::new();
+    match root
+        .open("oci-layout")
+        .and_then(|f| f.take(4096).read_to_end(&mut layout))
+    {
+        Err(e) => acc.bad("layout", "oci-layout", format!("unreadable: {e}")),
+        Ok(_) => {
+            let v: Option<serde_json::Value> = serde_json::from_slice(&layout).ok();
+            let expected = serde_json::json!({"imageLayoutVersion": "1.0.0"});
+            if v.as_ref() != Some(&expected) {
+                acc.bad(
+                    "layout",
+                    "oci-layout",
+                    format!(
+                        "is `{}`, not `{{\"imageLayoutVersion\":\"1.0.0\"}}`",
+                        crate::sanitize::line(&String::from_utf8_lossy(&layout))
+                    ),
+                );
+            }
+        }
+    }
+
+    // 1. Blobs.
     let mut blobs = 0;
     let mut names: Vec<String> = Vec::new();
     for entry in root
@@ -180,8 +208,26 @@ pub fn verify(store: &Store, policies: &policy::Policies) -> Result<VerifyReport
         }
     };
     let candidates = store.candidates()?;
-    let (mut receipts, mut attestations, mut approvals) = (0, 0, 0);
+    let (mut receipts, mut attestations, mut approvals, mut submissions) = (0, 0, 0, 0);
     for c in &candidates {
+        match crate::submitter::stored_submissions(store, c) {
+            Err(e) => acc.bad("submission", &c.manifest_digest, e.to_string()),
+            Ok(list) => {
+                if list.is_empty() {
+                    acc.bad(
+                        "submission",
+                        &c.manifest_digest,
+                        "the candidate carries no signed submission",
+                    );
+                }
+                for e in list {
+                    submissions += 1;
+                    if let Err(why) = crate::submitter::check_submission(policies, c, &e.envelope) {
+                        acc.bad("submission", &e.manifest, why);
+                    }
+                }
+            }
+        }
         match attest::stored_receipts(store, &c.manifest_digest) {
             Ok(r) => receipts += r.len(),
             Err(e) => {
@@ -278,6 +324,7 @@ pub fn verify(store: &Store, policies: &policy::Policies) -> Result<VerifyReport
         receipts,
         attestations,
         approvals,
+        submissions,
         entries: entries_n,
         head,
         notes,

@@ -20,6 +20,7 @@ fn with_peak_rss(env: &Env, args: &[&str]) -> (Output, u64) {
         .current_dir(env.dir.path())
         .env("AIRLOCK_POLICIES", &env.policies)
         .env("AIRLOCK_STORE", &env.store)
+        .env("AIRLOCK_SUBMITTER_KEY", env.key_of("agent-7"))
         .output()
         .expect("/usr/bin/time (apt package `time`)");
     let kib: u64 = std::fs::read_to_string(&rss)

@@ -289,6 +289,7 @@ fn in_namespace(env: &Env, ns: &[&str], script: &str) -> std::process::Output {
         .args(["sh", "-c", script])
         .env("AIRLOCK", env!("CARGO_BIN_EXE_airlock"))
         .env("AIRLOCK_POLICIES", &env.policies)
+        .env("AIRLOCK_SUBMITTER_KEY", env.key_of("agent-7"))
         .env("AIRLOCK_ACTOR", "agent-7")
         .env("S", &env.store)
         .env("OUT", env.dir.path())

@@ -14,6 +14,7 @@
 
 mod bad_input;
 mod crash;
+mod doors;
 mod fuzz_seeded;
 mod load;
 #[path = "../../fuzz/src/props.rs"]
@@ -103,9 +104,10 @@ pub fn assert_one_line_error(o: &Output, what: &str) -> String {
     err
 }
 
-/// A scratch directory with a policy set (the repository's plus the test-only demo reviewer),
-/// the demo reviewer's key and a store path. Submissions are made as `agent-7`, so the demo
-/// reviewer is never the submitter.
+/// A scratch directory with a policy set (the repository's plus the test-only demo reviewer
+/// and submitters), the demo reviewer's key, the submitters' keys (mode 0600) and a store
+/// path. Submissions are signed with `agent-7`'s key, so the demo reviewer is never the
+/// submitter.
 #[derive(Debug)]
 pub struct Env {
     pub dir: tempfile::TempDir,
@@ -115,6 +117,15 @@ pub struct Env {
 }
 
 pub const DEMO: &str = "promotion/tests/fixtures/reviewers";
+/// The test submitters (`agent-7`, `agent-8`; `demo-reviewer` is one too, with its reviewer key).
+pub const SUBMITTERS: &str = "promotion/tests/fixtures/submitters";
+
+/// Copies a committed test key to `to` with mode 0600 (a checkout has them 0644, and `--key`
+/// refuses a key others can read).
+pub fn private_key_copy(from: &Path, to: &Path) {
+    std::fs::copy(from, to).unwrap();
+    std::fs::set_permissions(to, std::os::unix::fs::PermissionsExt::from_mode(0o600)).unwrap();
+}
 
 /// Held-out episodes in an [`Env::quick`] corpus.
 pub const QUICK_EPISODES: usize = 4;
@@ -125,7 +136,13 @@ impl Env {
         let policies = dir.path().join("policies");
         copy_policies(&policies, "");
         let key = dir.path().join("demo-reviewer.key");
-        std::fs::copy(root().join(DEMO).join("demo-reviewer.key"), &key).unwrap();
+        private_key_copy(&root().join(DEMO).join("demo-reviewer.key"), &key);
+        for who in ["agent-7", "agent-8"] {
+            private_key_copy(
+                &root().join(SUBMITTERS).join(format!("{who}.key")),
+                &dir.path().join(format!("{who}.key")),
+            );
+        }
         let store = dir.path().join("store");
         Self {
             dir,
@@ -168,13 +185,19 @@ impl Env {
         env
     }
 
-    /// A command with this environment's policies, store and submitter.
+    /// The key file of test submitter `who` (`agent-7`, `agent-8` or `demo-reviewer`).
+    pub fn key_of(&self, who: &str) -> PathBuf {
+        self.dir.path().join(format!("{who}.key"))
+    }
+
+    /// A command with this environment's policies, store and submitter key (`agent-7`).
     pub fn cmd(&self, args: &[&str]) -> Command {
         let mut c = Command::new(env!("CARGO_BIN_EXE_airlock"));
         c.args(args)
             .current_dir(self.dir.path())
             .env("AIRLOCK_POLICIES", &self.policies)
             .env("AIRLOCK_STORE", &self.store)
+            .env("AIRLOCK_SUBMITTER_KEY", self.key_of("agent-7"))
             .env("AIRLOCK_ACTOR", "agent-7");
         c
     }
@@ -188,10 +211,12 @@ impl Env {
         self.submit_as(module, skill, "agent-7")
     }
 
-    /// [`Env::submit`] as another submitter (`AIRLOCK_ACTOR`).
+    /// [`Env::submit`] signed with another submitter's key (and `AIRLOCK_ACTOR` set to that
+    /// name, which grants nothing).
     pub fn submit_as(&self, module: &Path, skill: &str, actor: &str) -> Value {
         let o = self
             .cmd(&["submit", s(module), "--skill", skill, "--json"])
+            .env("AIRLOCK_SUBMITTER_KEY", self.key_of(actor))
             .env("AIRLOCK_ACTOR", actor)
             .output()
             .expect("spawn airlock");
@@ -267,8 +292,8 @@ impl Env {
     }
 }
 
-/// Copies the repository's policies to `to`, with the demo reviewer (and `extra`) appended to
-/// `authority.toml`.
+/// Copies the repository's policies to `to`, with the demo reviewer, the test submitters (and
+/// `extra`) appended to `authority.toml`.
 pub fn copy_policies(to: &Path, extra: &str) {
     std::fs::create_dir_all(to).unwrap();
     for e in std::fs::read_dir(root().join("policies")).unwrap() {
@@ -276,9 +301,11 @@ pub fn copy_policies(to: &Path, extra: &str) {
         std::fs::copy(&p, to.join(p.file_name().unwrap())).unwrap();
     }
     let demo = std::fs::read_to_string(root().join(DEMO).join("demo-reviewer.toml")).unwrap();
+    let submitters =
+        std::fs::read_to_string(root().join(SUBMITTERS).join("submitters.toml")).unwrap();
     let authority = to.join("authority.toml");
     let text = std::fs::read_to_string(&authority).unwrap();
-    std::fs::write(&authority, format!("{text}\n{demo}\n{extra}")).unwrap();
+    std::fs::write(&authority, format!("{text}\n{demo}\n{submitters}\n{extra}")).unwrap();
 }
 
 /// What a store holds, read straight from its files: the candidate manifests listed in

@@ -33,10 +33,11 @@ pub struct ApproveArgs {
 /// Exit 0 approved, 1 refused (one-line reason), 2 bad input or host error.
 pub fn run(g: &Global, a: &ApproveArgs) -> anyhow::Result<Verdict> {
     let policies = super::load_policies(g)?;
-    let store = promotion::Store::open(&a.store.dir)?;
+    // Bad input first (the key file, the expiry), before the store is touched.
     let key = promotion::attest::read_key_file(&a.key)?;
     let now = promotion::approval::now_utc();
     let expires_at = promotion::approval::parse_expiry(&a.expires, now)?;
+    let store = promotion::Store::open(&a.store.dir)?;
     let req = promotion::approval::ApproveRequest {
         digest: &a.digest,
         reviewer: &a.reviewer,

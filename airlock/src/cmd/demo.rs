@@ -1,8 +1,9 @@
 //! `airlock demo [--keep DIR]`: the whole promotion path on the bundled guests, the built-in
 //! policies and the corpus, in a temporary store.
 //!
-//! 1. a demo reviewer key (`keygen`) and a policies directory: the policies in force plus that
-//!    reviewer in `authority.toml`;
+//! 1. a demo reviewer key and a demo submitter key (`keygen`) and a policies directory: the
+//!    policies in force plus that reviewer and that submitter in `authority.toml` (every submission
+//!    below is signed with the submitter key);
 //! 2. `baseline_fsm` submitted as `tabletop-planner@1.0.0`, approved by the demo reviewer and
 //!    promoted;
 //! 3. `candidate_planner` submitted as `tabletop-planner@1.1.0` with the FSM as its baseline;
@@ -30,7 +31,7 @@ use crate::{Global, Verdict};
 pub const DEMO_SKILL: &str = "tabletop-planner";
 /// The demo reviewer's name in the generated `authority.toml`.
 pub const DEMO_REVIEWER: &str = "demo-reviewer";
-/// The actor that submits (never the reviewer).
+/// The registered submitter whose generated key signs every submission (never the reviewer).
 pub const DEMO_SUBMITTER: &str = "demo-submitter";
 /// The actor that promotes and rolls back.
 pub const DEMO_PROMOTER: &str = "demo-promoter";
@@ -77,6 +78,8 @@ pub struct Summary {
     pub policies: PathBuf,
     /// The demo reviewer's key file.
     pub reviewer_key: PathBuf,
+    /// The demo submitter's key file (`airlock submit --key`).
+    pub submitter_key: PathBuf,
     /// The candidate's review card (HTML), when written.
     pub review_card: Option<PathBuf>,
     /// The candidate's module digest (`airlock review` it with `--store` and `--policies`).
@@ -184,6 +187,7 @@ fn write_policies(
     g: &Global,
     dir: &Path,
     reviewer_key_hex: &str,
+    submitter_key_hex: &str,
 ) -> anyhow::Result<(policy::Policies, promotion::SourcePolicy)> {
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create `{}`", dir.display()))?;
     let base = super::load_policies(g)?;
@@ -211,7 +215,9 @@ fn write_policies(
             let quoted: Vec<String> = classes.iter().map(|c| format!("\"{c}\"")).collect();
             text.push_str(&format!(
                 "\n# Added by `airlock demo`: a reviewer whose key was generated for this run only.\n\
-                 [[reviewer]]\nname = \"{DEMO_REVIEWER}\"\npublic_key = \"{reviewer_key_hex}\"\nrisk_classes = [{}]\n",
+                 [[reviewer]]\nname = \"{DEMO_REVIEWER}\"\npublic_key = \"{reviewer_key_hex}\"\nrisk_classes = [{}]\n\
+                 \n# Added by `airlock demo`: the submitter (the generating agent), its key generated for this run only.\n\
+                 [[submitter]]\nname = \"{DEMO_SUBMITTER}\"\npublic_key = \"{submitter_key_hex}\"\n",
                 quoted.join(", ")
             ));
         }
@@ -304,14 +310,29 @@ pub fn run(g: &Global, a: &DemoArgs) -> anyhow::Result<Verdict> {
         true,
         format!("{} ({})", key_path.display(), key_hex),
     );
-    let (policies, source_policy) = write_policies(g, &policies_dir, &key_hex)?;
+    let submitter_key_path = dir.join("demo-submitter.key");
+    let submitter_key = promotion::attest::generate_key()?;
+    promotion::attest::write_key_file(&submitter_key_path, &submitter_key)?;
+    let submitter_hex = promotion::attest::key_hex(&submitter_key.verifying_key());
+    d.step(
+        "submitter keygen",
+        "written",
+        "written",
+        true,
+        format!(
+            "{} ({}, submitter `{DEMO_SUBMITTER}`)",
+            submitter_key_path.display(),
+            submitter_hex
+        ),
+    );
+    let (policies, source_policy) = write_policies(g, &policies_dir, &key_hex, &submitter_hex)?;
     d.step(
         "policies",
         "valid",
         "valid",
         true,
         format!(
-            "{} ({} + reviewer `{DEMO_REVIEWER}`)",
+            "{} ({} + reviewer `{DEMO_REVIEWER}` + submitter `{DEMO_SUBMITTER}`)",
             policies_dir.display(),
             if g.policies.is_some() {
                 "--policies"
@@ -320,11 +341,9 @@ pub fn run(g: &Global, a: &DemoArgs) -> anyhow::Result<Verdict> {
             }
         ),
     );
-    let ctx = promotion::SubmitContext {
-        policies: &policies,
-        source_policy: &source_policy,
-        actor: DEMO_SUBMITTER.to_owned(),
-    };
+    let submitter = promotion::Submitter::authenticate(&policies, submitter_key)
+        .map_err(|r| anyhow::anyhow!("the demo submitter is not registered: {r}"))?;
+    let ctx = promotion::SubmitContext::new(&policies, &source_policy, &submitter);
     let now = promotion::approval::now_utc();
     let expires_at = promotion::approval::parse_expiry("2h", now)?;
     let approve = |digest: &str, store: &promotion::Store| {
@@ -591,6 +610,7 @@ pub fn run(g: &Global, a: &DemoArgs) -> anyhow::Result<Verdict> {
         store: store_path,
         policies: policies_dir,
         reviewer_key: key_path,
+        submitter_key: submitter_key_path,
         review_card: Some(card_path.clone()),
         candidate_digest: cand_digest.clone(),
         baseline_digest: base_digest.clone(),

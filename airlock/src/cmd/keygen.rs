@@ -1,4 +1,5 @@
-//! `airlock keygen --out FILE`: a new ed25519 key for a reviewer (private file, mode 0600);
+//! `airlock keygen --out FILE`: a new ed25519 key for a reviewer or a submitter (private file,
+//! mode 0600);
 //! prints the public key to register in `policies/authority.toml`.
 
 use std::path::PathBuf;
@@ -30,8 +31,8 @@ pub fn run(g: &Global, a: &KeygenArgs) -> anyhow::Result<Verdict> {
         }))?;
     } else {
         outln!("{public_hex}");
-        eprintln!(
-            "airlock: private key written to `{}` (mode 0600); register the public key above as a [[reviewer]] in authority.toml",
+        errln!(
+            "airlock: private key written to `{}` (mode 0600); register the public key above as a [[reviewer]] or a [[submitter]] in authority.toml",
             a.out.display()
         );
     }

@@ -89,7 +89,7 @@ pub fn module_bytes_or_refuse(
                     "detail": detail,
                 }))?;
             }
-            eprintln!(
+            errln!(
                 "airlock: refused: {}: `{}`: {detail}",
                 analysis::Code::ModuleTooLarge.as_str(),
                 path.display()
@@ -136,9 +136,22 @@ pub fn load_policies(g: &Global) -> anyhow::Result<policy::Policies> {
     }
 }
 
-/// Prints `value` as one JSON document on stdout.
+/// Prints `value` as one JSON document on stdout. serde_json escapes C0 controls; the other
+/// characters the sanitizer escapes (DEL, C1, bidi overrides) can only occur inside strings and
+/// are written as JSON `\uXXXX` escapes, so the document stays valid and terminal-safe.
 pub fn print_json(value: &serde_json::Value) -> anyhow::Result<()> {
     let text = serde_json::to_string_pretty(value).context("cannot encode report")?;
-    outln!("{text}");
+    let mut out = String::with_capacity(text.len() + 1);
+    for c in text.chars() {
+        if c != '\n' && promotion::sanitize::is_unsafe_char(c) {
+            for unit in c.encode_utf16(&mut [0; 2]) {
+                out.push_str(&format!("\\u{unit:04x}"));
+            }
+        } else {
+            out.push(c);
+        }
+    }
+    out.push('\n');
+    crate::stdout_raw(&out);
     Ok(())
 }

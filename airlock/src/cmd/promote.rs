@@ -71,6 +71,6 @@ pub fn refused(
             "reason": r.message,
         }))?;
     }
-    eprintln!("airlock: refused: {r}");
+    errln!("airlock: refused: {r}");
     Ok(Verdict::Fail)
 }

@@ -1,5 +1,6 @@
-//! `airlock submit SOURCE --skill NAME@VERSION [--store DIR]`: take a module or a guest crate
-//! into the proposal store, run the intake gates and then the automated gates
+//! `airlock submit SOURCE --skill NAME@VERSION --key FILE [--store DIR]`: take a module or a
+//! guest crate into the proposal store, signed by the submitter's key (registered as a
+//! `[[submitter]]` in `authority.toml`), run the intake gates and then the automated gates
 //! (`gates::GATES`); `{digest, status, gates}`.
 
 use std::path::PathBuf;
@@ -19,6 +20,11 @@ pub struct SubmitArgs {
     /// The skill this candidate proposes, `NAME@VERSION`.
     #[arg(long, value_name = "NAME@VERSION")]
     pub skill: String,
+    /// The submitter's key file (from `airlock keygen`, registered as a `[[submitter]]` in
+    /// authority.toml): the submission is signed with it and its registered owner is the
+    /// submitter.
+    #[arg(long, value_name = "FILE", env = "AIRLOCK_SUBMITTER_KEY")]
+    pub key: Option<PathBuf>,
     #[command(flatten)]
     pub store: super::StoreArg,
     /// Held-out corpus of the replay gates [default: `corpus/held-out`, else the checkout the
@@ -48,11 +54,17 @@ pub fn run(g: &Global, a: &SubmitArgs) -> anyhow::Result<Verdict> {
         Some(dir) => promotion::SourcePolicy::load(dir).context("invalid guest policy")?,
         None => promotion::SourcePolicy::builtin(),
     };
-    let ctx = promotion::SubmitContext {
-        policies: &policies,
-        source_policy: &source_policy,
-        actor: promotion::default_actor(),
+    let Some(key_path) = &a.key else {
+        anyhow::bail!(
+            "a submission must be signed: give the submitter's key with `--key FILE` (or AIRLOCK_SUBMITTER_KEY)"
+        );
     };
+    let key = promotion::attest::read_key_file(key_path)?;
+    let submitter = match promotion::Submitter::authenticate(&policies, key) {
+        Ok(s) => s,
+        Err(r) => return super::promote::refused(g, "submitted", &r),
+    };
+    let ctx = promotion::SubmitContext::new(&policies, &source_policy, &submitter);
     let inputs = gates::Inputs {
         corpus: a
             .corpus
@@ -72,6 +84,7 @@ pub fn run(g: &Global, a: &SubmitArgs) -> anyhow::Result<Verdict> {
             "digest": s.digest,
             "status": s.status,
             "skill": skill.id(),
+            "submitter": submitter.name(),
             "gates": s.gates,
             "manifest_digest": s.recorded.as_ref().map(|r| &r.candidate.manifest_digest),
             "reference": s.recorded.as_ref().map(|r| &r.candidate.reference),
@@ -84,9 +97,10 @@ pub fn run(g: &Global, a: &SubmitArgs) -> anyhow::Result<Verdict> {
         }))?;
     } else {
         outln!(
-            "submit    {} {}",
+            "submit    {} {} by {}",
             skill.id(),
-            s.digest.as_deref().unwrap_or("(no module)")
+            s.digest.as_deref().unwrap_or("(no module)"),
+            submitter.name()
         );
         for r in &s.gates {
             outln!("gate      {:<22} {}", r.gate.name, r.verdict.as_str());
@@ -122,7 +136,7 @@ pub fn run(g: &Global, a: &SubmitArgs) -> anyhow::Result<Verdict> {
         }
     }
     if let Some(cause) = &s.cause {
-        eprintln!("airlock: rejected: {cause}");
+        errln!("airlock: rejected: {cause}");
     }
     Ok(match s.status {
         promotion::Status::AwaitingReview => Verdict::Pass,

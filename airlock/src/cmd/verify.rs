@@ -21,9 +21,10 @@ pub fn run(g: &Global, a: &VerifyArgs) -> anyhow::Result<Verdict> {
         super::print_json(&serde_json::to_value(&r)?)?;
     } else {
         outln!(
-            "verify    {} blobs, {} candidates, {} receipts, {} attestations, {} approvals, {} registry entries",
+            "verify    {} blobs, {} candidates, {} submissions, {} receipts, {} attestations, {} approvals, {} registry entries",
             r.blobs,
             r.candidates,
+            r.submissions,
             r.receipts,
             r.attestations,
             r.approvals,
@@ -44,7 +45,7 @@ pub fn run(g: &Global, a: &VerifyArgs) -> anyhow::Result<Verdict> {
         outln!("{}", if r.ok { "verified" } else { "NOT verified" });
     }
     if let Some(p) = &r.first_bad {
-        eprintln!("airlock: verify: first bad: {p}");
+        errln!("airlock: verify: first bad: {p}");
     }
     Ok(if r.ok { Verdict::Pass } else { Verdict::Fail })
 }

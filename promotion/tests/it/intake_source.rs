@@ -115,9 +115,21 @@ fn crate_without_forbid_unsafe_is_refused() {
         .iter()
         .find(|g| g.gate.name == "forbid-unsafe")
         .unwrap();
-    assert_eq!(g.findings.len(), 1);
-    assert_eq!(g.findings[0].code, "unsafe-not-forbidden");
+    let got: Vec<&str> = g.findings.iter().map(|f| f.code.as_str()).collect();
+    assert_eq!(
+        got,
+        ["unsafe-not-forbidden", "unsafe-token"],
+        "{:?}",
+        g.findings
+    );
     assert!(g.findings[0].message.contains("src/main.rs"));
+    // The token names its file and line (line 6: `let y = unsafe { … }`), not the comment's.
+    assert!(
+        g.findings[1].message.contains("`src/main.rs:6`"),
+        "{}",
+        g.findings[1].message
+    );
+    assert_eq!(g.facts["unsafe_tokens"], 1);
 }
 
 #[test]

@@ -61,9 +61,10 @@ fn candidate_is_a_wasm_artifact_with_receipts_as_referrers() {
     let entries = index["manifests"].as_array().unwrap();
     assert_eq!(
         entries.len(),
-        3,
-        "candidate + one receipt + its signed attestation"
+        4,
+        "candidate + one receipt + its signed attestation + the signed submission"
     );
+    assert_eq!(entries[3]["annotations"]["dev.airlock.kind"], "submission");
     let cand = &entries[0];
     assert_eq!(cand["digest"], r.candidate.manifest_digest.as_str());
     assert_eq!(
@@ -180,8 +181,9 @@ fn two_concurrent_writers_are_both_recorded() {
         }
     });
     let index = assert_layout_valid(&store_path);
-    // Each of the 8 candidates carries one receipt and one signed attestation.
-    assert_eq!(index["manifests"].as_array().unwrap().len(), 24);
+    // Each of the 8 candidates carries one receipt, one signed attestation and its signed
+    // submission.
+    assert_eq!(index["manifests"].as_array().unwrap().len(), 32);
     let store = Store::open(&store_path).unwrap();
     let mut ids: Vec<String> = store
         .candidates()

@@ -1,6 +1,7 @@
 //! Integration tests of the proposal store and the intake gates.
 
 mod intake_bundled;
+mod intake_jail;
 mod intake_skopeo;
 mod intake_source;
 mod intake_store;
@@ -9,14 +10,56 @@ mod review;
 
 use std::path::{Path, PathBuf};
 
-use promotion::{SkillId, SourcePolicy, Submission, SubmitContext};
+use promotion::{SkillId, SourcePolicy, Submission, SubmitContext, Submitter};
 
-/// Built-in policies, shared by the tests.
-pub fn policies() -> policy::Policies {
-    policy::Policies::builtin().unwrap()
+fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
 }
 
-/// Submits `source` as `skill` into `store` with the built-in policies.
+/// The built-in policies plus the test-only demo reviewer and test submitters
+/// (`tests/fixtures/submitters`), shared by the tests.
+pub fn policies() -> policy::Policies {
+    policies_with_authority("")
+}
+
+/// [`policies`] with `extra` appended to `authority.toml`.
+pub fn policies_with_authority(extra: &str) -> policy::Policies {
+    let fixture = |rel: &str| std::fs::read_to_string(repo().join(rel)).unwrap();
+    let sources: Vec<(&str, String)> = policy::Policies::builtin_sources()
+        .iter()
+        .map(|(n, t)| {
+            let t = if *n == "authority.toml" {
+                format!(
+                    "{t}\n{}\n{}\n{extra}",
+                    fixture("promotion/tests/fixtures/reviewers/demo-reviewer.toml"),
+                    fixture("promotion/tests/fixtures/submitters/submitters.toml")
+                )
+            } else {
+                (*t).to_owned()
+            };
+            (*n, t)
+        })
+        .collect();
+    policy::Policies::from_sources("test", &sources).unwrap()
+}
+
+/// The test key of `name` (`agent-7`, `agent-8` or `demo-reviewer`). The fixture files are
+/// world-readable in a checkout, so they are parsed, not read as private key files.
+pub fn test_key(name: &str) -> ed25519_dalek::SigningKey {
+    let rel = if name == "demo-reviewer" {
+        "promotion/tests/fixtures/reviewers/demo-reviewer.key".to_owned()
+    } else {
+        format!("promotion/tests/fixtures/submitters/{name}.key")
+    };
+    promotion::attest::parse_key_file(&std::fs::read(repo().join(rel)).unwrap()).unwrap()
+}
+
+/// The authenticated test submitter `name` under `p`.
+pub fn submitter(p: &policy::Policies, name: &str) -> Submitter {
+    Submitter::authenticate(p, test_key(name)).unwrap()
+}
+
+/// Submits `source` as `skill` into `store` with [`policies`], signed by `agent-7`.
 pub fn submit(
     store: &Path,
     source: &Path,
@@ -24,11 +67,8 @@ pub fn submit(
 ) -> Result<Submission, promotion::PromotionError> {
     let p = policies();
     let sp = SourcePolicy::builtin();
-    let ctx = SubmitContext {
-        policies: &p,
-        source_policy: &sp,
-        actor: "test".to_owned(),
-    };
+    let who = submitter(&p, "agent-7");
+    let ctx = SubmitContext::new(&p, &sp, &who);
     promotion::submit(store, source, &SkillId::parse(skill)?, &ctx)
 }
 

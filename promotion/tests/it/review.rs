@@ -28,35 +28,17 @@ fn repo() -> PathBuf {
 }
 
 fn demo_key() -> SigningKey {
-    attest::read_key_file(&repo().join("promotion/tests/fixtures/reviewers/demo-reviewer.key"))
-        .unwrap()
+    crate::test_key("demo-reviewer")
 }
 
-/// The repository's policies plus the test-only demo reviewer.
+/// The repository's policies plus the test-only demo reviewer and submitters.
 fn policies() -> policy::Policies {
-    policies_with_authority("")
+    crate::policies()
 }
 
-/// The repository's policies with `authority.toml` replaced.
+/// [`policies`] with `extra` appended to `authority.toml`.
 fn policies_with_authority(extra: &str) -> policy::Policies {
-    let read = |n: &str| std::fs::read_to_string(repo().join("policies").join(n)).unwrap();
-    let sources: Vec<(&str, String)> = policy::FILES
-        .iter()
-        .map(|n| {
-            let t = read(n);
-            let t = if *n == "authority.toml" {
-                let demo = std::fs::read_to_string(
-                    repo().join("promotion/tests/fixtures/reviewers/demo-reviewer.toml"),
-                )
-                .unwrap();
-                format!("{t}\n{demo}\n{extra}")
-            } else {
-                t
-            };
-            (*n, t)
-        })
-        .collect();
-    policy::Policies::from_sources("test", &sources).unwrap()
+    crate::policies_with_authority(extra)
 }
 
 struct Fixture {
@@ -124,6 +106,16 @@ fn candidate_with(
         .store
         .record_candidate(module, name, version, status, actor, &rs)
         .unwrap();
+    // Signed by the actor's own test key, as `submit` does.
+    let who = crate::submitter(&policies(), actor);
+    promotion::submitter::attach_submission(
+        &f.store,
+        &rec.candidate,
+        &who,
+        "module",
+        &sha256(module),
+    )
+    .unwrap();
     if sign {
         let a = attest::attest_candidate(&f.store, &rec.candidate.manifest_digest).unwrap();
         assert_eq!(a.len(), rs.len());
