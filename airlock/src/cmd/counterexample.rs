@@ -107,7 +107,7 @@ pub fn run(g: &Global, a: &CounterexampleArgs) -> anyhow::Result<Verdict> {
         }
     }
     if saved.is_empty() {
-        eprintln!(
+        errln!(
             "airlock: module passes the selected checkpoint(s) of `{}`: nothing saved",
             a.episode
         );

@@ -131,7 +131,7 @@ pub fn run(g: &Global, a: &ReplayArgs) -> anyhow::Result<Verdict> {
 fn load_corpus(dir: &Path, policies: &policy::Policies) -> anyhow::Result<Corpus> {
     Corpus::load(dir, policies).map_err(|e| {
         for l in e.lint_errors().iter().skip(1) {
-            eprintln!("airlock: {l}");
+            errln!("airlock: {l}");
         }
         anyhow::Error::new(e).context(format!("invalid corpus `{}`", dir.display()))
     })
@@ -165,7 +165,7 @@ fn finish(
         print_summary(report)?;
     }
     if !report.all_passed() {
-        eprintln!(
+        errln!(
             "airlock: {} of {} checkpoints failed in: {}",
             report.failed,
             report.checkpoints,
