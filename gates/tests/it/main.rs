@@ -36,14 +36,35 @@ fn inputs() -> gates::Inputs {
     }
 }
 
+/// The built-in policies plus the test submitters (`promotion/tests/fixtures/submitters`).
+fn policies() -> policy::Policies {
+    let extra =
+        std::fs::read_to_string(root().join("promotion/tests/fixtures/submitters/submitters.toml"))
+            .unwrap();
+    let sources: Vec<(&str, String)> = policy::Policies::builtin_sources()
+        .iter()
+        .map(|(n, t)| {
+            let t = if *n == "authority.toml" {
+                format!("{t}\n{extra}")
+            } else {
+                (*t).to_owned()
+            };
+            (*n, t)
+        })
+        .collect();
+    policy::Policies::from_sources("test", &sources).unwrap()
+}
+
 fn submit(store: &Path, module: &Path, skill: &str, inputs: &gates::Inputs) -> gates::Submission {
-    let policies = policy::Policies::builtin().unwrap();
+    let policies = policies();
     let source_policy = SourcePolicy::builtin();
-    let ctx = SubmitContext {
-        policies: &policies,
-        source_policy: &source_policy,
-        actor: "gates-test".to_owned(),
-    };
+    // The test submitter's key (committed, world-readable: parsed, not read as a private key).
+    let key = promotion::attest::parse_key_file(
+        &std::fs::read(root().join("promotion/tests/fixtures/submitters/agent-7.key")).unwrap(),
+    )
+    .unwrap();
+    let submitter = promotion::Submitter::authenticate(&policies, key).unwrap();
+    let ctx = SubmitContext::new(&policies, &source_policy, &submitter);
     gates::submit(store, module, &SkillId::parse(skill).unwrap(), &ctx, inputs).unwrap()
 }
 
@@ -59,7 +80,7 @@ fn codes(r: &Receipt) -> Vec<&str> {
 }
 
 fn verify(store: &Path) {
-    let policies = policy::Policies::builtin().unwrap();
+    let policies = policies();
     let report =
         promotion::verify::verify(&promotion::Store::open(store).unwrap(), &policies).unwrap();
     assert!(report.ok, "verify: {:?}", report.problems);
