@@ -25,6 +25,7 @@ struct Fx {
     store: Store,
     policies: policy::Policies,
     key: ed25519_dalek::SigningKey,
+    submitter: promotion::Submitter,
 }
 
 /// A fresh store and the built-in policies plus a reviewer whose key is generated here.
@@ -32,13 +33,15 @@ fn fx() -> Fx {
     let dir = tempfile::tempdir().unwrap();
     let store = Store::open_or_init(&dir.path().join("store")).unwrap();
     let key = attest::generate_key().unwrap();
+    let submitter_key = attest::generate_key().unwrap();
     let sources: Vec<(&str, String)> = policy::Policies::builtin_sources()
         .iter()
         .map(|(n, t)| {
             let t = if *n == "authority.toml" {
                 format!(
-                    "{t}\n[[reviewer]]\nname = \"rev\"\npublic_key = \"{}\"\nrisk_classes = [\"observe\", \"free_motion\", \"contact_bounded\"]\n",
-                    attest::key_hex(&key.verifying_key())
+                    "{t}\n[[reviewer]]\nname = \"rev\"\npublic_key = \"{}\"\nrisk_classes = [\"observe\", \"free_motion\", \"contact_bounded\"]\n\n[[submitter]]\nname = \"{SUBMITTER}\"\npublic_key = \"{}\"\n",
+                    attest::key_hex(&key.verifying_key()),
+                    attest::key_hex(&submitter_key.verifying_key())
                 )
             } else {
                 (*t).to_owned()
@@ -47,11 +50,13 @@ fn fx() -> Fx {
         })
         .collect();
     let policies = policy::Policies::from_sources("test", &sources).unwrap();
+    let submitter = promotion::Submitter::authenticate(&policies, submitter_key).unwrap();
     Fx {
         _dir: dir,
         store,
         policies,
         key,
+        submitter,
     }
 }
 
@@ -136,6 +141,14 @@ fn record(f: &Fx, module: &[u8], id: &str, receipts: &[Receipt], reports: &[&Rep
         .store
         .record_candidate(module, name, version, status, SUBMITTER, receipts)
         .unwrap();
+    promotion::submitter::attach_submission(
+        &f.store,
+        &rec.candidate,
+        &f.submitter,
+        "module",
+        &sha256(module),
+    )
+    .unwrap();
     attest::attest_candidate(&f.store, &rec.candidate.manifest_digest).unwrap();
     for r in reports {
         f.store
