@@ -29,14 +29,34 @@ fn guest(name: &str) -> PathBuf {
     p
 }
 
+/// The built-in policies plus the test submitters, and the `agent-7` key (mode 0600), in a
+/// directory made once per test process: every submission is signed by a registered submitter.
+fn test_identity() -> &'static (PathBuf, PathBuf) {
+    static ID: std::sync::OnceLock<(PathBuf, PathBuf)> = std::sync::OnceLock::new();
+    ID.get_or_init(|| {
+        let dir = std::env::temp_dir().join(format!("airlock-e2e-{}", std::process::id()));
+        let policies = dir.join("policies");
+        std::fs::create_dir_all(&policies).unwrap();
+        for e in std::fs::read_dir(root().join("policies")).unwrap() {
+            let p = e.unwrap().path();
+            std::fs::copy(&p, policies.join(p.file_name().unwrap())).unwrap();
+        }
+        let fixtures = root().join("promotion/tests/fixtures/submitters");
+        let authority = policies.join("authority.toml");
+        let text = std::fs::read_to_string(&authority).unwrap()
+            + "\n"
+            + &std::fs::read_to_string(fixtures.join("submitters.toml")).unwrap();
+        std::fs::write(&authority, text).unwrap();
+        let key = dir.join("agent-7.key");
+        std::fs::copy(fixtures.join("agent-7.key"), &key).unwrap();
+        std::fs::set_permissions(&key, std::os::unix::fs::PermissionsExt::from_mode(0o600))
+            .unwrap();
+        (policies, key)
+    })
+}
+
 fn airlock(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_airlock"))
-        .args(args)
-        .current_dir(root())
-        .env_remove("AIRLOCK_POLICIES")
-        .env_remove("AIRLOCK_STORE")
-        .output()
-        .expect("spawn airlock")
+    airlock_in(&root(), args)
 }
 
 fn status(o: &Output) -> i32 {
@@ -357,11 +377,14 @@ fn submit_echo_is_rejected_by_the_gates_and_bad_input_is_refused() {
 }
 
 fn airlock_in(dir: &Path, args: &[&str]) -> Output {
+    let (policies, key) = test_identity();
     Command::new(env!("CARGO_BIN_EXE_airlock"))
         .args(args)
         .current_dir(dir)
-        .env_remove("AIRLOCK_POLICIES")
+        .env("AIRLOCK_POLICIES", policies)
+        .env("AIRLOCK_SUBMITTER_KEY", key)
         .env_remove("AIRLOCK_STORE")
+        .env_remove("AIRLOCK_ACTOR")
         .output()
         .expect("spawn airlock")
 }
