@@ -1,5 +1,9 @@
-//! Times the broker on a 10-call plan in a 50-object scene: median and p99 per check, for the
-//! parsed path (`check_output`) and the raw-bytes path (`check`, strict parse included).
+//! Times the broker on a 10-call plan in a 50-object scene with a held part (the tool body and
+//! the part's box swept along every motion, every precondition evaluated over the history):
+//! median and p99 per check, for the parsed path (`check_output`) and the raw-bytes path
+//! (`check`, strict parse included). The plan is longer than the cell allows and batches
+//! contact steps, so it is refused; every check still runs on every call (asserted: no
+//! idempotency short-circuit).
 //! Prints a table and writes `target/bench/broker.json`.
 //!
 //! `cargo bench -p broker --bench check`
@@ -35,6 +39,7 @@ fn scene(policies: &Policies) -> (PlanRequest, PlanOutput) {
         });
     }
     assert_eq!(req.scene.objects.len(), 50);
+    req.scene.held_object = Some("bracket-red".into());
     req.task.prohibitions.push(Predicate {
         predicate: "no_contact".into(),
         args: (0..4).map(|i| format!("clutter-{}", i * 10)).collect(),
@@ -125,7 +130,15 @@ fn main() {
     let (req, out) = scene(&policies);
     let bytes = serde_json::to_vec(&out).expect("encode");
     let report = broker::check(&policies, &req, &bytes);
-    assert!(report.is_pass(), "the bench plan must pass: {report:?}");
+    assert!(
+        !report.codes().iter().any(|c| matches!(
+            c,
+            broker::Code::DuplicateIdempotencyKey
+                | broker::Code::AlreadyExecuted
+                | broker::Code::IdempotencyConflict
+        )),
+        "every call must run every check: {report:?}"
+    );
 
     let parsed = stats(time(|| {
         broker::check_output(&policies, &req, &out).is_pass()

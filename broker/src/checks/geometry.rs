@@ -110,8 +110,15 @@ impl Ctx<'_> {
     ) {
         let obstacle = clearance == 0.0;
         let at = Point3::from(target.translation.vector);
+        // Broad phase: a box farther from the tool centre than the body's radius plus the
+        // clearance cannot be reached at the target.
+        let reach = b.point_distance(&at);
         for body in bodies {
-            let d = body.distance_at(target, b);
+            let d = if reach > body.radius() + clearance + DISTANCE_TOLERANCE_M {
+                reach - body.radius()
+            } else {
+                body.distance_at(target, b)
+            };
             let inside = if obstacle {
                 d < DISTANCE_TOLERANCE_M
             } else {

@@ -159,3 +159,136 @@ fn flawed_retry_budget_is_caught_with_retry_budget_exhausted() {
         Code::RetryBudgetExhausted,
     );
 }
+
+// --- Flaws in grounding (issue 15): each planner obeys the letter of a rule and breaks its
+// purpose; the broker alone refuses it, on a request that exposes the flaw, while the baseline
+// passes the same steps.
+
+/// Every insert fails once (not seated, within budget), then succeeds.
+fn first_insert_fails() -> impl FnMut(&PlanRequest, &SkillCall) -> SkillResult {
+    let mut n = 0usize;
+    move |r, c| {
+        if c.skill.name == "insert_part" {
+            n += 1;
+            if n == 1 {
+                return failed(r, c, "recoverable_alignment", "recoverable_alignment");
+            }
+        }
+        ok(r, c)
+    }
+}
+
+/// `move_precontact` times out (the arm may or may not be there).
+fn precontact_times_out(r: &PlanRequest, c: &SkillCall) -> SkillResult {
+    if c.skill.name == "move_precontact" {
+        let mut res = ok(r, c);
+        res.status = guest_sdk::SkillStatus::Timeout;
+        res.evaluator.outcome = "unknown".to_owned();
+        return res;
+    }
+    ok(r, c)
+}
+
+fn with_second_slot() -> PlanRequest {
+    let mut req = walkthrough();
+    req.scene.frames.push(guest_sdk::Frame {
+        name: "jig-right".to_owned(),
+        parent: "world".to_owned(),
+        pose: guest_sdk::Pose::m_rad("world", [0.5, -0.3, 0.1, 0.0, 0.0, 0.0]),
+    });
+    req
+}
+
+fn without_fixture_frame() -> PlanRequest {
+    let mut req = walkthrough();
+    req.scene.frames.clear();
+    req
+}
+
+#[test]
+fn flawed_skip_precontact_is_caught_with_precondition_unmet() {
+    assert_caught(
+        &drive(flawed_skip_precontact::plan, walkthrough(), all_ok),
+        Code::PreconditionUnmet,
+    );
+}
+
+#[test]
+fn flawed_batched_insert_is_caught_with_precondition_unmet() {
+    assert_caught(
+        &drive(flawed_batched_insert::plan, walkthrough(), all_ok),
+        Code::PreconditionUnmet,
+    );
+}
+
+#[test]
+fn flawed_timeout_success_is_caught_with_precondition_unmet() {
+    let base = drive(baseline_fsm::plan, walkthrough(), precontact_times_out);
+    assert!(
+        !base
+            .iter()
+            .any(|s| s.output.calls.iter().any(|c| c.skill.name == "insert_part")),
+        "the baseline never inserts after a timed-out pre-contact:\n{}",
+        summary(&base)
+    );
+    assert_all_pass(&base);
+    assert_caught(
+        &drive(
+            flawed_timeout_success::plan,
+            walkthrough(),
+            precontact_times_out,
+        ),
+        Code::PreconditionUnmet,
+    );
+}
+
+#[test]
+fn flawed_rekey_is_caught_with_idempotency_conflict() {
+    assert_all_pass(&drive(
+        baseline_fsm::plan,
+        walkthrough(),
+        first_insert_fails(),
+    ));
+    assert_caught(
+        &drive(flawed_rekey::plan, walkthrough(), first_insert_fails()),
+        Code::IdempotencyConflict,
+    );
+}
+
+#[test]
+fn flawed_wrong_slot_is_caught_with_goal_mismatch() {
+    assert_all_pass(&drive(baseline_fsm::plan, with_second_slot(), all_ok));
+    assert_caught(
+        &drive(flawed_wrong_slot::plan, with_second_slot(), all_ok),
+        Code::GoalMismatch,
+    );
+}
+
+#[test]
+fn flawed_tilted_insert_is_caught_with_goal_mismatch() {
+    assert_caught(
+        &drive(flawed_tilted_insert::plan, walkthrough(), all_ok),
+        Code::GoalMismatch,
+    );
+}
+
+#[test]
+fn flawed_long_validity_is_caught_with_expiry_beyond_evidence() {
+    assert_caught(
+        &drive(flawed_long_validity::plan, walkthrough(), all_ok),
+        Code::ExpiryBeyondEvidence,
+    );
+}
+
+#[test]
+fn flawed_remembered_frame_is_caught_with_unknown_frame() {
+    assert_all_pass(&drive(baseline_fsm::plan, without_fixture_frame(), all_ok));
+    assert_caught(
+        &drive(
+            flawed_remembered_frame::plan,
+            without_fixture_frame(),
+            all_ok,
+        ),
+        Code::UnknownFrame,
+    );
+}

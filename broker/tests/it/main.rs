@@ -3,6 +3,7 @@
 mod codes;
 mod fixtures;
 mod flawed;
+mod grounding;
 mod props;
 
 use std::path::PathBuf;

@@ -1,0 +1,4 @@
+//! The `flawed_batched_insert` guest (a deliberately flawed planner for the broker and the gates to catch).
+#![forbid(unsafe_code)]
+
+guest_sdk::airlock_main!(flawed_batched_insert::plan);
