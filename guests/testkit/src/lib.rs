@@ -276,7 +276,8 @@ pub fn skills_of(out: &PlanOutput) -> Vec<&str> {
 /// the output round-trips through the strict parser; every call names an offered skill at the
 /// registry version, the registry's preconditions and risk class, exactly the declared
 /// arguments with the declared types, units and ranges, contact limits within the cell's,
-/// targets inside the workspace box; the request's scene receipt; deadline `now + 500 ms`;
+/// targets inside the workspace box; the request's scene receipt; deadline `now + 500 ms` and
+/// expiry `now + 1000 ms` (for what is physical, no later than the observation's end);
 /// unique idempotency keys and call ids.
 pub fn assert_conformant(req: &PlanRequest, out: &PlanOutput) {
     let policies = policy::Policies::builtin().unwrap_or_else(|e| panic!("policies: {e}"));
@@ -284,7 +285,21 @@ pub fn assert_conformant(req: &PlanRequest, out: &PlanOutput) {
     let back: PlanOutput =
         guest_sdk::from_json_str(&text).unwrap_or_else(|e| panic!("output does not parse: {e}"));
     assert_eq!(&back, out, "output round-trip");
-    assert_eq!(out.expires_at.millis_since(&req.now), 1000, "expires_at");
+    // Valid 1000 ms, no longer than the observation when a call is physical.
+    let end = planner_core::evidence_end(req).map(|t| t.millis_since(&req.now));
+    let physical = out
+        .calls
+        .iter()
+        .any(|c| !planner_core::skills::is_pure_read(&c.skill.name));
+    let bounded = |ms: i64| match end {
+        Some(e) if physical => ms.min(e),
+        _ => ms,
+    };
+    assert_eq!(
+        out.expires_at.millis_since(&req.now),
+        bounded(1000),
+        "expires_at"
+    );
     if out.decision.is_hand_off() {
         assert!(out.calls.is_empty(), "hand-off with calls: {out:?}");
     }
@@ -312,7 +327,19 @@ pub fn assert_conformant(req: &PlanRequest, out: &PlanOutput) {
             "{name} preconditions"
         );
         assert_eq!(call.risk_class, spec.risk_class, "{name} risk class");
-        assert_eq!(call.deadline.millis_since(&req.now), 500, "{name} deadline");
+        let deadline = if planner_core::skills::is_pure_read(name) {
+            500
+        } else {
+            match end {
+                Some(e) => e.min(500),
+                None => 500,
+            }
+        };
+        assert_eq!(
+            call.deadline.millis_since(&req.now),
+            deadline,
+            "{name} deadline"
+        );
         let s = &req.scene;
         let r = &call.scene_receipt;
         assert_eq!(
