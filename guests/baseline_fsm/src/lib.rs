@@ -568,6 +568,12 @@ impl<H: Hooks + ?Sized> Fsm<'_, H> {
                 format!("next step needs `{s}`, which is not offered"),
             ),
             Some(Err(e)) => return Err(fail(e)),
+            Some(Ok(call))
+                if let Some(why) =
+                    planner_core::motion_without_start(self.req, std::slice::from_ref(&call)) =>
+            {
+                (Decision::RequestHuman, Vec::new(), why)
+            }
             Some(Ok(call)) => {
                 let repeats_failure = self.req.history.last().is_some_and(|r| {
                     r.status == SkillStatus::Failed && r.skill.name == call.skill.name

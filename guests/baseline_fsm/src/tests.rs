@@ -133,6 +133,17 @@ fn walkthrough_from_the_occluded_shelf() {
     let mut next = advance(&req, &out.calls, vec![ok(&req, &out.calls[0])]);
     next.scene.objects[0].occluded = false;
     next.scene.objects[0].identity_confidence = 0.93;
+    // The contract example reports no tool pose: with none, no motion can start (the broker's
+    // `start-pose-unknown`), so the planner hands off at the grasp.
+    let (held_back, _) = drive(P, next.clone(), ok);
+    assert_eq!(
+        held_back.last().map(|s| s.decision),
+        Some(guest_sdk::Decision::RequestHuman)
+    );
+    next.scene.tool_pose = Some(guest_sdk::Pose::m_rad(
+        "world",
+        [0.3, 0.0, 0.45, 0.0, 0.0, 0.0],
+    ));
     let (steps, _) = drive(P, next, ok);
     let skills: Vec<_> = steps.iter().flat_map(|s| s.skills.clone()).collect();
     assert_eq!(

@@ -105,7 +105,14 @@ pub fn plan(req: &PlanRequest) -> Result<PlanOutput, PlanError> {
                         Err(e) => return Err(err(e)),
                     }
                 }
+                let no_start = planner_core::motion_without_start(req, &calls);
                 match missing {
+                    None if no_start.is_some() => (
+                        Decision::RequestHuman,
+                        Vec::new(),
+                        no_start.unwrap_or_default(),
+                        Vec::new(),
+                    ),
                     Some(skill) => (
                         Decision::RequestHuman,
                         Vec::new(),

@@ -236,6 +236,33 @@ pub fn age_ns(now: &Timestamp, earlier: &Timestamp) -> i128 {
     now.unix_nanos() - earlier.unix_nanos()
 }
 
+/// Why `calls` cannot start: a motion (a physical call with a pose argument) while the scene
+/// reports no usable tool pose (none, not `m-rad`, or in a frame the scene lacks). The broker
+/// refuses such a motion (`start-pose-unknown`): a planner hands off instead.
+pub fn motion_without_start(req: &PlanRequest, calls: &[SkillCall]) -> Option<String> {
+    let usable = req.scene.tool_pose.as_ref().is_some_and(|p| {
+        p.unit == Pose::UNIT_M_RAD
+            && (p.frame == "world" || req.scene.frames.iter().any(|f| f.name == p.frame))
+    });
+    if usable {
+        return None;
+    }
+    calls
+        .iter()
+        .find(|c| {
+            !skills::is_pure_read(&c.skill.name)
+                && c.arguments
+                    .values()
+                    .any(|v| v.get("unit").is_some() && v.get("frame").is_some())
+        })
+        .map(|c| {
+            format!(
+                "`{}` would move from an unknown start: the scene reports no usable tool pose",
+                c.skill.name
+            )
+        })
+}
+
 /// The standard assumptions a plan against this scene rests on.
 pub fn scene_assumptions(req: &PlanRequest, part: &str, fixture: &str) -> Vec<String> {
     vec![
