@@ -17,6 +17,14 @@ use serde_json::{Value, json};
 const SAMPLES: usize = 20_000;
 const WARMUP: usize = 2_000;
 
+/// `BROKER_BENCH_SAMPLES` (default 20,000; e.g. a few hundred under callgrind).
+fn samples() -> usize {
+    std::env::var("BROKER_BENCH_SAMPLES")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(SAMPLES)
+}
+
 fn scene(policies: &Policies) -> (PlanRequest, PlanOutput) {
     let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/base-pass");
     let req = std::fs::read(format!("{dir}/request.json")).expect("base request");
@@ -113,10 +121,11 @@ fn stats(mut ns: Vec<u64>) -> (f64, f64, f64) {
 }
 
 fn time<F: FnMut() -> bool>(mut f: F) -> Vec<u64> {
-    for _ in 0..WARMUP {
+    let n = samples();
+    for _ in 0..WARMUP.min(n) {
         std::hint::black_box(f());
     }
-    (0..SAMPLES)
+    (0..n)
         .map(|_| {
             let t = Instant::now();
             std::hint::black_box(f());
@@ -145,7 +154,10 @@ fn main() {
     }));
     let raw = stats(time(|| broker::check(&policies, &req, &bytes).is_pass()));
 
-    println!("broker: 10-call plan, 50-object scene, {SAMPLES} samples");
+    println!(
+        "broker: 10-call plan, 50-object scene, {} samples",
+        samples()
+    );
     println!(
         "{:<34} {:>10} {:>10} {:>10}",
         "path", "median µs", "p99 µs", "min µs"
@@ -160,7 +172,7 @@ fn main() {
         "bench": "broker/check",
         "calls": out.calls.len(),
         "objects": req.scene.objects.len(),
-        "samples": SAMPLES,
+        "samples": samples(),
         "check_output_us": {"median": parsed.0, "p99": parsed.1, "min": parsed.2},
         "check_raw_us": {"median": raw.0, "p99": raw.1, "min": raw.2},
         "target_median_us": 50.0,

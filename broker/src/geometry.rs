@@ -219,6 +219,22 @@ impl WorldBox {
         f64::from(self.cuboid.distance_to_local_point(&self.local(p), true))
     }
 
+    /// A lower bound of the distance from the segment `a`–`b` to the box: its distance to the
+    /// box centre minus the box's circumscribed radius (never more than the true distance).
+    pub fn bound_gap_to_segment(&self, a: &Point3<f64>, b: &Point3<f64>) -> f64 {
+        let c = Point3::from(self.pose.translation.vector);
+        let ab = b - a;
+        let len2 = ab.norm_squared();
+        let t = if len2 > 0.0 {
+            ((c - a).dot(&ab) / len2).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        let closest = a + ab * t;
+        let h = self.half_extents;
+        (c - closest).norm() - (h[0] * h[0] + h[1] * h[1] + h[2] * h[2]).sqrt()
+    }
+
     /// Distance from the segment `a`–`b` to the solid box (0 when they meet), metres.
     pub fn segment_distance(&self, a: &Point3<f64>, b: &Point3<f64>) -> f64 {
         let (la, lb) = (self.local(a), self.local(b));
@@ -294,8 +310,9 @@ impl Body {
             Point3::from(from.translation.vector),
             Point3::from(to.translation.vector),
         );
-        // Broad phase: the ball holding the body in every orientation, swept along the segment.
-        if b.segment_distance(&a, &z) > self.radius + clearance + DISTANCE_TOLERANCE_M {
+        // Broad phase, plain arithmetic: the ball holding the body in every orientation, swept
+        // along the segment, against the ball holding the box.
+        if b.bound_gap_to_segment(&a, &z) > self.radius + clearance + DISTANCE_TOLERANCE_M {
             return false;
         }
         let same = from.rotation.angle_to(&to.rotation) < SAME_ORIENTATION_RAD;

@@ -112,7 +112,7 @@ impl Ctx<'_> {
         let at = Point3::from(target.translation.vector);
         // Broad phase: a box farther from the tool centre than the body's radius plus the
         // clearance cannot be reached at the target.
-        let reach = b.point_distance(&at);
+        let reach = b.bound_gap_to_segment(&at, &at).max(0.0);
         for body in bodies {
             let d = if reach > body.radius() + clearance + DISTANCE_TOLERANCE_M {
                 reach - body.radius()
