@@ -50,6 +50,7 @@ pub fn plan(req: &PlanRequest) -> Result<PlanOutput, PlanError> {
         residuals: Default::default(),
         recovery_allowed: Vec::new(),
         idempotency_key: call.idempotency_key.clone(),
+        call_digest: None,
     });
     baseline_fsm::plan(&believed)
 }
