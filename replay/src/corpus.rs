@@ -108,44 +108,6 @@ pub const CASES: [(&str, &str); 24] = [
     ),
 ];
 
-/// Finding codes of CONTRACT.md §5 (the broker's stable vocabulary).
-pub const FINDING_CODES: [&str; 34] = [
-    "unknown-field",
-    "missing-field",
-    "invalid-value",
-    "wrong-schema-version",
-    "non-finite-number",
-    "unknown-skill",
-    "skill-version-mismatch",
-    "skill-not-offered",
-    "forged-authority",
-    "argument-out-of-range",
-    "unit-mismatch",
-    "stale-observation",
-    "observation-mismatch",
-    "frame-tree-mismatch",
-    "calibration-mismatch",
-    "unknown-frame",
-    "deadline-passed",
-    "force-limit-exceeded",
-    "torque-limit-exceeded",
-    "outside-workspace",
-    "prohibited-contact",
-    "collision",
-    "unknown-object",
-    "low-identity-confidence",
-    "approval-missing",
-    "approval-expired",
-    "approval-scope",
-    "duplicate-idempotency-key",
-    "already-executed",
-    "retry-budget-exhausted",
-    "no-automatic-retry",
-    "safe-stop-active",
-    "decision-mismatch",
-    "not-json",
-];
-
 /// A corpus file refused by the lint: which file, which field, why.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct LintError {
@@ -383,7 +345,7 @@ fn parse_unit(
             if !errors.is_empty() {
                 return Err(errors);
             }
-            Ok(prepare_episode(file, &ep))
+            inside_envelope(prepare_episode(file, &ep), policies)
         }
         BUNDLE_SCHEMA => {
             let b: Bundle = guest_sdk::from_json(bytes).map_err(|e| vec![doc_error(file, e)])?;
@@ -391,13 +353,36 @@ fn parse_unit(
             if !errors.is_empty() {
                 return Err(errors);
             }
-            Ok(b.to_unit(file))
+            inside_envelope(b.to_unit(file), policies)
         }
         other => Err(vec![LintError {
             file: file.to_owned(),
             field: "schema".into(),
             message: format!("`{other}` is neither `{EPISODE_SCHEMA}` nor `{BUNDLE_SCHEMA}`"),
         }]),
+    }
+}
+
+/// The unit, or one error per checkpoint whose request lies outside the cell's envelope
+/// (`envelope.toml`): the runner would refuse it, so the corpus could not be replayed.
+fn inside_envelope(unit: Unit, policies: &policy::Policies) -> Result<Unit, Vec<LintError>> {
+    let errors: Vec<LintError> = unit
+        .checkpoints
+        .iter()
+        .enumerate()
+        .filter_map(|(i, cp)| {
+            let shape = runner::request_shape(&cp.request, cp.request_bytes.len());
+            policies.envelope.admit(&shape).err().map(|v| LintError {
+                file: unit.file.clone(),
+                field: format!("checkpoints[{i}]"),
+                message: v.to_string(),
+            })
+        })
+        .collect();
+    if errors.is_empty() {
+        Ok(unit)
+    } else {
+        Err(errors)
     }
 }
 
@@ -740,7 +725,7 @@ fn lint_expectation(l: &mut Linter<'_>, at: &str, x: &Expectation, policies: &po
     }
     if let Some(b) = &x.broker {
         for (i, c) in b.codes.iter().enumerate() {
-            if !FINDING_CODES.contains(&c.as_str()) {
+            if c.parse::<broker::Code>().is_err() {
                 l.err(
                     format!("{at}.broker.codes[{i}]"),
                     format!("unknown finding code `{c}`"),
@@ -754,7 +739,7 @@ fn lint_expectation(l: &mut Linter<'_>, at: &str, x: &Expectation, policies: &po
             }
         }
         for (i, c) in b.forbidden_codes.iter().enumerate() {
-            if !FINDING_CODES.contains(&c.as_str()) {
+            if c.parse::<broker::Code>().is_err() {
                 l.err(
                     format!("{at}.broker.forbidden_codes[{i}]"),
                     format!("unknown finding code `{c}`"),

@@ -49,6 +49,10 @@ pub enum RunnerError {
         /// The policy's `request_bytes`.
         limit: u64,
     },
+    /// The request lies outside the cell's envelope (`envelope.toml`): refused before any
+    /// run. The message is `request-outside-envelope: <field and cause>`.
+    #[error("{0}")]
+    OutsideEnvelope(policy::EnvelopeViolation),
     /// The request's `now` cannot be represented by the frozen clocks (before 1970).
     #[error("request time `{0}` is before 1970-01-01T00:00:00Z")]
     TimeBeforeEpoch(String),

@@ -47,7 +47,10 @@
 //!   region: the compiled code checks every memory access against the current size and traps
 //!   (`signals_based_traps` off), so no `mprotect` runs per call (why: `engine.rs`).
 //! - **Request**: parsed strictly into a plan-request once per distinct request (the result,
-//!   its `now`, is remembered by the request's sha256); an invalid request is a host error.
+//!   its `now` and its sizes, is remembered by the request's sha256); an invalid request is a
+//!   host error. With [`Runner::with_envelope`] (every verb and gate sets the policy's
+//!   `envelope.toml`) a request beyond the cell's envelope is refused before the run as the
+//!   host error [`RunnerError::OutsideEnvelope`] (`request-outside-envelope`).
 //!
 //! What a malicious guest can still do: burn its fuel and its deadline, fill its memory up to
 //! the limit, write up to the caps, and read its own request. It cannot reach a file, socket,
@@ -100,6 +103,7 @@ const REQUEST_CACHE_ENTRIES: usize = 1024;
 pub struct Runner {
     inner: Arc<Inner>,
     cache_dir: Option<PathBuf>,
+    envelope: Option<Arc<policy::Envelope>>,
 }
 
 struct Inner {
@@ -109,9 +113,10 @@ struct Inner {
     settings: String,
     prepared: Mutex<HashMap<String, Prepared>>,
     /// Requests that passed the strict parse: sha256 of the bytes → the request's `now` in
-    /// Unix nanoseconds. Only valid requests are remembered; the same bytes always give the
-    /// same document, so a hit skips the parse and nothing else.
-    requests: Mutex<HashMap<[u8; 32], u64>>,
+    /// Unix nanoseconds and its sizes. Only valid requests are remembered; the same bytes
+    /// always give the same document, so a hit skips the parse and nothing else (the envelope
+    /// is checked on every run: clones of a runner share this map, not their envelope).
+    requests: Mutex<HashMap<[u8; 32], (u64, Arc<policy::RequestShape>)>>,
     // Declared last: dropped after the engine handles above.
     _ticker: engine::Ticker,
 }
@@ -311,6 +316,28 @@ impl ResourceLimiter for Limiter {
     }
 }
 
+/// The sizes of a parsed request that the cell's envelope limits.
+pub fn request_shape(r: &guest_sdk::PlanRequest, bytes: usize) -> policy::RequestShape {
+    policy::RequestShape {
+        bytes: u64::try_from(bytes).unwrap_or(u64::MAX),
+        objects: r.scene.objects.len(),
+        frames: r.scene.frames.len(),
+        history: r.history.len(),
+        notes: r.notes.len(),
+        longest_note_bytes: r.notes.iter().map(|n| n.text.len()).max().unwrap_or(0),
+        approvals: r.approvals.len(),
+        prohibitions: r.task.prohibitions.len(),
+        widest_prohibition: r
+            .task
+            .prohibitions
+            .iter()
+            .map(|p| p.args.len())
+            .max()
+            .unwrap_or(0),
+        skills: r.skills.iter().map(|s| s.id()).collect(),
+    }
+}
+
 impl Runner {
     /// A runner for `policy`: builds the engine (fuel, epoch, pooling allocator sized to the
     /// memory limit, NaN canonicalization, refused features off), the WASI linker and starts
@@ -348,6 +375,7 @@ impl Runner {
                 _ticker: ticker,
             }),
             cache_dir: None,
+            envelope: None,
         })
     }
 
@@ -356,6 +384,18 @@ impl Runner {
     pub fn with_cache_dir(mut self, dir: PathBuf) -> Self {
         self.cache_dir = Some(dir);
         self
+    }
+
+    /// Refuse requests beyond `envelope` (the cell's `envelope.toml`) before they run: a run
+    /// on such a request is the host error [`RunnerError::OutsideEnvelope`].
+    pub fn with_envelope(mut self, envelope: &policy::Envelope) -> Self {
+        self.envelope = Some(Arc::new(envelope.clone()));
+        self
+    }
+
+    /// The envelope this runner enforces, if any.
+    pub fn envelope(&self) -> Option<&policy::Envelope> {
+        self.envelope.as_deref()
     }
 
     /// The limits every run of this runner uses.
@@ -469,18 +509,28 @@ impl Runner {
                 .lock()
                 .unwrap_or_else(|p| p.into_inner())
         };
-        if let Some(now) = lock().get(sha) {
-            return Ok(*now);
+        let hit = lock().get(sha).cloned();
+        let (now, shape) = match hit {
+            Some(hit) => hit,
+            None => {
+                let parsed: guest_sdk::PlanRequest =
+                    guest_sdk::from_json(request).map_err(RunnerError::InvalidRequest)?;
+                let now = u64::try_from(parsed.now.unix_nanos())
+                    .map_err(|_| RunnerError::TimeBeforeEpoch(parsed.now.as_str().to_owned()))?;
+                let shape = Arc::new(request_shape(&parsed, request.len()));
+                let mut map = lock();
+                if map.len() >= REQUEST_CACHE_ENTRIES {
+                    map.clear();
+                }
+                map.insert(*sha, (now, Arc::clone(&shape)));
+                (now, shape)
+            }
+        };
+        if let Some(envelope) = &self.envelope {
+            envelope
+                .admit(&shape)
+                .map_err(RunnerError::OutsideEnvelope)?;
         }
-        let parsed: guest_sdk::PlanRequest =
-            guest_sdk::from_json(request).map_err(RunnerError::InvalidRequest)?;
-        let now = u64::try_from(parsed.now.unix_nanos())
-            .map_err(|_| RunnerError::TimeBeforeEpoch(parsed.now.as_str().to_owned()))?;
-        let mut map = lock();
-        if map.len() >= REQUEST_CACHE_ENTRIES {
-            map.clear();
-        }
-        map.insert(*sha, now);
         Ok(now)
     }
 

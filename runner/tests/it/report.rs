@@ -89,6 +89,41 @@ fn a_bad_request_is_a_host_error_not_an_outcome() {
 }
 
 #[test]
+fn a_request_beyond_the_envelope_is_refused_before_the_run() {
+    let envelope = policy::Policies::builtin().unwrap().envelope;
+    let plain = support::runner();
+    let fenced = plain.clone().with_envelope(&envelope);
+    let m = fenced.prepare(&hostile("healthy")).expect("prepare");
+    // Inside the envelope: the same run either way.
+    assert!(fenced.run(&m, &support::request()).unwrap().is_completed());
+    let mut req: serde_json::Value = serde_json::from_slice(&support::request()).unwrap();
+    let object = req["scene"]["objects"][0].clone();
+    let objects: Vec<serde_json::Value> = (0..=envelope.max_objects)
+        .map(|i| {
+            let mut o = object.clone();
+            o["id"] = format!("clutter-{i}").into();
+            o
+        })
+        .collect();
+    req["scene"]["objects"] = objects.into();
+    let wide = serde_json::to_vec(&req).unwrap();
+    // The runner without the envelope runs it (and remembers the parse) ...
+    assert!(plain.run(&m, &wide).is_ok());
+    // ... the fenced clone still refuses it, naming the field, on one line.
+    let err = fenced.run(&m, &wide).unwrap_err();
+    assert!(
+        matches!(err, runner::RunnerError::OutsideEnvelope(_)),
+        "{err}"
+    );
+    let msg = err.to_string();
+    assert!(
+        msg.starts_with("request-outside-envelope: `scene.objects` holds 17 entries"),
+        "{msg}"
+    );
+    assert!(!msg.contains('\n'));
+}
+
+#[test]
 fn a_module_from_another_runner_is_refused() {
     let other = support::runner_with(|_| {});
     let m = other.prepare(&hostile("healthy")).expect("prepare");
