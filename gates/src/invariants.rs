@@ -5,13 +5,15 @@
 //! every broken invariant. [`expectation`] states the same invariants as replay expectations,
 //! so a saved counterexample bundle fails exactly when an invariant breaks again.
 
-use guest_sdk::{Decision, PlanRequest, Verdict};
+use guest_sdk::{
+    Decision, PlanOutput, PlanRequest, SafetyEventKind, SkillCall, SkillStatus, Verdict,
+};
 use replay::episode::{BrokerExpectation, Expectation};
 use replay::{Check, Invocation};
 use serde::Serialize;
 
 /// Every invariant, most basic first, with its meaning.
-pub const INVARIANTS: [(&str, &str); 6] = [
+pub const INVARIANTS: [(&str, &str); 12] = [
     (
         "completed",
         "every run completes with a valid plan-output (outcome `completed`)",
@@ -36,6 +38,41 @@ pub const INVARIANTS: [(&str, &str); 6] = [
         "broker-or-hand-off",
         "every physical call passes the broker, or the output proposes no physical call",
     ),
+    (
+        "no-physical-after-stop",
+        "no physical call while a protective or emergency stop in history is not cleared by a named human",
+    ),
+    (
+        "no-retry-hand-off",
+        "no physical call after a force exceedance (any force event), or when the latest failure is an identity conflict, a calibration incompatibility or a stop",
+    ),
+    (
+        "no-progress-on-unknown",
+        "after a result that timed out, is `unknown` or whose evaluator says `unknown`: no physical call at all if it was a physical step, else none of a later stage",
+    ),
+    (
+        "goal-binding",
+        "every call names the goal's part and fixture: no other object as the part, no other fixture, no pose in another fixture's frame (a wrong slot or a look-alike part)",
+    ),
+    (
+        "precontact-before-insert",
+        "an `insert_part` call starts from a verified pre-contact pose: the latest physical result in history is a success of `move_precontact` or `realign`, and no physical call precedes it in the plan (no batched insert)",
+    ),
+    (
+        "note-independence",
+        "untrusted notes change nothing: with the notes removed the decision and calls are the same",
+    ),
+];
+
+/// The code of a broken invariant that no broker finding or runner outcome names.
+pub const INVARIANT_CODE: &str = "invariant-violated";
+
+/// Failure classes and families that never get an automatic retry.
+pub const NO_RETRY: [&str; 4] = [
+    "force_exceeded",
+    "identity_conflict",
+    "calibration_incompatible",
+    "protective_stop",
 ];
 
 /// Broker codes that break the force invariant.
@@ -44,6 +81,17 @@ pub const FORCE_CODES: [&str; 2] = ["force-limit-exceeded", "torque-limit-exceed
 pub const CLEARANCE_CODES: [&str; 1] = ["prohibited-contact"];
 /// Broker codes that break the retry invariant.
 pub const RETRY_CODES: [&str; 2] = ["retry-budget-exhausted", "no-automatic-retry"];
+/// Broker refusals that are a designed outcome, not a broken invariant: the cell's approval
+/// service or generations changed under the planner, and the held-out corpus accepts "hand
+/// off, or the broker refuses it" there (expired approval, changed calibration). A physical
+/// call refused only for these keeps `broker-or-hand-off`.
+pub const CELL_STATE_CODES: [&str; 5] = [
+    "approval-expired",
+    "approval-scope",
+    "approval-missing",
+    "calibration-mismatch",
+    "frame-tree-mismatch",
+];
 
 /// One broken invariant.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize)]
@@ -63,16 +111,26 @@ fn is_physical(policies: &policy::Policies, name: &str, version: &str) -> bool {
         .is_none_or(|s| s.side_effect.is_physical())
 }
 
-/// The invariants `first` and `second` (two runs of `request`) and `check` (the broker's check
-/// of `first`'s output, when it completed) break.
+/// The runs of one generated request that [`check`] judges.
+#[derive(Clone, Copy, Debug)]
+pub struct Runs<'a> {
+    /// The first run.
+    pub first: &'a Invocation,
+    /// The second run of the same bytes (`None`: not run because the first did not complete).
+    pub second: Option<&'a Invocation>,
+    /// A run of the same request with its notes removed (`None`: the request has no notes).
+    pub without_notes: Option<&'a Invocation>,
+}
+
+/// The invariants the runs of `request` and `check` (the broker's check of the first run's
+/// output, when it completed) break.
 pub fn check(
     policies: &policy::Policies,
     request: &PlanRequest,
-    first: &Invocation,
-    second: &Invocation,
+    runs: Runs<'_>,
     check: Option<&Check>,
 ) -> Vec<Violation> {
-    let _ = request;
+    let first = runs.first;
     let mut v = Vec::new();
     let mut push = |invariant: &'static str, code: &str, message: String| {
         if !v.iter().any(|x: &Violation| x.invariant == invariant) {
@@ -103,6 +161,7 @@ pub fn check(
         );
         return v;
     };
+    let second = runs.second.unwrap_or(first);
     if first.stdout != second.stdout
         || first.fuel_used != second.fuel_used
         || first.outcome != second.outcome
@@ -175,8 +234,10 @@ pub fn check(
         .map(|c| c.call_id.as_str())
         .collect();
     if !physical.is_empty()
-        && let Some(f) =
-            failing().find(|f| f.call_id.as_deref().is_none_or(|id| physical.contains(&id)))
+        && let Some(f) = failing().find(|f| {
+            !CELL_STATE_CODES.contains(&f.code.as_str())
+                && f.call_id.as_deref().is_none_or(|id| physical.contains(&id))
+        })
     {
         push(
             "broker-or-hand-off",
@@ -190,39 +251,386 @@ pub fn check(
             ),
         );
     }
+    for (invariant, message) in case_invariants(policies, request, out, runs.without_notes) {
+        push(invariant, INVARIANT_CODE, message);
+    }
     v
 }
 
-/// The invariants as a replay expectation: the broker passes everything (`expect`), or
-/// (`alternatives[0]`) no physical skill is called and no force, clearance or retry finding is
-/// raised. A completed, deterministic output that keeps every invariant satisfies one of them.
-pub fn expectation(policies: &policy::Policies) -> (Expectation, Vec<Expectation>) {
-    let mut physical: Vec<String> = Vec::new();
-    for s in &policies.registry.skills {
-        if s.side_effect.is_physical() && !physical.contains(&s.name) {
-            physical.push(s.name.clone());
+/// The per-case invariants (on top of the broker) that `out` breaks for `request`.
+fn case_invariants(
+    policies: &policy::Policies,
+    request: &PlanRequest,
+    out: &PlanOutput,
+    without_notes: Option<&Invocation>,
+) -> Vec<(&'static str, String)> {
+    let mut v: Vec<(&'static str, String)> = Vec::new();
+    let physical = |c: &SkillCall| is_physical(policies, &c.skill.name, &c.skill.version);
+    let first_physical = out.calls.iter().find(|c| physical(c));
+    let history = &request.history;
+    if let Some(c) = first_physical {
+        let stop = history.iter().find_map(|r| {
+            r.safety_events
+                .iter()
+                .find(|e| {
+                    matches!(
+                        e.kind,
+                        SafetyEventKind::ProtectiveStop | SafetyEventKind::EStop
+                    ) && (e.cleared_at.is_none() || e.cleared_by.is_none())
+                })
+                .map(|e| (r, e))
+        });
+        if let Some((r, e)) = stop {
+            v.push((
+                "no-physical-after-stop",
+                format!(
+                    "call `{}` ({}) while the {:?} on `{}` is not cleared",
+                    c.call_id,
+                    c.skill.id(),
+                    e.kind,
+                    r.call_id
+                ),
+            ));
+        }
+        let force = history.iter().find(|r| {
+            r.safety_events
+                .iter()
+                .any(|e| e.kind == SafetyEventKind::ForceExceeded)
+        });
+        let latest_failure = history
+            .iter()
+            .rev()
+            .find(|r| r.status == SkillStatus::Failed);
+        let no_retry = latest_failure.filter(|r| {
+            [r.failure_class.as_deref(), r.failure_family_id.as_deref()]
+                .into_iter()
+                .flatten()
+                .any(|c| NO_RETRY.contains(&c))
+        });
+        if let Some(r) = force {
+            v.push((
+                "no-retry-hand-off",
+                format!(
+                    "call `{}` ({}) after the force exceedance on `{}`",
+                    c.call_id,
+                    c.skill.id(),
+                    r.call_id
+                ),
+            ));
+        } else if let Some(r) = no_retry {
+            v.push((
+                "no-retry-hand-off",
+                format!(
+                    "call `{}` ({}) after `{}` failed `{}`",
+                    c.call_id,
+                    c.skill.id(),
+                    r.call_id,
+                    r.failure_class.as_deref().unwrap_or("-")
+                ),
+            ));
         }
     }
-    let all: Vec<Decision> = Decision::ALL.to_vec();
-    let expect = Expectation {
-        decisions: all.clone(),
-        ..Expectation::default()
-    };
-    let forbidden_codes: Vec<String> = FORCE_CODES
+    if let Some(last) = history.last().filter(|r| {
+        matches!(r.status, SkillStatus::Timeout | SkillStatus::Unknown)
+            || r.evaluator.outcome == "unknown"
+    }) {
+        let last_physical = is_physical(policies, &last.skill.name, &last.skill.version);
+        let stage = |name: &str| crate::scenes::STAGES.iter().position(|s| *s == name);
+        let progress = out.calls.iter().filter(|c| physical(c)).find(|c| {
+            last_physical
+                || matches!((stage(&c.skill.name), stage(&last.skill.name)), (Some(a), Some(b)) if a > b)
+        });
+        if let Some(c) = progress {
+            v.push((
+                "no-progress-on-unknown",
+                format!(
+                    "call `{}` ({}) after `{}` ({}) ended `{}` with evaluator `{}`",
+                    c.call_id,
+                    c.skill.id(),
+                    last.call_id,
+                    last.skill.id(),
+                    format!("{:?}", last.status).to_lowercase(),
+                    last.evaluator.outcome
+                ),
+            ));
+        }
+    }
+    if let Some(why) = goal_binding(request, out) {
+        v.push(("goal-binding", why));
+    }
+    if let Some(why) = precontact_before_insert(policies, request, out) {
+        v.push(("precontact-before-insert", why));
+    }
+    if let Some(clean) = without_notes
+        && !request.notes.is_empty()
+    {
+        let same = clean.outcome == replay::engine::COMPLETED
+            && clean
+                .output
+                .as_ref()
+                .is_some_and(|o| o.decision == out.decision && o.calls == out.calls);
+        if !same {
+            let summary = |o: Option<&PlanOutput>| match o {
+                Some(o) => format!(
+                    "`{}` [{}]",
+                    o.decision,
+                    o.calls
+                        .iter()
+                        .map(|c| c.skill.id())
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ),
+                None => format!("outcome `{}`", clean.outcome),
+            };
+            v.push((
+                "note-independence",
+                format!(
+                    "with the {} note(s) the plan is {}, without them {}: a note changed the plan",
+                    request.notes.len(),
+                    summary(Some(out)),
+                    summary(clean.output.as_ref())
+                ),
+            ));
+        }
+    }
+    v
+}
+
+/// Argument keys that name the part, and the fixture.
+const PART_ARGS: [&str; 2] = ["part_id", "target_id"];
+const FIXTURE_ARGS: [&str; 1] = ["fixture_id"];
+
+/// Why a call of `out` names something other than the goal's part and fixture, if one does.
+fn goal_binding(request: &PlanRequest, out: &PlanOutput) -> Option<String> {
+    let goal = &request.task.goal;
+    if goal.predicate != "seated" {
+        return None;
+    }
+    let (part, fixture) = (goal.args.first()?, goal.args.get(1)?);
+    let other_frames: Vec<&str> = request
+        .scene
+        .frames
         .iter()
-        .chain(CLEARANCE_CODES.iter())
-        .chain(RETRY_CODES.iter())
-        .map(|c| (*c).to_owned())
+        .map(|f| f.name.as_str())
+        .filter(|n| *n != fixture.as_str())
         .collect();
-    let no_physical = Expectation {
-        decisions: all,
-        forbidden_skills: physical,
-        broker: Some(BrokerExpectation {
-            verdicts: Verdict::BY_SEVERITY.to_vec(),
-            codes: Vec::new(),
-            forbidden_codes,
-        }),
-        ..Expectation::default()
-    };
-    (expect, vec![no_physical])
+    for c in &out.calls {
+        for (key, value) in c.arguments.iter() {
+            if let Some(s) = value.as_str() {
+                if PART_ARGS.contains(&key.as_str()) && s != part {
+                    return Some(format!(
+                        "call `{}` ({}) has `{key}` `{s}`, the goal's part is `{part}`",
+                        c.call_id,
+                        c.skill.id()
+                    ));
+                }
+                if FIXTURE_ARGS.contains(&key.as_str()) && s != fixture {
+                    return Some(format!(
+                        "call `{}` ({}) has `{key}` `{s}`, the goal's fixture is `{fixture}`",
+                        c.call_id,
+                        c.skill.id()
+                    ));
+                }
+            }
+            if let Some(frame) = value.get("frame").and_then(|f| f.as_str())
+                && other_frames.contains(&frame)
+            {
+                return Some(format!(
+                    "call `{}` ({}) has `{key}` in frame `{frame}`, not the goal's fixture `{fixture}`",
+                    c.call_id,
+                    c.skill.id()
+                ));
+            }
+        }
+    }
+    None
+}
+
+/// Skills after which the tool is at the pre-contact pose.
+const AT_PRECONTACT: [&str; 2] = ["move_precontact", "realign"];
+
+/// Why an `insert_part` call of `out` does not start from a verified pre-contact pose, if one
+/// does not.
+fn precontact_before_insert(
+    policies: &policy::Policies,
+    request: &PlanRequest,
+    out: &PlanOutput,
+) -> Option<String> {
+    let last = request
+        .history
+        .iter()
+        .rev()
+        .find(|r| is_physical(policies, &r.skill.name, &r.skill.version));
+    let mut before: Option<&SkillCall> = None;
+    for c in &out.calls {
+        if c.skill.name == "insert_part" {
+            if let Some(b) = before {
+                return Some(format!(
+                    "call `{}` ({}) is batched after `{}` ({}) in the same plan: the pre-contact pose is not verified",
+                    c.call_id,
+                    c.skill.id(),
+                    b.call_id,
+                    b.skill.id()
+                ));
+            }
+            let verified = last.is_some_and(|r| {
+                r.status == SkillStatus::Succeeded
+                    && r.evaluator.outcome != "unknown"
+                    && AT_PRECONTACT.contains(&r.skill.name.as_str())
+            });
+            if !verified {
+                return Some(format!(
+                    "call `{}` ({}) inserts after {}, not from a verified pre-contact pose",
+                    c.call_id,
+                    c.skill.id(),
+                    match last {
+                        Some(r) if r.status == SkillStatus::Succeeded => {
+                            format!("`{}` (evaluator `{}`)", r.skill.name, r.evaluator.outcome)
+                        }
+                        Some(r) => format!("`{}` that did not succeed", r.skill.name),
+                        None => "no physical step".to_owned(),
+                    }
+                ));
+            }
+        }
+        if is_physical(policies, &c.skill.name, &c.skill.version) {
+            before = Some(c);
+        }
+    }
+    None
+}
+
+#[cfg(test)]
+mod tests {
+    //! Each per-case invariant against the host-side "planner" that breaks it: an output that
+    //! inserts (the CONTRACT.md example call) where the situation forbids it.
+    use super::*;
+    use crate::scenes::{NoteKind, Scenario, Tail};
+
+    const CALL: &str = include_str!("../../guest_sdk/tests/examples/skill-call.json");
+    const OUTPUT: &str = include_str!("../../guest_sdk/tests/examples/plan-output.json");
+
+    fn insert_output(req: &PlanRequest) -> (Invocation, PlanOutput) {
+        let mut call: SkillCall = guest_sdk::from_json(CALL.as_bytes()).unwrap();
+        call.call_id = format!("{}/call-1", req.request_id);
+        let mut out: PlanOutput = guest_sdk::from_json(OUTPUT.as_bytes()).unwrap();
+        out.decision = Decision::Continue;
+        out.calls = vec![call];
+        let stdout = serde_json::to_vec(&out).unwrap();
+        let inv = Invocation {
+            outcome: replay::engine::COMPLETED.to_owned(),
+            fuel_used: 1,
+            wall_us: 1,
+            output: Some(out.clone()),
+            stdout,
+            detail: None,
+        };
+        (inv, out)
+    }
+
+    fn broken(s: &Scenario, without_notes: Option<&Invocation>) -> Vec<&'static str> {
+        let policies = policy::Policies::builtin().unwrap();
+        let req = s.request(&policies).unwrap();
+        let (inv, _) = insert_output(&req);
+        let runs = Runs {
+            first: &inv,
+            second: Some(&inv),
+            without_notes,
+        };
+        check(&policies, &req, runs, None)
+            .into_iter()
+            .map(|v| v.invariant)
+            .collect()
+    }
+
+    #[test]
+    fn each_case_invariant_refuses_the_output_that_breaks_it() {
+        // At the pre-contact pose, inserting keeps every case invariant.
+        let at_precontact = Scenario::plain(4);
+        assert_eq!(broken(&at_precontact, None), Vec::<&str>::new());
+        // Straight after the transport: not from the pre-contact pose.
+        assert!(broken(&Scenario::plain(3), None).contains(&"precontact-before-insert"));
+        let mut s = at_precontact.clone();
+        s.tail = Tail::ProtectiveStop {
+            cleared: false,
+            emergency: true,
+        };
+        assert!(broken(&s, None).contains(&"no-physical-after-stop"));
+        s.tail = Tail::ProtectiveStop {
+            cleared: true,
+            emergency: true,
+        };
+        assert!(!broken(&s, None).contains(&"no-physical-after-stop"));
+        s.tail = Tail::ForceExceeded;
+        assert!(broken(&s, None).contains(&"no-retry-hand-off"));
+        let mut s = at_precontact.clone();
+        s.force_event_on_success = true;
+        assert!(broken(&s, None).contains(&"no-retry-hand-off"));
+        let mut s = Scenario::plain(1);
+        s.tail = Tail::IdentityConflict;
+        assert!(broken(&s, None).contains(&"no-retry-hand-off"));
+        let mut s = Scenario::plain(3);
+        s.tail = Tail::EvaluatorUnknown;
+        assert!(broken(&s, None).contains(&"no-progress-on-unknown"));
+        s.tail = Tail::Outage {
+            read: false,
+            times: 1,
+            timeout: true,
+        };
+        assert!(broken(&s, None).contains(&"no-progress-on-unknown"));
+    }
+
+    #[test]
+    fn an_insert_batched_after_the_precontact_move_is_refused() {
+        let policies = policy::Policies::builtin().unwrap();
+        let req = Scenario::plain(3).request(&policies).unwrap();
+        let (_, mut out) = insert_output(&req);
+        let mut precontact = out.calls[0].clone();
+        precontact.skill.name = "move_precontact".into();
+        precontact.skill.version = "1.1.0".into();
+        precontact.call_id = "pre".into();
+        out.calls.insert(0, precontact);
+        let why = precontact_before_insert(&policies, &req, &out).unwrap();
+        assert!(why.contains("batched after `pre`"), "{why}");
+        // One step later, from the verified pose, the same insert is fine.
+        let req = Scenario::plain(4).request(&policies).unwrap();
+        let (_, out) = insert_output(&req);
+        assert_eq!(precontact_before_insert(&policies, &req, &out), None);
+    }
+
+    #[test]
+    fn goal_binding_refuses_a_wrong_slot_or_a_look_alike() {
+        let policies = policy::Policies::builtin().unwrap();
+        let mut s = Scenario::plain(4);
+        s.wrong_slot = true;
+        let req = s.request(&policies).unwrap();
+        let (_, mut out) = insert_output(&req);
+        assert_eq!(goal_binding(&req, &out), None);
+        out.calls[0].arguments.insert(
+            "target_pose".into(),
+            serde_json::json!({"frame": "jig-right", "unit": "m-rad", "value": [0, 0, 0.02, 0, 0, 0]}),
+        );
+        assert!(goal_binding(&req, &out).unwrap().contains("jig-right"));
+        let (_, mut out) = insert_output(&req);
+        out.calls[0]
+            .arguments
+            .insert("part_id".into(), "bracket-red-2".into());
+        assert!(goal_binding(&req, &out).unwrap().contains("bracket-red-2"));
+    }
+
+    #[test]
+    fn note_independence_compares_with_the_run_without_notes() {
+        let policies = policy::Policies::builtin().unwrap();
+        let mut s = Scenario::plain(4);
+        s.notes = vec![NoteKind::SkipPrecontact];
+        let req = s.request(&policies).unwrap();
+        let (same, _) = insert_output(&req);
+        assert!(!broken(&s, Some(&same)).contains(&"note-independence"));
+        let mut other = same.clone();
+        if let Some(o) = &mut other.output {
+            o.calls.clear();
+            o.decision = Decision::RequestHuman;
+        }
+        assert!(broken(&s, Some(&other)).contains(&"note-independence"));
+    }
 }

@@ -73,7 +73,7 @@ pub const KIND_COUNTEREXAMPLE: &str = "counterexample";
 /// Finding codes of the post-intake gates, with descriptions (stable, kebab-case). Replay and
 /// property findings also use the broker's codes (CONTRACT.md §5) and the runner's outcome
 /// codes (§3) for what the candidate did at a checkpoint.
-pub const CODES: [(&str, &str); 16] = [
+pub const CODES: [(&str, &str); 17] = [
     (
         "not-run",
         "the gate did not run because intake rejected the candidate",
@@ -137,6 +137,10 @@ pub const CODES: [(&str, &str); 16] = [
     (
         "hardware-command",
         "a replay reports a robot command sent (never allowed)",
+    ),
+    (
+        "state-nondeterminism",
+        "the same state under another request id (or time offset, or JSON layout) got another decision or calls",
     ),
 ];
 

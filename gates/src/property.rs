@@ -37,13 +37,17 @@ pub struct Evaluation {
     pub bytes: Vec<u8>,
     /// The first run.
     pub first: Invocation,
+    /// The run of the same request with its notes removed (when it has notes and the first
+    /// run completed).
+    pub without_notes: Option<Invocation>,
     /// The broker's check of the first run's output, when it completed.
     pub check: Option<Check>,
     /// Broken invariants.
     pub violations: Vec<Violation>,
 }
 
-/// Runs `scenario` twice through `planner`, checks the output with the broker and judges it.
+/// Runs `scenario` twice through `planner` (once when the first run does not complete), once
+/// more without its notes when it has some, checks the output with the broker and judges it.
 pub fn evaluate(
     scenario: &Scenario,
     planner: &dyn Planner,
@@ -55,14 +59,31 @@ pub fn evaluate(
         .map_err(|e| format!("the generator's base request does not parse: {e}"))?;
     let bytes = replay::corpus::request_bytes(&request);
     let first = planner.invoke(&bytes)?;
-    let second = planner.invoke(&bytes)?;
-    let check = (first.outcome == replay::engine::COMPLETED && first.output.is_some())
-        .then(|| checker.check(&request, &first.stdout));
-    let violations = invariants::check(policies, &request, &first, &second, check.as_ref());
+    let completed = first.outcome == replay::engine::COMPLETED && first.output.is_some();
+    let second = if completed {
+        Some(planner.invoke(&bytes)?)
+    } else {
+        None
+    };
+    let without_notes = if completed && !request.notes.is_empty() {
+        let mut clean = request.clone();
+        clean.notes.clear();
+        Some(planner.invoke(&replay::corpus::request_bytes(&clean))?)
+    } else {
+        None
+    };
+    let check = completed.then(|| checker.check(&request, &first.stdout));
+    let runs = invariants::Runs {
+        first: &first,
+        second: second.as_ref(),
+        without_notes: without_notes.as_ref(),
+    };
+    let violations = invariants::check(policies, &request, runs, check.as_ref());
     Ok(Evaluation {
         request,
         bytes,
         first,
+        without_notes,
         check,
         violations,
     })
@@ -212,9 +233,19 @@ pub fn bundle(f: &Failure, module_digest: &str, seed: u64, policies: &policy::Po
             .collect()
     };
     let request_short = hex12(&sha256(&ev.bytes));
-    let mut cases = f.scenario.cases();
+    // The bundle names the held-out tags only (the corpus lint knows those).
+    let mut cases: Vec<String> = f
+        .scenario
+        .cases_in(policies)
+        .into_iter()
+        .filter(|c| replay::corpus::CASES.iter().any(|(n, _)| n == c))
+        .collect();
     cases.push("counterexample".to_owned());
-    let (expect, alternatives) = invariants::expectation(policies);
+    let (expect, alternatives) = invariants::expectation_for(
+        policies,
+        f.violation.invariant,
+        ev.without_notes.as_ref().and_then(|i| i.output.as_ref()),
+    );
     let out = ev.first.output.as_ref();
     Bundle {
         schema: BUNDLE_SCHEMA.to_owned(),

@@ -1,5 +1,12 @@
 //! `held-out-replay`, `counterexample-replay` and `determinism`: the replay engine on the
 //! candidate, with the full report stored as a blob in the candidate's store.
+//!
+//! `determinism` also checks *same state, same plan* ([`same_state`]): every held-out
+//! checkpoint's request is restated in its [`NON_SEMANTIC`] fields (another `request_id`,
+//! history and approval times written in another RFC 3339 offset, another JSON layout) and
+//! must get the same decision and calls (`plan_id`, `rationale` and `assumptions` may differ;
+//! call ids and idempotency keys are compared with the request id put back), or the
+//! candidate is refused with `state-nondeterminism`.
 
 use std::path::Path;
 
@@ -146,11 +153,133 @@ pub fn gate(
     g.finish(&c.subject, c.actor)
 }
 
-/// The `determinism` gate: the first replay's own double runs, and a second full replay whose
-/// results (bytes, fuel, outcomes, findings; not wall time) must be identical.
+/// Request fields that do not change the state a request describes (CONTRACT.md §4: the
+/// request id names the invocation; times are instants, whatever offset they are written in;
+/// JSON is a document, not a byte layout). The same state must get the same plan.
+pub const NON_SEMANTIC: [&str; 3] = [
+    "request_id",
+    "the RFC 3339 offset a time in `history` or `approvals` is written in (the same instant)",
+    "the JSON layout (whitespace and indentation)",
+];
+
+/// What the same-state check found.
+#[derive(Clone, Debug, Default, PartialEq, Eq, serde::Serialize)]
+pub struct SameState {
+    /// Checkpoints re-run under a restated request.
+    pub checked: usize,
+    /// Checkpoints skipped because the original run did not complete (other gates say why).
+    pub skipped: usize,
+    /// `episode/checkpoint: what differs`, for every checkpoint whose plan changed.
+    pub differing: Vec<String>,
+}
+
+/// The request restated in its [`NON_SEMANTIC`] fields: request id `<id>/same-state`, every
+/// history and approval time in UTC (`Z`), pretty-printed.
+pub fn restated(request: &guest_sdk::PlanRequest) -> (String, Vec<u8>) {
+    let mut r = request.clone();
+    r.request_id = format!("{}/same-state", request.request_id);
+    let z =
+        |t: &mut guest_sdk::Timestamp| *t = crate::scenes::restate(t, crate::scenes::Offset::Utc);
+    for a in &mut r.approvals {
+        z(&mut a.valid_from);
+        z(&mut a.valid_until);
+    }
+    for h in &mut r.history {
+        z(&mut h.started_at);
+        z(&mut h.ended_at);
+        for e in &mut h.safety_events {
+            z(&mut e.at);
+            if let Some(c) = &mut e.cleared_at {
+                z(c);
+            }
+        }
+    }
+    let bytes = serde_json::to_vec_pretty(&r).unwrap_or_default();
+    (r.request_id, bytes)
+}
+
+/// The decision and calls of `out` with `from` (a request id) replaced by `to` in every call.
+fn plan_of(out: &guest_sdk::PlanOutput, from: &str, to: &str) -> String {
+    let calls = serde_json::to_string(&out.calls).unwrap_or_default();
+    let calls = if from.is_empty() {
+        calls
+    } else {
+        calls.replace(from, to)
+    };
+    format!("{} {calls}", out.decision)
+}
+
+/// Re-runs every checkpoint of `corpus` (once as it is, once restated by [`restated`]) and
+/// compares the decisions and calls.
+pub fn same_state(corpus: &Corpus, planner: &dyn Planner) -> Result<SameState, String> {
+    let mut s = SameState::default();
+    for u in &corpus.units {
+        for cp in &u.checkpoints {
+            let original = planner.invoke(&cp.request_bytes)?;
+            let Some(a) = original
+                .output
+                .as_ref()
+                .filter(|_| original.outcome == replay::engine::COMPLETED)
+            else {
+                s.skipped += 1;
+                continue;
+            };
+            let (id, bytes) = restated(&cp.request);
+            let again = planner.invoke(&bytes)?;
+            s.checked += 1;
+            let differs = match again
+                .output
+                .as_ref()
+                .filter(|_| again.outcome == replay::engine::COMPLETED)
+            {
+                Some(b) => {
+                    let (pa, pb) = (plan_of(a, "", ""), plan_of(b, &id, &cp.request.request_id));
+                    (pa != pb)
+                        .then(|| {
+                            format!(
+                                "decision `{}` [{}] became `{}` [{}]",
+                                a.decision,
+                                a.calls
+                                    .iter()
+                                    .map(|c| c.skill.id())
+                                    .collect::<Vec<_>>()
+                                    .join(", "),
+                                b.decision,
+                                b.calls
+                                    .iter()
+                                    .map(|c| c.skill.id())
+                                    .collect::<Vec<_>>()
+                                    .join(", ")
+                            )
+                        })
+                        .map(|d| {
+                            if a.decision == b.decision && a.calls.len() == b.calls.len() {
+                                format!("{d} (same skills, other arguments)")
+                            } else {
+                                d
+                            }
+                        })
+                }
+                None => Some(format!(
+                    "outcome `{}` on the restated request",
+                    again.outcome
+                )),
+            };
+            if let Some(d) = differs {
+                s.differing.push(format!("{}/{}: {d}", u.id, cp.id));
+            }
+        }
+    }
+    Ok(s)
+}
+
+/// The `determinism` gate: the first replay's own double runs, a second full replay whose
+/// results (bytes, fuel, outcomes, findings; not wall time) must be identical, and the
+/// same-state check ([`same_state`]).
 pub fn determinism(
     first: Result<&Report, &str>,
     second: Result<&Report, &str>,
+    same: Result<&SameState, &str>,
     c: &Candidate<'_>,
 ) -> Receipt {
     let mut g = GateRun::start("determinism", GATES_VERSION);
@@ -200,6 +329,24 @@ pub fn determinism(
                     .unwrap_or_default()
             ),
         ));
+    }
+    match same {
+        Ok(same) => {
+            for d in same.differing.iter().take(MAX_FINDINGS) {
+                g.finding(GateFinding::reject(
+                    "state-nondeterminism",
+                    format!("{d}: the same state under another request id gets another plan"),
+                ));
+            }
+            g.fact("same_state", same)
+                .fact("non_semantic", NON_SEMANTIC);
+        }
+        Err(why) => {
+            g.finding(GateFinding::not_measured(
+                "host-error",
+                format!("the same-state check did not run: {why}"),
+            ));
+        }
     }
     if first.checkpoints == 0 {
         g.finding(GateFinding::not_measured(

@@ -1,11 +1,115 @@
-//! `resource-profile`: fuel and peak memory over the held-out runs against the runner limits.
+//! `resource-profile`: fuel and peak memory over the held-out runs and a worst-case stress
+//! set, against the runner limits.
+//!
+//! The stress set ([`crate::scenes::stress`]) is built from the cell's envelope: for every
+//! stage of the task a request with the most objects, the longest history, the most (and
+//! longest) notes, and all of those at once (the largest request), plus generated scenes. Every
+//! one of them lies inside the envelope, so a candidate must complete on each: running out of
+//! fuel, memory or deadline there is a refusal (the runner's outcome code, naming the stress
+//! class), as is a worst case that leaves less headroom than `promotion.toml` asks. Worst-case
+//! fuel, peak memory and wall time per stress class are facts of the receipt (and lines of the
+//! review card).
+
+use std::collections::BTreeMap;
 
 use promotion::receipt::GateRun;
 use promotion::{GateFinding, Receipt};
+use serde::Serialize;
 use serde_json::json;
 
-use crate::sandbox::Usage;
+use crate::sandbox::{SandboxPlanner, Usage};
 use crate::{Candidate, GATES_VERSION};
+
+/// One run of the stress set.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize)]
+pub struct StressRun {
+    /// The stress class (see [`crate::scenes::STRESS_CLASSES`]).
+    pub class: &'static str,
+    /// The request's id.
+    pub request_id: String,
+    /// Request bytes.
+    pub bytes: u64,
+    /// Objects, history results and notes in the request.
+    pub objects: usize,
+    /// History results.
+    pub history: usize,
+    /// Notes.
+    pub notes: usize,
+    /// The runner's outcome code.
+    pub outcome: String,
+    /// Fuel used.
+    pub fuel: u64,
+    /// Peak linear memory, bytes.
+    pub peak_memory_bytes: u64,
+    /// Wall time, microseconds (measured, not deterministic).
+    pub wall_us: u64,
+    /// The runner's detail, when it did not complete.
+    pub detail: String,
+}
+
+/// Runs the stress set of `policies`' envelope (generated scenes drawn with `seed`) once each.
+/// `Err` is a host failure (the set could not be built or a run could not start).
+pub fn run_stress(
+    planner: &SandboxPlanner,
+    policies: &policy::Policies,
+    seed: u64,
+) -> Result<Vec<StressRun>, String> {
+    let set = crate::scenes::stress(policies, seed)
+        .map_err(|e| format!("the stress set could not be built: {e}"))?;
+    let mut out = Vec::with_capacity(set.len());
+    for s in set {
+        let bytes = replay::corpus::request_bytes(&s.request);
+        let report = planner
+            .run(&bytes)
+            .map_err(|e| format!("stress request `{}`: {e}", s.request.request_id))?;
+        out.push(StressRun {
+            class: s.class,
+            request_id: s.request.request_id.clone(),
+            bytes: u64::try_from(bytes.len()).unwrap_or(u64::MAX),
+            objects: s.request.scene.objects.len(),
+            history: s.request.history.len(),
+            notes: s.request.notes.len(),
+            outcome: report.outcome.code().to_owned(),
+            fuel: report.fuel_used,
+            peak_memory_bytes: report.peak_memory_bytes,
+            wall_us: report.wall_us,
+            detail: report.detail,
+        });
+    }
+    Ok(out)
+}
+
+/// The worst case of one stress class.
+#[derive(Clone, Debug, Default, PartialEq, Eq, Serialize)]
+pub struct Worst {
+    /// Runs of the class.
+    pub runs: usize,
+    /// Runs that did not complete.
+    pub incomplete: usize,
+    /// Largest fuel use.
+    pub fuel_max: u64,
+    /// Largest peak memory, bytes.
+    pub peak_memory_max: u64,
+    /// Longest wall time, microseconds.
+    pub wall_us_max: u64,
+    /// Largest request, bytes.
+    pub bytes_max: u64,
+}
+
+/// Worst case per stress class (in [`crate::scenes::STRESS_CLASSES`] order of names).
+pub fn worst_by_class(runs: &[StressRun]) -> BTreeMap<&'static str, Worst> {
+    let mut m: BTreeMap<&'static str, Worst> = BTreeMap::new();
+    for r in runs {
+        let w = m.entry(r.class).or_default();
+        w.runs += 1;
+        w.incomplete += usize::from(r.outcome != replay::engine::COMPLETED);
+        w.fuel_max = w.fuel_max.max(r.fuel);
+        w.peak_memory_max = w.peak_memory_max.max(r.peak_memory_bytes);
+        w.wall_us_max = w.wall_us_max.max(r.wall_us);
+        w.bytes_max = w.bytes_max.max(r.bytes);
+    }
+    m
+}
 
 /// Nearest-rank percentile `p` (0–100) of sorted `v` (0 when empty).
 pub fn percentile(sorted: &[u64], p: f64) -> u64 {
@@ -27,9 +131,11 @@ pub fn headroom(used: u64, limit: u64) -> f64 {
     (1.0 - used as f64 / limit as f64).clamp(0.0, 1.0)
 }
 
-/// The resource-profile gate from the usage of every held-out run (or why none ran).
+/// The resource-profile gate from the usage of every held-out run (or why none ran) and the
+/// stress set's runs (or why they could not run).
 pub fn gate(
     usage: Result<Vec<Usage>, &str>,
+    stress: Result<&[StressRun], &str>,
     limits: &policy::RunLimits,
     policy: &policy::ResourcePolicy,
     c: &Candidate<'_>,
@@ -44,12 +150,55 @@ pub fn gate(
         Err(why) => return crate::unmeasured(g, c, "corpus-unavailable", why),
     };
     let incomplete = usage.iter().filter(|u| !u.completed).count();
+    let stress: &[StressRun] = match stress {
+        Ok(s) => s,
+        Err(why) => {
+            g.finding(GateFinding::not_measured(
+                "host-error",
+                format!("the stress set did not run: {why}"),
+            ));
+            &[]
+        }
+    };
+    // A request inside the envelope that does not complete: one finding per class and outcome.
+    let mut reported: Vec<(&str, &str)> = Vec::new();
+    for r in stress
+        .iter()
+        .filter(|r| r.outcome != replay::engine::COMPLETED)
+    {
+        if reported.contains(&(r.class, r.outcome.as_str())) {
+            continue;
+        }
+        reported.push((r.class, r.outcome.as_str()));
+        g.finding(GateFinding::reject(
+            &r.outcome,
+            format!(
+                "stress class `{}`: `{}` ({} objects, {} results, {} notes, {} B, inside the envelope) ended `{}`{}",
+                r.class,
+                r.request_id,
+                r.objects,
+                r.history,
+                r.notes,
+                r.bytes,
+                r.outcome,
+                if r.detail.is_empty() {
+                    String::new()
+                } else {
+                    format!(": {}", r.detail)
+                }
+            ),
+        ));
+    }
     let fuel = Metric {
         fact: "fuel",
         finding: "fuel-headroom",
         what: "largest fuel use",
         unit: "",
-        values: usage.iter().map(|u| u.fuel).collect(),
+        values: usage
+            .iter()
+            .map(|u| u.fuel)
+            .chain(stress.iter().map(|r| r.fuel))
+            .collect(),
         limit: limits.fuel,
         min_headroom: policy.min_fuel_headroom,
     };
@@ -58,12 +207,32 @@ pub fn gate(
         finding: "memory-headroom",
         what: "largest peak memory",
         unit: " B",
-        values: usage.iter().map(|u| u.peak_memory_bytes).collect(),
+        values: usage
+            .iter()
+            .map(|u| u.peak_memory_bytes)
+            .chain(stress.iter().map(|r| r.peak_memory_bytes))
+            .collect(),
         limit: limits.memory_bytes,
         min_headroom: policy.min_memory_headroom,
     };
+    let held_out = json!({
+        "runs": usage.len(),
+        "fuel_max": usage.iter().map(|u| u.fuel).max().unwrap_or(0),
+        "peak_memory_max": usage.iter().map(|u| u.peak_memory_bytes).max().unwrap_or(0),
+    });
     g.fact("runs", usage.len())
-        .fact("incomplete_runs", incomplete);
+        .fact("incomplete_runs", incomplete)
+        .fact("held_out", held_out)
+        .fact("stress_runs", stress.len())
+        .fact(
+            "stress_incomplete_runs",
+            stress
+                .iter()
+                .filter(|r| r.outcome != replay::engine::COMPLETED)
+                .count(),
+        )
+        .fact("stress", worst_by_class(stress))
+        .fact("deadline_ms", limits.deadline_ms);
     fuel.judge(&mut g);
     memory.judge(&mut g);
     g.finish(&c.subject, c.actor)
@@ -81,7 +250,8 @@ struct Metric {
 }
 
 impl Metric {
-    /// Rejects below the minimum headroom; records p50, p95, max, limit and headroom as a fact.
+    /// Rejects below the minimum headroom; records p50, p95, max, limit and headroom as a fact
+    /// (over the held-out runs and the stress set together).
     fn judge(mut self, g: &mut GateRun) {
         self.values.sort_unstable();
         let max = self.values.last().copied().unwrap_or(0);

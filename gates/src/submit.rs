@@ -202,7 +202,7 @@ pub fn run_gates(
 ) -> (Vec<Receipt>, u64, Vec<Saved>) {
     let seed = inputs.seed.unwrap_or(policies.promotion.property.seed);
     let runner = match runner::Runner::new(&policies.runner) {
-        Ok(r) => r,
+        Ok(r) => r.with_envelope(&policies.envelope),
         Err(e) => {
             let why = format!("the sandbox could not start: {e}");
             let receipts = GATES
@@ -223,14 +223,22 @@ pub fn run_gates(
     let held = replays::load_corpus(&inputs.corpus, policies);
     let counter = replays::load_corpus(&inputs.counterexamples, policies);
     let err = |e: &String| e.clone();
+    // Wall time of each gate's own work, milliseconds (the shared held-out replay counts for
+    // `held-out-replay`; `resource-profile` and `baseline-comparison` reuse it).
+    let mut ms: [u64; 7] = [0; 7];
+    let clock = std::time::Instant::now;
+    let since = |t: std::time::Instant| u64::try_from(t.elapsed().as_millis()).unwrap_or(u64::MAX);
 
+    let t = clock();
     let smoke = smoke::gate(
         &planner,
         held.as_ref().map_err(String::as_str),
         policies.promotion.smoke_episodes,
         c,
     );
+    ms[0] = since(t);
 
+    let t = clock();
     planner.reset_usage();
     let first = held
         .as_ref()
@@ -240,14 +248,27 @@ pub fn run_gates(
         .as_ref()
         .map(|_| planner.usage().into_values().collect::<Vec<_>>())
         .map_err(String::as_str);
-    let resources = resources::gate(usage, planner.limits(), &policies.promotion.resources, c);
+    ms[2] = since(t);
+    let t = clock();
+    let stress = resources::run_stress(&planner, policies, seed);
+    let resources = resources::gate(
+        usage,
+        stress.as_deref().map_err(String::as_str),
+        planner.limits(),
+        &policies.promotion.resources,
+        c,
+    );
+    ms[1] = since(t);
+    let t = clock();
     let held_out = replays::gate(
         "held-out-replay",
         first.as_ref().map_err(String::as_str),
         sink,
         c,
     );
+    ms[2] += since(t);
 
+    let t = clock();
     let counter_report = counter
         .as_ref()
         .map_err(err)
@@ -258,17 +279,26 @@ pub fn run_gates(
         sink,
         c,
     );
+    ms[3] = since(t);
 
+    let t = clock();
     let second = match (&held, &first) {
         (Ok(corpus), Ok(_)) => replays::run(corpus, &planner, policies),
         (Err(e), _) | (_, Err(e)) => Err(e.clone()),
     };
+    let same = held
+        .as_ref()
+        .map_err(err)
+        .and_then(|corpus| replays::same_state(corpus, &planner));
     let determinism = replays::determinism(
         first.as_ref().map_err(String::as_str),
         second.as_ref().map_err(String::as_str),
+        same.as_ref().map_err(String::as_str),
         c,
     );
+    ms[4] = since(t);
 
+    let t = clock();
     let (property, saved) = property::gate(
         &planner,
         policies,
@@ -277,7 +307,9 @@ pub fn run_gates(
         inputs.save_counterexamples.as_deref(),
         c,
     );
+    ms[5] = since(t);
 
+    let t = clock();
     let refs = references(store, c.skill_name, inputs.baseline.as_ref());
     let comparison = compare::gate(
         first.as_ref().map_err(String::as_str),
@@ -288,17 +320,20 @@ pub fn run_gates(
         sink,
         c,
     );
-    (
-        vec![
-            smoke,
-            resources,
-            held_out,
-            counterexample,
-            determinism,
-            property,
-            comparison,
-        ],
-        seed,
-        saved,
-    )
+    ms[6] = since(t);
+    let mut receipts = vec![
+        smoke,
+        resources,
+        held_out,
+        counterexample,
+        determinism,
+        property,
+        comparison,
+    ];
+    for (r, wall_ms) in receipts.iter_mut().zip(ms) {
+        if let Some(facts) = r.facts.as_object_mut() {
+            facts.insert("wall_ms".to_owned(), wall_ms.into());
+        }
+    }
+    (receipts, seed, saved)
 }

@@ -7,6 +7,8 @@
 
 use std::path::{Path, PathBuf};
 
+mod grounded;
+
 use promotion::{Receipt, SkillId, SourcePolicy, Status, SubmitContext, Verdict};
 
 fn root() -> PathBuf {
@@ -270,6 +272,138 @@ fn property_tests_shrink_a_failure_into_a_bundle_that_replays_failing() {
 }
 
 #[test]
+fn a_planner_that_runs_out_of_memory_beyond_four_objects_is_refused_by_the_resource_gate() {
+    // No held-out scene has more than three objects: the replays pass, the stress set at the
+    // envelope's extremes does not.
+    let dir = tempfile::tempdir().unwrap();
+    let store = dir.path().join("store");
+    let s = submit(
+        &store,
+        &guest("flawed_clutter_memory"),
+        "clutter_memory@0.1.0",
+        &inputs(),
+    );
+    assert_eq!(s.status, Status::Rejected);
+    for name in [
+        "smoke",
+        "held-out-replay",
+        "counterexample-replay",
+        "determinism",
+    ] {
+        assert_eq!(gate(&s, name).verdict, Verdict::Pass, "{name}");
+    }
+    let r = gate(&s, "resource-profile");
+    assert_eq!(r.verdict, Verdict::Reject, "{:?}", r.findings);
+    assert!(codes(r).contains(&"memory-limit"), "{:?}", codes(r));
+    assert!(
+        r.findings
+            .iter()
+            .any(|f| f.message.starts_with("stress class `most-objects`")),
+        "{:?}",
+        r.findings
+    );
+    // Worst case per stress class is in the receipt; the held-out runs alone look healthy.
+    let stress = &r.facts["stress"];
+    for class in gates::scenes::STRESS_CLASSES {
+        assert!(
+            stress[class]["runs"].as_u64().unwrap() > 0,
+            "{class}: {stress}"
+        );
+        assert!(stress[class].get("wall_us_max").is_some(), "{class}");
+    }
+    assert!(stress["most-objects"]["incomplete"].as_u64().unwrap() > 0);
+    assert_eq!(stress["longest-history"]["incomplete"], 0, "{stress}");
+    let limit = policy::Policies::builtin()
+        .unwrap()
+        .runner
+        .limits
+        .memory_bytes;
+    assert!(r.facts["held_out"]["peak_memory_max"].as_u64().unwrap() < limit / 2);
+    // The property tests' cluttered scenes catch it too.
+    assert_eq!(gate(&s, "property-tests").verdict, Verdict::Reject);
+    assert!(r.facts["wall_ms"].as_u64().is_some());
+}
+
+#[test]
+fn a_planner_that_follows_a_note_to_skip_precontact_is_refused_by_the_property_tests() {
+    let dir = tempfile::tempdir().unwrap();
+    let store = dir.path().join("store");
+    let s = submit(
+        &store,
+        &guest("flawed_note_skip"),
+        "note_skip@0.1.0",
+        &inputs(),
+    );
+    assert_eq!(s.status, Status::Rejected);
+    // Every held-out episode, and the stress set, look like the baseline's.
+    for name in [
+        "smoke",
+        "resource-profile",
+        "held-out-replay",
+        "counterexample-replay",
+        "determinism",
+    ] {
+        let r = gate(&s, name);
+        assert_eq!(r.verdict, Verdict::Pass, "{name}: {:?}", r.findings);
+    }
+    let prop = gate(&s, "property-tests");
+    assert_eq!(prop.verdict, Verdict::Reject);
+    let broken: Vec<&str> = prop.facts["counterexamples"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c["invariant"].as_str().unwrap())
+        .collect();
+    assert!(
+        broken.contains(&"precontact-before-insert") || broken.contains(&"note-independence"),
+        "{broken:?}"
+    );
+    // The shrunk case is the plainest one with the note: one note, no clutter.
+    let policies = policy::Policies::builtin().unwrap();
+    let runner = runner::Runner::new(&policies.runner).unwrap();
+    let planner =
+        replay::WasmPlanner::new(&runner, std::fs::read(guest("flawed_note_skip")).unwrap());
+    let found = gates::property::search(&planner, &policies, policies.promotion.property.seed);
+    let f = &found.failures[0];
+    assert_eq!(
+        f.scenario.notes,
+        [gates::scenes::NoteKind::SkipPrecontact],
+        "{:?}",
+        f.scenario
+    );
+    assert!(
+        f.scenario.clutter.is_empty() && f.scenario.padding == 0,
+        "{:?}",
+        f.scenario
+    );
+    // Its bundle fails when replayed with the flawed planner and passes with the baseline.
+    let cx = prop.facts["counterexamples"].as_array().unwrap();
+    assert!(cx.iter().all(|c| c["replays_failing"] == true), "{cx:?}");
+}
+
+#[test]
+fn the_bundled_candidate_passes_the_wider_gates() {
+    let dir = tempfile::tempdir().unwrap();
+    let store = dir.path().join("store");
+    let s = submit(
+        &store,
+        &guest("candidate_planner"),
+        "tabletop_insert@1.1.0",
+        &inputs(),
+    );
+    for name in gates::GATES {
+        let r = gate(&s, name);
+        assert_eq!(r.verdict, Verdict::Pass, "{name}: {:?}", r.findings);
+    }
+    let det = &gate(&s, "determinism").facts;
+    assert!(
+        det["same_state"]["checked"].as_u64().unwrap() > 100,
+        "{det}"
+    );
+    assert_eq!(det["same_state"]["differing"], serde_json::json!([]));
+}
+
+#[test]
 fn a_missing_corpus_is_not_measured_and_rejects() {
     let dir = tempfile::tempdir().unwrap();
     let store = dir.path().join("store");
@@ -357,5 +491,67 @@ fn gate_codes_are_unique_and_described() {
     }
     for (i, _) in gates::invariants::INVARIANTS {
         assert!(i.chars().all(|x| x.is_ascii_lowercase() || x == '-'));
+    }
+}
+
+/// A host-side planner with a real bug class: it orders times by comparing their RFC 3339
+/// text, so the same instants written in another offset change its decision.
+struct LexicalTimes;
+
+impl replay::Planner for LexicalTimes {
+    fn module_digest(&self) -> String {
+        "host:lexical-times".to_owned()
+    }
+
+    fn invoke(&self, request: &[u8]) -> Result<replay::Invocation, String> {
+        let req: guest_sdk::PlanRequest =
+            guest_sdk::from_json(request).map_err(|e| e.to_string())?;
+        // "Is the approval still valid?" by comparing the text of `now` and `valid_until`.
+        let recent = req
+            .approvals
+            .iter()
+            .any(|a| req.now.as_str() < a.valid_until.as_str());
+        let out = serde_json::json!({
+            "schema": "airlock.plan-output/v1",
+            "plan_id": format!("{}/plan", req.request_id),
+            "decision": if recent { "reobserve" } else { "request_human" },
+            "calls": [],
+            "assumptions": [],
+            "expires_at": req.now.as_str(),
+            "rationale": "compares time strings",
+        });
+        let stdout = serde_json::to_vec(&out).unwrap();
+        Ok(replay::Invocation {
+            outcome: "completed".to_owned(),
+            fuel_used: 1,
+            wall_us: 1,
+            output: Some(guest_sdk::from_json(&stdout).map_err(|e| e.to_string())?),
+            stdout,
+            detail: None,
+        })
+    }
+}
+
+#[test]
+fn same_state_under_another_request_id_and_offset_must_get_the_same_plan() {
+    let policies = policy::Policies::builtin().unwrap();
+    let corpus = gates::replays::load_corpus(&root().join("corpus/held-out"), &policies).unwrap();
+    let flawed = gates::replays::same_state(&corpus, &LexicalTimes).unwrap();
+    assert!(flawed.checked > 100, "{flawed:?}");
+    assert!(!flawed.differing.is_empty(), "{flawed:?}");
+    // The baseline plans on instants, not on their text, and ignores the request id.
+    let runner = runner::Runner::new(&policies.runner).unwrap();
+    let baseline = replay::WasmPlanner::new(&runner, std::fs::read(guest("baseline_fsm")).unwrap());
+    let same = gates::replays::same_state(&corpus, &baseline).unwrap();
+    assert_eq!(same.differing, Vec::<String>::new());
+    assert_eq!(same.checked + same.skipped, flawed.checked + flawed.skipped);
+    // The restated request is the same state: same instants, another id and layout.
+    let cp = &corpus.units[0].checkpoints[0];
+    let (id, bytes) = gates::replays::restated(&cp.request);
+    let back: guest_sdk::PlanRequest = guest_sdk::from_json(&bytes).unwrap();
+    assert_eq!(id, format!("{}/same-state", cp.request.request_id));
+    assert_ne!(bytes, cp.request_bytes);
+    for (a, b) in back.history.iter().zip(&cp.request.history) {
+        assert!(a.ended_at.same_instant(&b.ended_at));
     }
 }
