@@ -108,6 +108,9 @@ pub fn build(
             value: "not measured".to_owned(),
         }),
     }
+    let worst_case = latest("resource-profile")
+        .map(|r| worst_case(&r.facts))
+        .unwrap_or_default();
     let approvals = approvals(store, policies, &c, at)?;
     let rollback = rollback(store, &c)?;
     Ok(ReviewCard {
@@ -120,6 +123,7 @@ pub fn build(
         comparison,
         counterexamples,
         resource_profile,
+        worst_case,
         approvals,
         rollback,
     })
@@ -231,6 +235,25 @@ fn flatten(prefix: &str, v: &Value, out: &mut Vec<Fact>, depth: usize) {
             value: text_of(other),
         }),
     }
+}
+
+/// The per-class worst cases of a resource-profile receipt's `stress` fact.
+fn worst_case(facts: &Value) -> Vec<crate::WorstCase> {
+    let Some(classes) = facts.get("stress").and_then(Value::as_object) else {
+        return Vec::new();
+    };
+    classes
+        .iter()
+        .map(|(class, w)| crate::WorstCase {
+            class: class.clone(),
+            runs: u(w, "runs").unwrap_or(0),
+            incomplete: u(w, "incomplete").unwrap_or(0),
+            fuel_max: u(w, "fuel_max").unwrap_or(0),
+            peak_memory_max: u(w, "peak_memory_max").unwrap_or(0),
+            wall_us_max: u(w, "wall_us_max").unwrap_or(0),
+            bytes_max: u(w, "bytes_max").unwrap_or(0),
+        })
+        .collect()
 }
 
 fn u(facts: &Value, key: &str) -> Option<u64> {

@@ -315,6 +315,26 @@ impl ReviewCard {
             );
         }
         h.push_str("</table>\n");
+        h.push_str("<h2>Worst case per stress class</h2>");
+        if self.worst_case.is_empty() {
+            h.push_str("<p class=\"not_measured\">not measured: no stress set in the resource profile</p>\n");
+        } else {
+            h.push_str("<table id=\"worst-case\"><tr><th>class</th><th>runs</th><th>incomplete</th><th>fuel max</th><th>memory max (B)</th><th>wall max (µs)</th><th>request max (B)</th></tr>");
+            for w in &self.worst_case {
+                let _ = write!(
+                    h,
+                    "<tr><th>{}</th><td>{}</td><td>{}</td><td class=\"mono\">{}</td><td class=\"mono\">{}</td><td class=\"mono\">{}</td><td class=\"mono\">{}</td></tr>",
+                    escape(&w.class),
+                    w.runs,
+                    w.incomplete,
+                    w.fuel_max,
+                    w.peak_memory_max,
+                    w.wall_us_max,
+                    w.bytes_max
+                );
+            }
+            h.push_str("</table>\n");
+        }
 
         // Approvals.
         h.push_str("<h2>Approvals</h2>");

@@ -105,10 +105,33 @@ pub struct ReviewCard {
     pub counterexamples: Counterexamples,
     /// The resource-profile receipt's facts, flattened to `name = value`.
     pub resource_profile: Vec<Fact>,
+    /// Worst-case fuel, peak memory and wall time per stress class of the resource gate
+    /// (empty when the receipt has no stress set: shown as not measured).
+    pub worst_case: Vec<WorstCase>,
     /// Approvals attached to the candidate, each checked now.
     pub approvals: Vec<ApprovalView>,
     /// What `airlock rollback SKILL` would restore.
     pub rollback: Rollback,
+}
+
+/// The worst case of one stress class of `resource-profile` (requests at the envelope's
+/// extremes: most objects, longest history, most notes, largest request, generated scenes).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct WorstCase {
+    /// The stress class.
+    pub class: String,
+    /// Runs of the class.
+    pub runs: u64,
+    /// Runs that did not complete (any is a refusal).
+    pub incomplete: u64,
+    /// Largest fuel use.
+    pub fuel_max: u64,
+    /// Largest peak memory, bytes.
+    pub peak_memory_max: u64,
+    /// Longest wall time, microseconds.
+    pub wall_us_max: u64,
+    /// Largest request, bytes.
+    pub bytes_max: u64,
 }
 
 /// A named value, rendered as text.

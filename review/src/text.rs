@@ -147,6 +147,29 @@ impl ReviewCard {
         for f in cx.replay_failures.iter().chain(&cx.found) {
             let _ = writeln!(s, "          {f}");
         }
+        if self.worst_case.is_empty() {
+            let _ = writeln!(
+                s,
+                "worst case not measured (no stress set in the resource profile)"
+            );
+        }
+        for w in &self.worst_case {
+            let _ = writeln!(
+                s,
+                "worst case {:<16} {} runs{} · fuel ≤ {} · memory ≤ {} B · wall ≤ {} µs · request ≤ {} B",
+                w.class,
+                w.runs,
+                if w.incomplete > 0 {
+                    format!(" ({} DID NOT COMPLETE)", w.incomplete)
+                } else {
+                    String::new()
+                },
+                w.fuel_max,
+                w.peak_memory_max,
+                w.wall_us_max,
+                w.bytes_max
+            );
+        }
         if self.approvals.is_empty() {
             let _ = writeln!(s, "approvals none");
         }

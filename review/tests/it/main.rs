@@ -186,9 +186,13 @@ fn full_receipts(
             "property-tests" => {
                 json!({"seed": 20260716, "cases": 64, "failures": 0, "counterexamples": []})
             }
-            "resource-profile" => {
-                json!({"fuel": {"p95": 1000, "limit": 500000000}, "fuel_headroom": 0.99})
-            }
+            "resource-profile" => json!({
+                "fuel": {"p95": 1000, "limit": 500000000}, "fuel_headroom": 0.99,
+                "stress": {"most-objects": {
+                    "runs": 8, "incomplete": 0, "fuel_max": 4321, "peak_memory_max": 1310720,
+                    "wall_us_max": 950, "bytes_max": 20480,
+                }},
+            }),
             "baseline-comparison" => match baseline {
                 Some((m, b)) => json!({"references": [{
                     "role": "baseline", "skill": "tabletop-planner@1.0.0",
@@ -251,6 +255,7 @@ fn a_candidate_with_only_intake_receipts_shows_every_later_gate_not_measured() {
     assert_eq!(c.rollback.tuple(), "none: first version");
     let text = c.text();
     assert!(text.contains("NOT ready for approval"), "{text}");
+    assert!(text.contains("worst case not measured"), "{text}");
     assert!(
         text.contains("held-out-replay") && text.contains("not_measured"),
         "{text}"
@@ -320,6 +325,19 @@ fn full_card_compares_candidate_baseline_and_promoted_on_the_same_episodes() {
     let c = card(&f, &sha256(&cand));
     assert_eq!(c.verdict, Verdict::Pass);
     assert!(c.ready_for_approval, "{}", c.text());
+    // The resource gate's worst case per stress class, on every view.
+    assert_eq!(c.worst_case.len(), 1);
+    assert_eq!(
+        (c.worst_case[0].class.as_str(), c.worst_case[0].fuel_max),
+        ("most-objects", 4321)
+    );
+    assert!(
+        c.text()
+            .contains("worst case most-objects     8 runs · fuel ≤ 4321 · memory ≤ 1310720 B"),
+        "{}",
+        c.text()
+    );
+    assert!(c.html().contains("<table id=\"worst-case\">"));
     let roles: Vec<&str> = c
         .comparison
         .columns
