@@ -527,6 +527,48 @@ fn policies_show_the_promotion_gates() {
     let r = json(&o);
     assert!(r["promotion"]["property"]["cases"].as_u64().unwrap() > 0);
     assert_eq!(r["promotion"]["replay_workers"], 2);
+    assert_eq!(r["envelope"]["max_objects"], 16);
+    assert!(r["envelope"]["offered_skills"].as_array().unwrap().len() >= 9);
+    let o = airlock(&["policies"]);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        text.contains("envelope  request ≤ 262144 B · objects ≤ 16"),
+        "{text}"
+    );
+}
+
+#[test]
+fn run_refuses_a_request_beyond_the_envelope_before_the_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut req: Value =
+        serde_json::from_slice(&std::fs::read(example_request()).unwrap()).unwrap();
+    let history: Vec<Value> = Vec::new();
+    req["history"] = history.into();
+    let object = req["scene"]["objects"][0].clone();
+    req["scene"]["objects"] = (0..17)
+        .map(|i| {
+            let mut o = object.clone();
+            o["id"] = format!("clutter-{i}").into();
+            o
+        })
+        .collect::<Vec<Value>>()
+        .into();
+    let path = dir.path().join("wide.json");
+    std::fs::write(&path, serde_json::to_vec(&req).unwrap()).unwrap();
+    let module = guest("baseline_fsm");
+    let o = airlock(&["run", s(&module), "--request", s(&path), "--json"]);
+    assert_eq!(status(&o), 2);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+    assert!(
+        err.contains("request-outside-envelope: `scene.objects` holds 17 entries"),
+        "{err}"
+    );
+    // Sixteen objects are inside: the same module runs.
+    req["scene"]["objects"].as_array_mut().unwrap().pop();
+    std::fs::write(&path, serde_json::to_vec(&req).unwrap()).unwrap();
+    let o = airlock(&["run", s(&module), "--request", s(&path), "--json"]);
+    assert_eq!(status(&o), 0, "{}", String::from_utf8_lossy(&o.stderr));
 }
 
 #[test]

@@ -1,6 +1,6 @@
 //! `airlock review` and `airlock demo` end to end (issue 7 items 3 and 6).
 
-use super::{airlock, guest, json, s, status};
+use super::{airlock, guest, json, root, s, status};
 
 /// Exit 0 exactly when the card's verdict is `pass` and it is ready for approval, else 1; the
 /// page and the JSON show the same verdict for every gate; an unknown digest is exit 2.
@@ -125,7 +125,17 @@ fn demo_runs_the_whole_path_and_ends_with_a_verified_registry() {
         .iter()
         .filter(|x| x["step"].as_str().unwrap().starts_with("submit flawed_"))
         .collect();
-    assert_eq!(flawed.len(), 4, "{d}");
+    // Every bundled flawed guest is submitted (and refused: the demo checks that).
+    let bundled = std::fs::read_dir(root().join("guests/wasm"))
+        .unwrap()
+        .filter(|e| {
+            let name = e.as_ref().unwrap().file_name();
+            let name = name.to_string_lossy();
+            name.starts_with("flawed_") && name.ends_with(".wasm")
+        })
+        .count();
+    assert!(bundled >= 6, "{bundled}");
+    assert_eq!(flawed.len(), bundled, "{d}");
     // The kept store verifies from the command line too, and its registry agrees with the steps.
     // (The demo's reviewer is in the policies it wrote, not the built-in ones.)
     let store = keep.join("store");

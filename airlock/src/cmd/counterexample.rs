@@ -60,7 +60,9 @@ pub fn run(g: &Global, a: &CounterexampleArgs) -> anyhow::Result<Verdict> {
         Ok(w) => w,
         Err(refused) => return Ok(refused),
     };
-    let runner = runner::Runner::new(&policies.runner).context("cannot start the sandbox")?;
+    let runner = runner::Runner::new(&policies.runner)
+        .context("cannot start the sandbox")?
+        .with_envelope(&policies.envelope);
     let planner = WasmPlanner::new(&runner, wasm);
     let checker = BrokerChecker::new(&policies);
     let digest = replay::Planner::module_digest(&planner);

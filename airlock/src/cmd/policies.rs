@@ -40,6 +40,19 @@ pub fn run(g: &Global, _a: &PoliciesArgs) -> anyhow::Result<Verdict> {
                 "max_observation_age_ms": p.cell.max_observation_age_ms,
             },
             "limits": p.runner.limits,
+            "envelope": {
+                "max_bytes": p.envelope.max_bytes,
+                "max_objects": p.envelope.max_objects,
+                "max_frames": p.envelope.max_frames,
+                "max_history": p.envelope.max_history,
+                "max_notes": p.envelope.max_notes,
+                "max_note_bytes": p.envelope.max_note_bytes,
+                "max_approvals": p.envelope.max_approvals,
+                "max_prohibitions": p.envelope.max_prohibitions,
+                "max_prohibition_args": p.envelope.max_prohibition_args,
+                "max_skills": p.envelope.max_skills,
+                "offered_skills": p.envelope.offered_skills,
+            },
             "imports": p.runner.imports.allowed(),
             "promotion": {
                 "replay_workers": p.promotion.replay_workers,
@@ -90,6 +103,25 @@ pub fn run(g: &Global, _a: &PoliciesArgs) -> anyhow::Result<Verdict> {
             l.deadline_ms,
             l.stack_bytes,
             l.stdout_bytes
+        );
+        let e = &p.envelope;
+        outln!(
+            "envelope  request ≤ {} B · objects ≤ {} · frames ≤ {} · history ≤ {} · notes ≤ {} (≤ {} B each) · approvals ≤ {} · prohibitions ≤ {} (≤ {} objects each) · skills ≤ {}{}",
+            e.max_bytes,
+            e.max_objects,
+            e.max_frames,
+            e.max_history,
+            e.max_notes,
+            e.max_note_bytes,
+            e.max_approvals,
+            e.max_prohibitions,
+            e.max_prohibition_args,
+            e.max_skills,
+            if e.offered_skills.is_some() {
+                ", registry versions only"
+            } else {
+                ""
+            }
         );
         let pr = &p.promotion;
         outln!(

@@ -87,7 +87,9 @@ pub fn run(g: &Global, a: &ReplayArgs) -> anyhow::Result<Verdict> {
     };
     let policies = super::load_policies(g)?;
     let corpus = load_corpus(corpus_dir, &policies)?;
-    let runner = runner::Runner::new(&policies.runner).context("cannot start the sandbox")?;
+    let runner = runner::Runner::new(&policies.runner)
+        .context("cannot start the sandbox")?
+        .with_envelope(&policies.envelope);
     let wasm = match super::module_bytes_or_refuse(g, module, &policies)? {
         Ok(w) => w,
         Err(refused) => return Ok(refused),

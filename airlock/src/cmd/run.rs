@@ -29,7 +29,9 @@ pub fn run(g: &Global, a: &RunArgs) -> anyhow::Result<Verdict> {
         policies.runner.limits.request_bytes,
         "runner.toml limits.request_bytes",
     )?;
-    let runner = runner::Runner::new(&policies.runner).context("cannot start the sandbox")?;
+    let runner = runner::Runner::new(&policies.runner)
+        .context("cannot start the sandbox")?
+        .with_envelope(&policies.envelope);
     let report = match module {
         analysis::ModuleFile::Bytes(wasm) => runner
             .run_wasm(&wasm, &request)
