@@ -247,13 +247,45 @@ struct Verdict {
     wall_s: f64,
 }
 
-fn submit(
-    airlock: &Path,
-    snapshot: &Path,
-    store: &Path,
-    wasm: &Path,
-    skill: &str,
-) -> Result<Verdict> {
+/// The snapshot's policies with the test submitters of `promotion/tests/fixtures/submitters`
+/// registered, and the `agent-7` key (mode 0600): submissions are signed by a registered
+/// submitter. Returns `(policies dir, key file)`.
+fn identity(snapshot: &Path, scratch: &Path) -> Result<(PathBuf, PathBuf)> {
+    let policies = scratch.join("policies");
+    let io = |p: &Path, e: std::io::Error| format!("`{}`: {e}", p.display());
+    std::fs::create_dir_all(&policies).map_err(|e| io(&policies, e))?;
+    let src = snapshot.join("policies");
+    for e in std::fs::read_dir(&src).map_err(|e| io(&src, e))? {
+        let p = e.map_err(|e| io(&src, e))?.path();
+        if let Some(name) = p.file_name() {
+            std::fs::copy(&p, policies.join(name)).map_err(|e| io(&p, e))?;
+        }
+    }
+    let fixtures = snapshot.join("promotion/tests/fixtures/submitters");
+    let authority = policies.join("authority.toml");
+    let text = std::fs::read_to_string(&authority).map_err(|e| io(&authority, e))?
+        + "\n"
+        + &std::fs::read_to_string(fixtures.join("submitters.toml"))
+            .map_err(|e| io(&fixtures, e))?;
+    std::fs::write(&authority, text).map_err(|e| io(&authority, e))?;
+    let key = scratch.join("agent-7.key");
+    std::fs::copy(fixtures.join("agent-7.key"), &key).map_err(|e| io(&key, e))?;
+    std::fs::set_permissions(&key, std::os::unix::fs::PermissionsExt::from_mode(0o600))
+        .map_err(|e| io(&key, e))?;
+    Ok((policies, key))
+}
+
+/// Where a submission runs: the snapshot, the scratch store, policies and submitter key.
+struct Door<'a> {
+    airlock: &'a Path,
+    snapshot: &'a Path,
+    store: &'a Path,
+    policies: &'a Path,
+    key: &'a Path,
+}
+
+fn submit(d: &Door<'_>, wasm: &Path, skill: &str) -> Result<Verdict> {
+    let (airlock, snapshot, store) = (d.airlock, d.snapshot, d.store);
     let t = std::time::Instant::now();
     let mut cmd = Command::new(airlock);
     cmd.current_dir(snapshot)
@@ -261,6 +293,10 @@ fn submit(
         .arg(wasm)
         .args(["--skill", skill, "--json", "--store"])
         .arg(store)
+        .arg("--policies")
+        .arg(d.policies)
+        .arg("--key")
+        .arg(d.key)
         .env_remove("AIRLOCK_POLICIES")
         .env_remove("AIRLOCK_STORE");
     let out = cmd
@@ -301,9 +337,9 @@ fn submit(
 }
 
 /// Output digest per checkpoint of `airlock replay MODULE --corpus DIR --json`.
-fn outputs(airlock: &Path, snapshot: &Path, wasm: &Path, corpus: &str) -> Result<Vec<String>> {
-    let mut cmd = Command::new(airlock);
-    cmd.current_dir(snapshot)
+fn outputs(d: &Door<'_>, wasm: &Path, corpus: &str) -> Result<Vec<String>> {
+    let mut cmd = Command::new(d.airlock);
+    cmd.current_dir(d.snapshot)
         .arg("replay")
         .arg(wasm)
         .args(["--corpus", corpus, "--json"])
@@ -357,6 +393,14 @@ pub fn mutants(args: &[String]) -> Result<()> {
         .args(["build", "--locked", "--quiet", "-p", "airlock"]))?;
     let airlock = default_target_dir(&root)?.join("debug").join("airlock");
     let store = scratch.join("store");
+    let (policies, key) = identity(&snap, &scratch)?;
+    let door = Door {
+        airlock: &airlock,
+        snapshot: &snap,
+        store: &store,
+        policies: &policies,
+        key: &key,
+    };
 
     let all = list(&snap)?;
     let order = match o.sample {
@@ -382,13 +426,7 @@ pub fn mutants(args: &[String]) -> Result<()> {
     let original_path = scratch.join("original.wasm");
     std::fs::write(&original_path, &original)
         .map_err(|e| format!("cannot write `{}`: {e}", original_path.display()))?;
-    let base = submit(
-        &airlock,
-        &snap,
-        &store,
-        &original_path,
-        "candidate_mutant@0.0.0",
-    )?;
+    let base = submit(&door, &original_path, "candidate_mutant@0.0.0")?;
     eprintln!(
         "xtask: unmutated candidate: {} in {:.1} s",
         base.status, base.wall_s
@@ -403,7 +441,7 @@ pub fn mutants(args: &[String]) -> Result<()> {
     let corpora = ["corpus/held-out", "corpus/counterexamples"];
     let mut original_outputs = Vec::new();
     for c in corpora {
-        original_outputs.extend(outputs(&airlock, &snap, &original_path, c)?);
+        original_outputs.extend(outputs(&door, &original_path, c)?);
     }
 
     let source = snap.join(SOURCE);
@@ -427,18 +465,12 @@ pub fn mutants(args: &[String]) -> Result<()> {
                 let path = scratch.join(format!("mutant-{i}.wasm"));
                 std::fs::write(&path, &wasm)
                     .map_err(|e| format!("cannot write `{}`: {e}", path.display()))?;
-                let v = submit(
-                    &airlock,
-                    &snap,
-                    &store,
-                    &path,
-                    &format!("candidate_mutant@1.0.{i}"),
-                )?;
+                let v = submit(&door, &path, &format!("candidate_mutant@1.0.{i}"))?;
                 if v.status == "awaiting-review" {
                     survived += 1;
                     let mut mine = Vec::new();
                     for c in corpora {
-                        mine.extend(outputs(&airlock, &snap, &path, c)?);
+                        mine.extend(outputs(&door, &path, c)?);
                     }
                     let same = mine == original_outputs;
                     equivalent += usize::from(same);
