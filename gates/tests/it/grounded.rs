@@ -30,7 +30,10 @@ fn every_grounding_flaw_is_rejected_by_the_gates_with_its_code() {
                 .map(|r| (r.gate.name.as_str(), codes(r)))
                 .collect();
         if s.status != Status::Rejected || !rejecting.iter().any(|(_, c)| c.contains(&code)) {
-            failures.push(format!("{name}: status {:?}, want `{code}` in {rejecting:?}", s.status));
+            failures.push(format!(
+                "{name}: status {:?}, want `{code}` in {rejecting:?}",
+                s.status
+            ));
         }
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
