@@ -341,3 +341,105 @@ pub(crate) fn parse(
         max_approval_hours,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use crate::Policies;
+
+    const KEY_A: &str = "8cc4c3e792c96cea381f7e6dcac520b9ee29685ea1bfcc2bfe55fb25f20bd5d5";
+    const KEY_R: &str = "5cd89d210611c8c28b700497d41bad735eb3f76f6df34df5704bb0fa32f23f77";
+
+    fn with_authority(extra: &str) -> Result<Policies, crate::PolicyError> {
+        let sources: Vec<(&str, String)> = Policies::builtin_sources()
+            .iter()
+            .map(|(n, t)| {
+                let t = if *n == "authority.toml" {
+                    format!("{t}\n{extra}")
+                } else {
+                    (*t).to_owned()
+                };
+                (*n, t)
+            })
+            .collect();
+        Policies::from_sources("test", &sources)
+    }
+
+    #[test]
+    fn submitters_are_keys_with_one_name_each() {
+        let p = with_authority(&format!(
+            "[[submitter]]\nname = \"agent-7\"\npublic_key = \"{KEY_A}\"\n"
+        ))
+        .unwrap();
+        assert_eq!(p.authority.submitter_by_key(KEY_A).unwrap().name, "agent-7");
+        assert!(p.authority.submitter_by_key(KEY_R).is_none());
+        assert_eq!(p.authority.max_approval_hours, 168);
+        let err = |extra: &str| with_authority(extra).unwrap_err().to_string();
+        let twice = err(&format!(
+            "[[submitter]]\nname = \"a\"\npublic_key = \"{KEY_A}\"\n[[submitter]]\nname = \"b\"\npublic_key = \"{KEY_A}\"\n"
+        ));
+        assert!(
+            twice.contains("submitter[1].public_key")
+                && twice.contains("the same key as submitter `a`"),
+            "{twice}"
+        );
+        let bad_key = err("[[submitter]]\nname = \"a\"\npublic_key = \"zz\"\n");
+        assert!(bad_key.contains("submitter[0].public_key"), "{bad_key}");
+        let bad_name = err(&format!(
+            "[[submitter]]\nname = \"a b\"\npublic_key = \"{KEY_A}\"\n"
+        ));
+        assert!(bad_name.contains("submitter[0].name"), "{bad_name}");
+        // A reviewer's key under another submitter name: one key, one person.
+        let borrowed = err(&format!(
+            "[[reviewer]]\nname = \"dana\"\npublic_key = \"{KEY_R}\"\nrisk_classes = [\"observe\"]\n[[submitter]]\nname = \"agent-9\"\npublic_key = \"{KEY_R}\"\n"
+        ));
+        assert!(
+            borrowed.contains("the key of reviewer `dana`"),
+            "{borrowed}"
+        );
+        // The same person as reviewer and submitter, under one name, is allowed.
+        with_authority(&format!(
+            "[[reviewer]]\nname = \"dana\"\npublic_key = \"{KEY_R}\"\nrisk_classes = [\"observe\"]\n[[submitter]]\nname = \"dana\"\npublic_key = \"{KEY_R}\"\n"
+        ))
+        .unwrap();
+    }
+
+    #[test]
+    fn max_approval_hours_is_bounded_and_named_by_line() {
+        let text = Policies::builtin_sources()
+            .iter()
+            .find(|(n, _)| *n == "authority.toml")
+            .unwrap()
+            .1;
+        let line = text
+            .lines()
+            .position(|l| l.starts_with("max_approval_hours"))
+            .unwrap()
+            + 1;
+        for bad in ["0", "-1", "100000"] {
+            let edited = text.replace(
+                "max_approval_hours = 168",
+                &format!("max_approval_hours = {bad}"),
+            );
+            let sources: Vec<(&str, String)> = Policies::builtin_sources()
+                .iter()
+                .map(|(n, t)| {
+                    (
+                        *n,
+                        if *n == "authority.toml" {
+                            edited.clone()
+                        } else {
+                            (*t).to_owned()
+                        },
+                    )
+                })
+                .collect();
+            let e = Policies::from_sources("test", &sources)
+                .unwrap_err()
+                .to_string();
+            assert!(
+                e.contains(&format!("authority.toml:{line}:")) && e.contains("max_approval_hours"),
+                "{bad}: {e}"
+            );
+        }
+    }
+}

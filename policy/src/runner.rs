@@ -278,3 +278,66 @@ pub(crate) fn parse(file: &str, text: &str) -> Result<RunnerPolicy, PolicyError>
         refused_features: refused,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use crate::Policies;
+
+    fn with_runner(edit: &str, to: &str) -> Result<Policies, crate::PolicyError> {
+        let sources: Vec<(&str, String)> = Policies::builtin_sources()
+            .iter()
+            .map(|(n, t)| {
+                let t = if *n == "runner.toml" {
+                    assert!(t.contains(edit), "runner.toml changed: {edit}");
+                    t.replace(edit, to)
+                } else {
+                    (*t).to_owned()
+                };
+                (*n, t)
+            })
+            .collect();
+        Policies::from_sources("test", &sources)
+    }
+
+    #[test]
+    fn limits_beyond_what_the_runner_accepts_are_refused_naming_the_field() {
+        for (edit, to, field) in [
+            (
+                "stack_bytes = 1_048_576",
+                "stack_bytes = 9_223_372_036_854_775_807",
+                "limits.stack_bytes",
+            ),
+            (
+                "stack_bytes = 1_048_576",
+                "stack_bytes = 4096",
+                "limits.stack_bytes",
+            ),
+            (
+                "table_elements = 100_000",
+                "table_elements = 9_223_372_036_854_775_807",
+                "limits.table_elements",
+            ),
+            (
+                "deadline_ms = 2_000",
+                "deadline_ms = 9_223_372_036_854_775_807",
+                "limits.deadline_ms",
+            ),
+            (
+                "module_bytes = 16_777_216",
+                "module_bytes = 9_223_372_036_854_775_807",
+                "limits.module_bytes",
+            ),
+            (
+                "stdout_bytes = 1_048_576",
+                "stdout_bytes = 9_223_372_036_854_775_807",
+                "limits.stdout_bytes",
+            ),
+        ] {
+            let e = with_runner(edit, to).unwrap_err().to_string();
+            assert!(e.contains("runner.toml:") && e.contains(field), "{to}: {e}");
+        }
+        // At the ceilings they load.
+        with_runner("stack_bytes = 1_048_576", "stack_bytes = 268_435_456").unwrap();
+        with_runner("table_elements = 100_000", "table_elements = 10_000_000").unwrap();
+    }
+}
