@@ -392,7 +392,12 @@ impl<'r> Situation<'r> {
         let mut done = history::stages_done(h);
         let held = self.req.scene.held_object.as_deref() == Some(self.part.id.as_str());
         if held && done < 2 {
-            done = 2;
+            // The scene says the part is held, but no verified grasp backs it: moving it would
+            // rest on a claim the history does not ground (the broker's `precondition-unmet`).
+            return Plan::Hand(
+                Decision::RequestHuman,
+                "the part is reported held without a verified grasp in the history".into(),
+            );
         }
         let localized =
             !self.part.occluded && self.part.identity_confidence >= LOCALIZED_CONFIDENCE;

@@ -104,18 +104,15 @@ fn skips_localize_when_already_localized_with_high_confidence() {
 }
 
 #[test]
-fn part_already_held_skips_grasp() {
+fn part_reported_held_without_a_verified_grasp_hands_off() {
+    // The scene's `held_object` alone does not ground `part_grasp_verified`: with no verified
+    // grasp in the history the candidate hands off instead of moving the part.
     let mut req = walkthrough();
     req.scene.held_object = Some("bracket-red".into());
     req.scene.tool_pose = Some(req.scene.objects[0].pose.clone());
     let out = plan_once(P, &req);
-    assert_eq!(skills_of(&out), ["transport", "move_precontact"]);
-    assert_eq!(out.calls[0].idempotency_key, "ep-001/step-0/transport/1");
-    assert_eq!(
-        out.calls[1].idempotency_key,
-        "ep-001/step-0/move_precontact/1"
-    );
-    assert_eq!(out.calls[1].call_id, "ep-001/step-0/call-2");
+    assert_eq!(out.decision, guest_sdk::Decision::RequestHuman);
+    assert!(out.calls.is_empty());
     // Another object held: no shortcut.
     req.scene.held_object = Some("cable-blue".into());
     assert_eq!(skills_of(&plan_once(P, &req)), ["localize"]);
