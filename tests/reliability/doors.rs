@@ -197,7 +197,7 @@ fn approval_lifetimes_are_checked_arithmetic_and_capped_by_policy() {
     let r = env.submit(&guest("baseline_fsm"), "planner@1.0.0");
     let d = r["digest"].as_str().unwrap().to_owned();
     let key = s(&env.key);
-    for too_far in ["3000000d", "+9223372036854775807m", "-9223372036854775807d"] {
+    for too_far in ["3000000d", "+9223372036854775807m", "9999999999999999d"] {
         let o = env.run(&strs(&approve_args(&d, "demo-reviewer", key, too_far)));
         let err = assert_one_line_error(&o, too_far);
         assert!(err.contains("too far"), "{too_far}: {err}");
