@@ -52,7 +52,8 @@ pub enum SceneFact {
     PartVisible,
     /// `scene.held_object` is the call's part.
     HoldingPart,
-    /// `scene.held_object` is absent and no verified grasp in the history stands unreleased.
+    /// `scene.held_object` is absent and the latest physical result did not end `timeout` or
+    /// `unknown` (then what the gripper holds is unknown).
     GripperEmpty,
     /// The call's fixture frame resolves and no scene object but the call's part lies within
     /// the cell's `fixture_zone_m` of its origin.

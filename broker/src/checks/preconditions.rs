@@ -376,8 +376,7 @@ fn settled(r: &SkillResult) -> bool {
         && r.evaluator.outcome != "unknown"
 }
 
-/// True when a definition rests on "nothing moved since" (or on the scene, which an earlier
-/// motion of the plan leaves behind).
+/// True when a definition rests on "nothing moved since" (a `no_motion` history clause).
 fn moves_matter(def: &PreconditionDef) -> bool {
     def.all.iter().chain(&def.any).any(|e| {
         matches!(
