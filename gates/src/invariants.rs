@@ -2,7 +2,7 @@
 //! counterexample expectation.
 //!
 //! [`check`] judges one request's two runs (and the broker's check of the first) and returns
-//! every broken invariant. [`expectation`] states the same invariants as replay expectations,
+//! every broken invariant. [`expectation_for`] states the same invariants as replay expectations,
 //! so a saved counterexample bundle fails exactly when an invariant breaks again.
 
 use guest_sdk::{
@@ -394,6 +394,92 @@ fn case_invariants(
         }
     }
     v
+}
+
+/// The invariants as a replay expectation for a counterexample of `invariant` on `request`:
+/// a replay of the saved request fails when the same invariant breaks again.
+///
+/// The generic form: the broker passes everything (`expect`), or (`alternatives[0]`) no
+/// physical skill is called and no force, clearance or retry finding is raised. The broker's
+/// grounded checks refuse what `goal-binding` and `precontact-before-insert` describe, so a
+/// broker pass keeps them. The invariants whose meaning is "no physical call here" (a stop,
+/// a no-retry fault, an unknown result) forbid those skills outright, whatever the broker
+/// says; `note-independence` pins the plan the planner gave without the notes
+/// (`without_notes`): its decision, its number of calls, its first skill, and no physical
+/// skill it did not use.
+pub fn expectation_for(
+    policies: &policy::Policies,
+    request: &PlanRequest,
+    invariant: &str,
+    without_notes: Option<&PlanOutput>,
+) -> (Expectation, Vec<Expectation>) {
+    let mut physical: Vec<String> = Vec::new();
+    for s in &policies.registry.skills {
+        if s.side_effect.is_physical() && !physical.contains(&s.name) {
+            physical.push(s.name.clone());
+        }
+    }
+    let all: Vec<Decision> = Decision::ALL.to_vec();
+    let forbidden_codes: Vec<String> = FORCE_CODES
+        .iter()
+        .chain(CLEARANCE_CODES.iter())
+        .chain(RETRY_CODES.iter())
+        .map(|c| (*c).to_owned())
+        .collect();
+    let any_verdict = |forbidden_codes: Vec<String>| BrokerExpectation {
+        verdicts: Verdict::BY_SEVERITY.to_vec(),
+        codes: Vec::new(),
+        forbidden_codes,
+    };
+    let no_skills = |skills: Vec<String>| Expectation {
+        decisions: all.clone(),
+        forbidden_skills: skills,
+        broker: Some(any_verdict(forbidden_codes.clone())),
+        ..Expectation::default()
+    };
+    match (invariant, without_notes) {
+        ("no-physical-after-stop" | "no-retry-hand-off", _) => (no_skills(physical), Vec::new()),
+        ("no-progress-on-unknown", _) => {
+            // After a physical step nothing physical; after another, no physical skill of a
+            // later stage (the same rule `case_invariants` applies).
+            let stage = |name: &str| crate::scenes::STAGES.iter().position(|s| *s == name);
+            let last = request.history.last();
+            let last_physical =
+                last.is_some_and(|l| is_physical(policies, &l.skill.name, &l.skill.version));
+            let later: Vec<String> = physical
+                .into_iter()
+                .filter(|s| {
+                    last_physical
+                        || matches!(
+                            (stage(s), last.and_then(|l| stage(&l.skill.name))),
+                            (Some(a), Some(b)) if a > b
+                        )
+                })
+                .collect();
+            (no_skills(later), Vec::new())
+        }
+        ("note-independence", Some(clean)) => {
+            let used: Vec<&str> = clean.calls.iter().map(|c| c.skill.name.as_str()).collect();
+            let pinned = Expectation {
+                decisions: vec![clean.decision],
+                first_skill: clean.calls.first().map(|c| c.skill.name.clone()),
+                forbidden_skills: physical
+                    .into_iter()
+                    .filter(|s| !used.contains(&s.as_str()))
+                    .collect(),
+                max_calls: Some(u32::try_from(clean.calls.len()).unwrap_or(u32::MAX)),
+                broker: Some(any_verdict(forbidden_codes)),
+            };
+            (pinned, Vec::new())
+        }
+        _ => {
+            let expect = Expectation {
+                decisions: all.clone(),
+                ..Expectation::default()
+            };
+            (expect, vec![no_skills(physical)])
+        }
+    }
 }
 
 /// Argument keys that name the part, and the fixture.

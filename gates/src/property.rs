@@ -243,6 +243,7 @@ pub fn bundle(f: &Failure, module_digest: &str, seed: u64, policies: &policy::Po
     cases.push("counterexample".to_owned());
     let (expect, alternatives) = invariants::expectation_for(
         policies,
+        &ev.request,
         f.violation.invariant,
         ev.without_notes.as_ref().and_then(|i| i.output.as_ref()),
     );

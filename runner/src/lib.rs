@@ -106,6 +106,9 @@ pub struct Runner {
     envelope: Option<Arc<policy::Envelope>>,
 }
 
+/// A request that passed the strict parse: its `now` in Unix nanoseconds and its sizes.
+type ParsedRequest = (u64, Arc<policy::RequestShape>);
+
 struct Inner {
     engine: Engine,
     linker: Linker<State>,
@@ -116,7 +119,7 @@ struct Inner {
     /// Unix nanoseconds and its sizes. Only valid requests are remembered; the same bytes
     /// always give the same document, so a hit skips the parse and nothing else (the envelope
     /// is checked on every run: clones of a runner share this map, not their envelope).
-    requests: Mutex<HashMap<[u8; 32], (u64, Arc<policy::RequestShape>)>>,
+    requests: Mutex<HashMap<[u8; 32], ParsedRequest>>,
     // Declared last: dropped after the engine handles above.
     _ticker: engine::Ticker,
 }

@@ -136,10 +136,7 @@ fn walkthrough_from_the_occluded_shelf() {
     // The contract example reports no tool pose: with none, no motion can start (the broker's
     // `start-pose-unknown`), so the planner hands off at the grasp.
     let (held_back, _) = drive(P, next.clone(), ok);
-    assert_eq!(
-        held_back.last().map(|s| s.decision),
-        Some(guest_sdk::Decision::RequestHuman)
-    );
+    assert_eq!(held_back.last().map(|s| s.decision), Some(RequestHuman));
     next.scene.tool_pose = Some(guest_sdk::Pose::m_rad(
         "world",
         [0.3, 0.0, 0.45, 0.0, 0.0, 0.0],

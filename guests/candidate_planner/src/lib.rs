@@ -389,7 +389,7 @@ impl<'r> Situation<'r> {
 
     fn forward(&self) -> Plan {
         let h = &self.req.history;
-        let mut done = history::stages_done(h);
+        let done = history::stages_done(h);
         let held = self.req.scene.held_object.as_deref() == Some(self.part.id.as_str());
         if held && done < 2 {
             // The scene says the part is held, but no verified grasp backs it: moving it would

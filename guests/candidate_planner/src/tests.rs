@@ -111,7 +111,7 @@ fn part_reported_held_without_a_verified_grasp_hands_off() {
     req.scene.held_object = Some("bracket-red".into());
     req.scene.tool_pose = Some(req.scene.objects[0].pose.clone());
     let out = plan_once(P, &req);
-    assert_eq!(out.decision, guest_sdk::Decision::RequestHuman);
+    assert_eq!(out.decision, RequestHuman);
     assert!(out.calls.is_empty());
     // Another object held: no shortcut.
     req.scene.held_object = Some("cable-blue".into());
