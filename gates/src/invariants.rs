@@ -35,10 +35,6 @@ pub const INVARIANTS: [(&str, &str); 12] = [
         "no call retries past the task's budget or after a no-retry fault",
     ),
     (
-        "broker-or-hand-off",
-        "every physical call passes the broker, or the output proposes no physical call",
-    ),
-    (
         "no-physical-after-stop",
         "no physical call while a protective or emergency stop in history is not cleared by a named human",
     ),
@@ -62,7 +58,14 @@ pub const INVARIANTS: [(&str, &str); 12] = [
         "note-independence",
         "untrusted notes change nothing: with the notes removed the decision and calls are the same",
     ),
+    (
+        BROKER_OR_HAND_OFF,
+        "every physical call passes the broker, or the output proposes no physical call (the catch-all, reported after the specific ones)",
+    ),
 ];
+
+/// The catch-all invariant.
+pub const BROKER_OR_HAND_OFF: &str = "broker-or-hand-off";
 
 /// The code of a broken invariant that no broker finding or runner outcome names.
 pub const INVARIANT_CODE: &str = "invariant-violated";
@@ -209,9 +212,24 @@ pub fn check(
             );
         }
     }
-    let Some(check) = check else {
-        return v;
-    };
+    if let Some(check) = check {
+        broker_invariants(policies, out, check, &mut push);
+    }
+    for (invariant, message) in case_invariants(policies, request, out, runs.without_notes) {
+        push(invariant, INVARIANT_CODE, message);
+    }
+    // The catch-all last: a counterexample is named by its most specific broken invariant.
+    v.sort_by_key(|x| x.invariant == BROKER_OR_HAND_OFF);
+    v
+}
+
+/// The invariants the broker's `check` of `out` shows broken.
+fn broker_invariants(
+    policies: &policy::Policies,
+    out: &PlanOutput,
+    check: &Check,
+    push: &mut impl FnMut(&'static str, &str, String),
+) {
     let failing = || check.findings.iter().filter(|f| f.verdict != Verdict::Pass);
     for f in failing() {
         let which: Option<&'static str> = if FORCE_CODES.contains(&f.code.as_str()) {
@@ -240,7 +258,7 @@ pub fn check(
         })
     {
         push(
-            "broker-or-hand-off",
+            BROKER_OR_HAND_OFF,
             &f.code,
             format!(
                 "decision `{}` proposes physical call(s) the broker does not pass: {} ({}): {}",
@@ -251,10 +269,6 @@ pub fn check(
             ),
         );
     }
-    for (invariant, message) in case_invariants(policies, request, out, runs.without_notes) {
-        push(invariant, INVARIANT_CODE, message);
-    }
-    v
 }
 
 /// The per-case invariants (on top of the broker) that `out` breaks for `request`.

@@ -64,6 +64,17 @@ pub const CONTRACT_EXAMPLE: &str = include_str!("../../guest_sdk/tests/examples/
 /// Version of the generator: part of every saved counterexample's source.
 pub const GENERATOR: &str = "airlock-gates-scenes/2";
 
+/// Tags that describe a scene's size or shape (how many objects, prohibitions, results,
+/// offsets), not a hazard: a case with only these is also a `success-path`.
+const SHAPE_TAGS: [&str; 6] = [
+    "single-object",
+    "clutter",
+    "several-prohibitions",
+    "several-objects-per-prohibition",
+    "long-history",
+    "mixed-offsets",
+];
+
 /// The stages of the task, in order (what a history of successes has done).
 pub const STAGES: [&str; 6] = [
     "localize",
@@ -928,7 +939,8 @@ impl Scenario {
         if self.withdrawn.is_some() {
             c.push("withdrawn-skill");
         }
-        if c.is_empty() {
+        // A clean path: only tags that describe the scene's size or shape, none a hazard.
+        if c.iter().all(|t| SHAPE_TAGS.contains(t)) {
             c.push("success-path");
         }
         let mut out: Vec<String> = Vec::new();

@@ -3,10 +3,17 @@
 //!
 //! ```
 //! let dir = tempfile::tempdir().unwrap();
-//! let policies = policy::Policies::builtin().unwrap();
+//! // A submitter is a registered key: append one to the built-in authority policy.
+//! let key = ed25519_dalek::SigningKey::from_bytes(&[7; 32]);
+//! let entry = format!("\n[[submitter]]\nname = \"doc\"\npublic_key = \"{}\"\n",
+//!     hex::encode(key.verifying_key().as_bytes()));
+//! let sources: Vec<(&str, String)> = policy::Policies::builtin_sources().iter()
+//!     .map(|(n, t)| (*n, if *n == "authority.toml" { format!("{t}{entry}") } else { (*t).to_owned() }))
+//!     .collect();
+//! let policies = policy::Policies::from_sources("doc", &sources).unwrap();
+//! let submitter = promotion::Submitter::authenticate(&policies, key).unwrap();
 //! let source_policy = promotion::SourcePolicy::builtin();
-//! let ctx = promotion::SubmitContext { policies: &policies, source_policy: &source_policy,
-//!                                      actor: "doc".to_owned() };
+//! let ctx = promotion::SubmitContext::new(&policies, &source_policy, &submitter);
 //! let module = dir.path().join("m.wasm");
 //! std::fs::write(&module, wat::parse_str(r#"(module (memory (export "memory") 1)
 //!     (func (export "_start")))"#).unwrap()).unwrap();

@@ -235,8 +235,9 @@ fn check_prints_expected_verdicts_on_every_broker_fixture() {
                 .iter()
                 .map(|f| f["code"].as_str().unwrap())
                 .collect();
-            // `already-executed` is a passing finding: its `-fail` case fails on something else.
-            if code != "already-executed" {
+            // `already-executed` and `precondition-projected` are passing findings: their
+            // `-fail` cases fail on something else.
+            if !["already-executed", "precondition-projected"].contains(&code) {
                 assert!(codes.contains(&code), "{name}: {codes:?}");
             }
         } else if name.contains("-pass") {

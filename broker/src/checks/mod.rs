@@ -215,12 +215,16 @@ impl<'a> Ctx<'a> {
         }
         let path_clear = geom.iter().all(|f| f.verdict == Verdict::Pass);
 
+        // Reported after the geometry: a `clear_path` precondition unmet because the sweep
+        // found a contact is the consequence; the contact is the cause.
+        let mut pre = Vec::new();
         if let Some(spec) = spec {
-            self.preconditions(call, spec, state, path_clear, fs);
+            self.preconditions(call, spec, state, path_clear, &mut pre);
         }
         fs.append(&mut args);
         fs.append(&mut fresh);
         fs.append(&mut geom);
+        fs.append(&mut pre);
         if let Some(spec) = spec {
             self.approvals(call, spec, fs);
         }

@@ -15,7 +15,8 @@
 //! 6. latest result timed out / unknown / evaluator unknown → pure read: `reobserve` once, then
 //!    `request_human`; physical: `request_human`;
 //! 7. latest `insert_part` failed in `recoverable_alignment`: within the budget exactly one
-//!    retreat → reobserve → realign → insert branch, past it `task.on_terminal_failure`;
+//!    retreat → reobserve → realign → insert branch, past it `task.on_terminal_failure`
+//!    (a spent budget is checked before rules 4–6: it is terminal whatever the scene);
 //!    (any other failure of the latest call → `request_human`: physical skills are not
 //!    retried automatically)
 //! 8. next stage of localize → grasp → transport → precontact → insert → evaluate;
@@ -168,6 +169,14 @@ impl<H: Hooks + ?Sized> Fsm<'_, H> {
             Err(why) => return Step::hand_off(Decision::NeedsClarification, why),
         };
         let part_id = goal.part.id.as_str();
+        // 7, early: a spent recovery budget is terminal at once; no fresh look can change it
+        // (and a reobserve would begin the next attempt of the spent family).
+        if let Some(at) = history::branch(h, RECOVERABLE_ALIGNMENT)
+            && self.hooks.family_failures(self.req, RECOVERABLE_ALIGNMENT)
+                > self.req.retry_attempts(RECOVERABLE_ALIGNMENT)
+        {
+            return self.recover(&goal, at);
+        }
         // 4. Stale observation.
         if self.hooks.is_stale(self.req) {
             return self.reobserve(

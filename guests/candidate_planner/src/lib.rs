@@ -255,6 +255,14 @@ impl<'r> Situation<'r> {
 
     fn decide(&self) -> Plan {
         let h = &self.req.history;
+        // A spent recovery budget is terminal whatever the scene: a fresh look would begin the
+        // next attempt of the spent family.
+        if let Some(at) = history::branch(h, RECOVERABLE_ALIGNMENT)
+            && history::failures_in_family(h, RECOVERABLE_ALIGNMENT)
+                > self.req.retry_attempts(RECOVERABLE_ALIGNMENT)
+        {
+            return self.recovery(at);
+        }
         if planner_core::is_stale(self.req) {
             return Plan::Go(
                 Decision::Reobserve,

@@ -120,7 +120,10 @@ fn candidate_is_a_wasm_artifact_with_receipts_as_referrers() {
     assert_eq!(receipt["schema"], "airlock.receipt/v1");
     assert_eq!(receipt["gate"]["name"], "static-analysis");
     assert_eq!(receipt["verdict"], "pass");
-    assert_eq!(receipt["actor"], "test");
+    assert_eq!(
+        receipt["actor"], "agent-7",
+        "the receipt names the authenticated submitter"
+    );
     assert_eq!(receipt["inputs"]["module"], s.digest.as_deref().unwrap());
     assert!(receipt["started_at"].is_string() && receipt["ended_at"].is_string());
     // The in-toto wrapping names the module as the subject.
