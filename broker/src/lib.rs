@@ -197,7 +197,7 @@ pub fn check_parsed(
 
 fn slot_of(calls: &[&str], call_id: Option<&str>) -> usize {
     match call_id {
-        None => 0,
+        None => calls.len() + 1,
         Some(id) => calls
             .iter()
             .position(|c| *c == id)
@@ -205,7 +205,8 @@ fn slot_of(calls: &[&str], call_id: Option<&str>) -> usize {
     }
 }
 
-/// Findings keyed by slot (0 = plan, i + 1 = call i), kept in insertion order within a slot.
+/// Findings keyed by slot (i + 1 = call i, `calls + 1` = the plan and unknown call ids, after
+/// every call), kept in insertion order within a slot.
 #[derive(Default)]
 struct Ordered {
     items: Vec<(usize, Finding)>,
@@ -252,8 +253,11 @@ pub fn check_output(
     let mut out = Ordered::default();
     let mut fs = Vec::new();
     ctx.plan_checks(output, &mut fs);
+    // The plan's own findings after its calls': a plan whose expiry passed because its
+    // observation is stale is reported by the call that acts on the stale scene first.
+    let plan_slot = output.calls.len() + 1;
     for f in fs {
-        out.push(0, f);
+        out.push(plan_slot, f);
     }
     let mut state = checks::PlanState::new(&ctx);
     for (i, call) in output.calls.iter().enumerate() {

@@ -36,13 +36,15 @@ fn set_age(req: &mut PlanRequest, out: &mut PlanOutput, age_ms: i64) {
 }
 
 fn slots_are_ordered(out: &PlanOutput, report: &broker::CheckReport) -> bool {
+    // Calls in plan order, then the plan's own findings (and unknown call ids).
+    let last = out.calls.len() + 1;
     let slot = |id: &Option<String>| match id {
-        None => 0,
+        None => last,
         Some(id) => out
             .calls
             .iter()
             .position(|c| &c.call_id == id)
-            .map_or(usize::MAX, |i| i + 1),
+            .map_or(last, |i| i + 1),
     };
     report
         .findings
