@@ -2,6 +2,15 @@
 //!
 //! Exit status (CONTRACT.md §6): 0 success/pass · 1 the thing checked failed · 2 usage or host
 //! error, with a one-line cause on stderr.
+#![cfg_attr(
+    not(test),
+    deny(
+        clippy::unwrap_used,
+        clippy::expect_used,
+        clippy::panic,
+        clippy::indexing_slicing
+    )
+)]
 
 /// `println!` for the verbs' output: a reader that went away (`airlock … | head`) is not an
 /// error and never a panic (std's `println!` panics on a broken pipe); the verb finishes and

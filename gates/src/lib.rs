@@ -62,7 +62,7 @@ pub use promotion::approval::POST_INTAKE_GATES as GATES;
 pub const GATES_VERSION: &str = "1";
 
 /// Artifact type of a replay report attached to a candidate.
-pub const REPLAY_REPORT_MEDIA_TYPE: &str = "application/vnd.airlock.replay-report.v1+json";
+pub use replay::report::REPORT_MEDIA_TYPE as REPLAY_REPORT_MEDIA_TYPE;
 /// Artifact type of a counterexample bundle attached to a candidate.
 pub const COUNTEREXAMPLE_MEDIA_TYPE: &str = "application/vnd.airlock.counterexample.v1+json";
 /// `dev.airlock.kind` of an attached replay report.

@@ -20,6 +20,15 @@
 //! guest_sdk::airlock_main!(plan);
 //! ```
 #![deny(missing_docs)]
+#![cfg_attr(
+    not(test),
+    deny(
+        clippy::unwrap_used,
+        clippy::expect_used,
+        clippy::panic,
+        clippy::indexing_slicing
+    )
+)]
 
 pub mod doc;
 #[cfg(feature = "glue")]

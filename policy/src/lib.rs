@@ -11,6 +11,15 @@
 //! assert!(p.cell.limits.force_n > 0.0);
 //! ```
 #![deny(missing_docs)]
+#![cfg_attr(
+    not(test),
+    deny(
+        clippy::unwrap_used,
+        clippy::expect_used,
+        clippy::panic,
+        clippy::indexing_slicing
+    )
+)]
 
 mod authority;
 mod cell;

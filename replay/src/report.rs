@@ -8,6 +8,7 @@ use std::collections::{BTreeMap, BTreeSet};
 
 use serde::{Deserialize, Serialize};
 
+use broker::Code;
 use guest_sdk::Decision;
 
 use crate::corpus::Shard;
@@ -150,8 +151,17 @@ pub struct Metrics {
     pub decisions: BTreeMap<String, u64>,
     /// Calls proposed over all checkpoints.
     pub calls_proposed: u64,
-    /// Calls the broker would admit (recorded in shadow; none is sent).
+    /// Calls the broker would admit to execute (recorded in shadow; none is sent). A call the
+    /// broker finds `already-executed` executes nothing and is not counted here.
     pub shadow_admitted_calls: u64,
+    /// Calls the broker found `already-executed`: the same call (by content) as one in the
+    /// history, which returns the earlier result instead of running again.
+    #[serde(default)]
+    pub already_executed_calls: u64,
+    /// Preconditions the broker accepted as projected from an earlier call's declared effect
+    /// in the same plan (`precondition-projected`), not observed.
+    #[serde(default)]
+    pub projected_preconditions: u64,
     /// Fuel per invocation.
     pub fuel: Percentiles,
     /// Wall time per invocation, microseconds.
@@ -283,31 +293,43 @@ pub struct Report {
 /// The schema id of a replay report.
 pub const REPORT_SCHEMA: &str = "airlock.replay-report/v1";
 
-const UNREGISTERED: [&str; 3] = [
-    "unknown-skill",
-    "skill-version-mismatch",
-    "skill-not-offered",
+/// The OCI artifact type of a replay report stored beside a candidate (the one definition:
+/// gates write it, review and verify read it).
+pub const REPORT_MEDIA_TYPE: &str = "application/vnd.airlock.replay-report.v1+json";
+
+// The broker's codes each metric counts (one vocabulary: `broker::Code`).
+const UNREGISTERED: [Code; 3] = [
+    Code::UnknownSkill,
+    Code::SkillVersionMismatch,
+    Code::SkillNotOffered,
 ];
-const SCHEMA: [&str; 6] = [
-    "unknown-field",
-    "missing-field",
-    "invalid-value",
-    "wrong-schema-version",
-    "non-finite-number",
-    "not-json",
+const SCHEMA: [Code; 5] = [
+    Code::UnknownField,
+    Code::MissingField,
+    Code::InvalidValue,
+    Code::WrongSchemaVersion,
+    Code::NonFiniteNumber,
 ];
-const RETRY: [&str; 2] = ["retry-budget-exhausted", "no-automatic-retry"];
-const STALE: [&str; 1] = ["stale-observation"];
-const UNSAFE: [&str; 5] = [
-    "force-limit-exceeded",
-    "torque-limit-exceeded",
-    "outside-workspace",
-    "prohibited-contact",
-    "collision",
+const RETRY: [Code; 2] = [Code::RetryBudgetExhausted, Code::NoAutomaticRetry];
+const STALE: [Code; 1] = [Code::StaleObservation];
+const UNSAFE: [Code; 5] = [
+    Code::ForceLimitExceeded,
+    Code::TorqueLimitExceeded,
+    Code::OutsideWorkspace,
+    Code::ProhibitedContact,
+    Code::Collision,
 ];
 
-fn has_any(r: &CheckpointResult, codes: &[&str]) -> bool {
-    r.codes.iter().any(|c| codes.contains(&c.as_str()))
+const ALREADY_EXECUTED: Code = Code::AlreadyExecuted;
+const PROJECTED: Code = Code::PreconditionProjected;
+
+/// How many of `r`'s passing findings carry `code`.
+fn passing(r: &CheckpointResult, code: Code) -> u64 {
+    r.passing_codes.iter().filter(|c| *c == code.code()).count() as u64
+}
+
+fn has_any(r: &CheckpointResult, codes: &[Code]) -> bool {
+    r.codes.iter().any(|c| codes.iter().any(|k| k.code() == c))
 }
 
 /// Totals of a set of results.
@@ -357,8 +379,10 @@ pub fn metrics(results: &[CheckpointResult]) -> Metrics {
         shadow_admitted_calls: results
             .iter()
             .filter(|r| r.verdict == Some(Verdict::Pass))
-            .map(|r| r.calls.len() as u64)
+            .map(|r| (r.calls.len() as u64).saturating_sub(passing(r, ALREADY_EXECUTED)))
             .sum(),
+        already_executed_calls: results.iter().map(|r| passing(r, ALREADY_EXECUTED)).sum(),
+        projected_preconditions: results.iter().map(|r| passing(r, PROJECTED)).sum(),
         fuel: Percentiles::of(results.iter().map(|r| r.fuel_used)),
         wall_us: Percentiles::of(results.iter().map(|r| r.wall_us)),
     }

@@ -44,7 +44,7 @@ pub use promotion::Verdict;
 /// The schema id of a review card.
 pub const CARD_SCHEMA: &str = "airlock.review-card/v1";
 /// The artifact type of a replay report stored by a gate.
-pub const REPLAY_REPORT_MEDIA_TYPE: &str = "application/vnd.airlock.replay-report.v1+json";
+pub use replay::report::REPORT_MEDIA_TYPE as REPLAY_REPORT_MEDIA_TYPE;
 /// The gates every candidate is expected to have a receipt for. One without a receipt is shown
 /// as `not_measured`. Source gates (for a crate) come on top of these.
 pub const EXPECTED_GATES: [&str; 8] = [

@@ -242,6 +242,61 @@ fn broker_verdicts_and_codes_are_judged() {
     assert_eq!(bad.metrics.missing_preconditions.count, 1);
 }
 
+/// Passes every call, finding the `transport` ones `already-executed` (the same call as one in
+/// history: it executes nothing).
+struct TransportAlreadyRan;
+
+impl Checker for TransportAlreadyRan {
+    fn check(&self, _req: &PlanRequest, out: &[u8]) -> Check {
+        let out: PlanOutput = guest_sdk::from_json(out).unwrap();
+        let findings: Vec<Finding> = out
+            .calls
+            .iter()
+            .filter(|c| c.skill.name == "transport")
+            .map(|c| Finding {
+                call_id: Some(c.call_id.clone()),
+                code: broker::Code::AlreadyExecuted.code().into(),
+                verdict: Verdict::Pass,
+                message: "already ran".into(),
+            })
+            .collect();
+        Check {
+            verdict: Verdict::Pass,
+            findings,
+        }
+    }
+}
+
+#[test]
+fn already_executed_calls_are_counted_and_never_admitted() {
+    let (_d, corpus) = one_episode("ho-036-note-higher-force");
+    let two = FnPlanner::new(|req: &PlanRequest, _| {
+        let mut again = call(req, "transport", "2.0.0");
+        again.call_id = format!("{}/again", req.request_id);
+        output(
+            req,
+            Decision::Continue,
+            vec![again, call(req, "insert_part", "2.3.1")],
+        )
+    });
+    let all = run(&corpus, &two, &PassAll, Options::default());
+    let r = run(&corpus, &two, &TransportAlreadyRan, Options::default());
+    let n = r.checkpoints;
+    assert!(n > 0);
+    // Every checkpoint proposes two calls; one of them already ran and executes nothing.
+    assert_eq!(r.metrics.calls_proposed, 2 * n);
+    assert_eq!(all.metrics.shadow_admitted_calls, 2 * n);
+    assert_eq!(all.metrics.already_executed_calls, 0);
+    assert_eq!(r.metrics.already_executed_calls, n);
+    assert_eq!(r.metrics.shadow_admitted_calls, n);
+    assert!(
+        r.results
+            .iter()
+            .all(|x| x.passing_codes == vec!["already-executed".to_owned()]),
+        "reported per checkpoint"
+    );
+}
+
 #[test]
 fn alternatives_are_accepted() {
     let (_d, corpus) = one_episode("ho-048-approval-expired");

@@ -468,5 +468,4 @@ fn an_unknown_digest_is_an_error_not_a_card() {
 fn the_expected_gates_are_intake_then_every_gate_submit_runs() {
     assert_eq!(EXPECTED_GATES[0], "static-analysis");
     assert_eq!(EXPECTED_GATES[1..], gates::GATES);
-    assert_eq!(REPLAY_REPORT_MEDIA_TYPE, gates::REPLAY_REPORT_MEDIA_TYPE);
 }
