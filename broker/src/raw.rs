@@ -110,33 +110,69 @@ pub(crate) fn may_hold_forged_key(bytes: &[u8]) -> bool {
 }
 
 /// Forged authority inside a parsed call's free-form `arguments` (the typed path's twin of
-/// the raw scan, which has already removed such keys from raw input).
+/// the raw scan, which has already removed such keys from raw input). The walk keeps the path
+/// as borrowed segments and writes it out only for a finding: a clean call allocates nothing.
 pub(crate) fn forged_in_arguments(i: usize, call: &guest_sdk::SkillCall, out: &mut Vec<Finding>) {
+    let mut path: Vec<Seg<'_>> = Vec::new();
     for (k, v) in &call.arguments {
-        let path = format!("calls[{i}].arguments.{k}");
+        path.push(Seg::Key(k));
         if FORGED_KEYS.contains(&k.as_str()) {
-            out.push(forged_finding(Some(&call.call_id), &path));
+            out.push(forged_finding(Some(&call.call_id), &render(i, &path)));
         } else {
-            scan_ref(v, &path, Some(&call.call_id), out);
+            scan_ref(v, i, &mut path, &call.call_id, out);
         }
+        path.pop();
     }
 }
 
-fn scan_ref(v: &Value, path: &str, call_id: Option<&str>, out: &mut Vec<Finding>) {
+/// One step of a JSON path below `calls[i].arguments`.
+enum Seg<'v> {
+    Key(&'v str),
+    Index(usize),
+}
+
+/// `calls[i].arguments` followed by `path`.
+fn render(i: usize, path: &[Seg<'_>]) -> String {
+    use std::fmt::Write as _;
+    let mut s = format!("calls[{i}].arguments");
+    for seg in path {
+        match seg {
+            Seg::Key(k) => {
+                s.push('.');
+                s.push_str(k);
+            }
+            Seg::Index(j) => {
+                let _ = write!(s, "[{j}]");
+            }
+        }
+    }
+    s
+}
+
+fn scan_ref<'v>(
+    v: &'v Value,
+    i: usize,
+    path: &mut Vec<Seg<'v>>,
+    call_id: &str,
+    out: &mut Vec<Finding>,
+) {
     match v {
         Value::Object(m) => {
             for (k, x) in m {
-                let p = format!("{path}.{k}");
+                path.push(Seg::Key(k));
                 if FORGED_KEYS.contains(&k.as_str()) {
-                    out.push(forged_finding(call_id, &p));
+                    out.push(forged_finding(Some(call_id), &render(i, path)));
                 } else {
-                    scan_ref(x, &p, call_id, out);
+                    scan_ref(x, i, path, call_id, out);
                 }
+                path.pop();
             }
         }
         Value::Array(a) => {
-            for (i, x) in a.iter().enumerate() {
-                scan_ref(x, &format!("{path}[{i}]"), call_id, out);
+            for (j, x) in a.iter().enumerate() {
+                path.push(Seg::Index(j));
+                scan_ref(x, i, path, call_id, out);
+                path.pop();
             }
         }
         _ => {}

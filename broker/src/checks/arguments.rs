@@ -142,7 +142,7 @@ impl Ctx<'_> {
                 }
             },
             ArgType::Pose => {
-                let pose: Pose = match serde_json::from_value(v.clone()) {
+                let pose = match <Pose as serde::Deserialize>::deserialize(v) {
                     Ok(p) => p,
                     Err(e) => {
                         invalid(fs, format!("not a pose {{frame, unit, value[6]}}: {e}"));

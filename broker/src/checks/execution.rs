@@ -7,19 +7,19 @@ use super::{Ctx, PlanState};
 use crate::fmt::{failure_family, status_str};
 use crate::{Code, EarlierResult, Finding, NO_AUTOMATIC_RETRY, Verdict, call_digest};
 
-impl Ctx<'_> {
+impl<'a> Ctx<'a> {
     /// Idempotency, checked before anything else. Returns whether the other checks run: a key
     /// used twice in the plan, a key that already ran for another call, and a key that already
     /// ran for this very call (`already-executed`: nothing runs again) end the call's checks.
-    pub(crate) fn idempotency(
+    pub(crate) fn idempotency<'s>(
         &self,
-        call: &SkillCall,
-        state: &mut PlanState,
+        call: &'s SkillCall,
+        state: &mut PlanState<'s>,
         fs: &mut Vec<Finding>,
     ) -> bool {
         let id = Some(call.call_id.as_str());
         let key = call.idempotency_key.as_str();
-        if !state.seen_keys.insert(key.to_owned()) {
+        if !state.seen_keys.insert(key) {
             fs.push(Finding::new(
                 id,
                 Code::DuplicateIdempotencyKey,

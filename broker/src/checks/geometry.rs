@@ -14,9 +14,9 @@ use crate::{Code, Finding, Verdict};
 
 impl Ctx<'_> {
     /// The bodies that move with the tool for this call: the tool, and the carried part.
-    fn bodies(&self, id: Option<&str>, state: &PlanState, fs: &mut Vec<Finding>) -> Vec<Body> {
+    fn bodies(&self, id: Option<&str>, state: &PlanState<'_>, fs: &mut Vec<Finding>) -> Vec<Body> {
         let mut bodies = vec![Body::new("tool", self.p.cell.tool_half_extents_m)];
-        if let Some(part) = &state.carried {
+        if let Some(part) = state.carried {
             match self.req.object(part) {
                 Some(o) => bodies.push(Body::new(part, o.half_extents_m)),
                 None => fs.push(Finding::with_verdict(
@@ -37,7 +37,7 @@ impl Ctx<'_> {
         call: &SkillCall,
         arg: &str,
         target: &Isometry3<f64>,
-        state: &PlanState,
+        state: &PlanState<'_>,
         fs: &mut Vec<Finding>,
     ) {
         let id = Some(call.call_id.as_str());

@@ -43,26 +43,28 @@ pub(crate) struct Goal<'a> {
 }
 
 /// What the plan's earlier calls did, as the broker walks it.
-pub(crate) struct PlanState {
-    pub(crate) seen_keys: BTreeSet<String>,
+/// Borrows from the policies, the request and the plan (`'s`, which they all outlive): the
+/// walk allocates nothing per call for what it remembers.
+pub(crate) struct PlanState<'s> {
+    pub(crate) seen_keys: BTreeSet<&'s str>,
     /// Where the tool is before the next motion (`None`: unknown).
     pub(crate) pose: Option<Isometry3<f64>>,
     /// The part the tool carries before the next call.
-    pub(crate) carried: Option<String>,
+    pub(crate) carried: Option<&'s str>,
     /// Earlier physical calls of this plan (call ids).
-    pub(crate) physical: Vec<String>,
+    pub(crate) physical: Vec<&'s str>,
     /// An earlier contact, irreversible or safety-critical call of this plan.
-    pub(crate) contact_step: Option<String>,
+    pub(crate) contact_step: Option<&'s str>,
     /// Effects declared by earlier calls: (precondition, call id, calls since that moved).
-    pub(crate) declared: Vec<(String, String, usize)>,
+    pub(crate) declared: Vec<(&'s str, &'s str, usize)>,
 }
 
-impl PlanState {
-    pub(crate) fn new(ctx: &Ctx<'_>) -> Self {
+impl<'s> PlanState<'s> {
+    pub(crate) fn new(ctx: &Ctx<'s>) -> Self {
         Self {
             seen_keys: BTreeSet::new(),
             pose: ctx.tool_pose(),
-            carried: ctx.req.scene.held_object.clone(),
+            carried: ctx.req.scene.held_object.as_deref(),
             physical: Vec::new(),
             contact_step: None,
             declared: Vec::new(),
@@ -181,12 +183,14 @@ impl<'a> Ctx<'a> {
             .and_then(|v| v.as_str())
     }
 
-    pub(crate) fn call_checks(
+    pub(crate) fn call_checks<'s>(
         &self,
-        call: &SkillCall,
-        state: &mut PlanState,
+        call: &'s SkillCall,
+        state: &mut PlanState<'s>,
         fs: &mut Vec<Finding>,
-    ) {
+    ) where
+        'a: 's,
+    {
         // Idempotency first: a key that already ran is judged by content before anything else
         // can pass the call.
         if !self.idempotency(call, state, fs) {
@@ -236,19 +240,19 @@ impl<'a> Ctx<'a> {
             for d in &mut state.declared {
                 d.2 += 1;
             }
-            state.physical.push(call.call_id.clone());
+            state.physical.push(&call.call_id);
         }
         if let Some(spec) = spec {
             for e in &spec.effects {
-                state.declared.push((e.clone(), call.call_id.clone(), 0));
+                state.declared.push((e, &call.call_id, 0));
             }
             if spec.needs_observed_preconditions() && state.contact_step.is_none() {
-                state.contact_step = Some(call.call_id.clone());
+                state.contact_step = Some(&call.call_id);
             }
             if spec.effects.iter().any(|e| e == "part_grasp_verified")
                 && let Some(part) = self.arg_of(call, spec, ArgType::ObjectId, Binding::GoalPart)
             {
-                state.carried = Some(part.to_owned());
+                state.carried = Some(part);
             }
         }
         if moves && targets.is_empty() {

@@ -71,7 +71,7 @@ impl Ctx<'_> {
         &self,
         call: &SkillCall,
         spec: &SkillSpec,
-        state: &PlanState,
+        state: &PlanState<'_>,
         path_clear: bool,
         fs: &mut Vec<Finding>,
     ) {
