@@ -219,7 +219,7 @@ pub fn gate(
     sink: &Sink<'_>,
     c: &Candidate<'_>,
 ) -> Receipt {
-    let mut g = GateRun::start("baseline-comparison", GATES_VERSION);
+    let mut g = GateRun::start(promotion::Gate::BaselineComparison.name(), GATES_VERSION);
     g.input("module", &c.subject_digest());
     let (cand, corpus) = match (cand, corpus) {
         (Ok(r), Some(corpus)) => (r, corpus),

@@ -327,7 +327,7 @@ pub fn gate(
     save_dir: Option<&Path>,
     c: &Candidate<'_>,
 ) -> (Receipt, Vec<Saved>) {
-    let mut g = GateRun::start("property-tests", GATES_VERSION);
+    let mut g = GateRun::start(promotion::Gate::PropertyTests.name(), GATES_VERSION);
     g.input("module", &c.subject_digest())
         .input("policies", &policies.digest);
     let p = &policies.promotion.property;

@@ -282,7 +282,7 @@ pub fn determinism(
     same: Result<&SameState, &str>,
     c: &Candidate<'_>,
 ) -> Receipt {
-    let mut g = GateRun::start("determinism", GATES_VERSION);
+    let mut g = GateRun::start(promotion::Gate::Determinism.name(), GATES_VERSION);
     g.input("module", &c.subject_digest());
     let first = match first {
         Ok(r) => r,

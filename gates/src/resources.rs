@@ -140,7 +140,7 @@ pub fn gate(
     policy: &policy::ResourcePolicy,
     c: &Candidate<'_>,
 ) -> Receipt {
-    let mut g = GateRun::start("resource-profile", GATES_VERSION);
+    let mut g = GateRun::start(promotion::Gate::ResourceProfile.name(), GATES_VERSION);
     g.input("module", &c.subject_digest());
     let usage = match usage {
         Ok(u) if !u.is_empty() => u,

@@ -17,7 +17,7 @@ pub fn gate(
     episodes: usize,
     c: &Candidate<'_>,
 ) -> Receipt {
-    let mut g = GateRun::start("smoke", GATES_VERSION);
+    let mut g = GateRun::start(promotion::Gate::Smoke.name(), GATES_VERSION);
     g.input("module", &c.subject_digest());
     let mut requests: Vec<(String, Vec<u8>)> = vec![(
         "contract-example".to_owned(),

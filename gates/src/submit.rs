@@ -261,7 +261,7 @@ pub fn run_gates(
     ms[1] = since(t);
     let t = clock();
     let held_out = replays::gate(
-        "held-out-replay",
+        promotion::Gate::HeldOutReplay.name(),
         first.as_ref().map_err(String::as_str),
         sink,
         c,
@@ -274,7 +274,7 @@ pub fn run_gates(
         .map_err(err)
         .and_then(|corpus| replays::run(corpus, &planner, policies));
     let counterexample = replays::gate(
-        "counterexample-replay",
+        promotion::Gate::CounterexampleReplay.name(),
         counter_report.as_ref().map_err(String::as_str),
         sink,
         c,

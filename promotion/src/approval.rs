@@ -281,15 +281,7 @@ pub fn submitters(store: &Store, c: &CandidateEntry) -> Result<Vec<String>, Prom
 
 /// The gates after intake (run by the `gates` crate, in this order). A candidate is approvable
 /// only with a receipt of each, every one `pass`.
-pub const POST_INTAKE_GATES: [&str; 7] = [
-    "smoke",
-    "resource-profile",
-    "held-out-replay",
-    "counterexample-replay",
-    "determinism",
-    "property-tests",
-    "baseline-comparison",
-];
+pub const POST_INTAKE_GATES: [&str; 7] = crate::gate::names(crate::Gate::POST_INTAKE);
 
 /// Refuses unless every gate receipt passed, every post-intake gate ran, and the pipeline signed
 /// each receipt.

@@ -5,7 +5,7 @@
 //!   standard base64; the signature is over [`pae`] exactly as the DSSE v1 spec defines it:
 //!   `"DSSEv1" SP LEN(type) SP type SP LEN(body) SP body`, lengths in ASCII decimal.
 //! - `keyid` is the lowercase hex sha256 of the raw 32-byte ed25519 public key ([`keyid`]).
-//! - The statement's subject is the candidate module by sha256. Test gates (see [`TEST_GATES`])
+//! - The statement's subject is the candidate module by sha256. Test gates (see [`crate::Gate::is_test`])
 //!   use the in-toto test-result predicate, every other gate a SLSA verification-summary
 //!   predicate. Both carry an `airlock` extension naming the receipt blob by digest, so the
 //!   envelope is bound to exactly one receipt in the store.
@@ -38,17 +38,6 @@ pub const TEST_RESULT_PREDICATE: &str = "https://in-toto.io/attestation/test-res
 pub const VERIFICATION_PREDICATE: &str = "https://slsa.dev/verification_summary/v1";
 /// The `dev.airlock.kind` of a signed receipt.
 pub const KIND_ATTESTATION: &str = "attestation";
-/// The gates whose receipts are test results (everything else is a verification verdict).
-pub const TEST_GATES: [&str; 8] = [
-    "smoke",
-    "resource-profile",
-    "held-out-replay",
-    "counterexample-replay",
-    "replay",
-    "determinism",
-    "property-tests",
-    "baseline-comparison",
-];
 /// The verifier id prefix of airlock gates in verification-summary predicates.
 pub const VERIFIER_ID: &str = "https://airlock.invalid/gates/";
 
@@ -263,7 +252,7 @@ impl Statement {
 
 /// The predicate type used for a gate's receipt.
 pub fn predicate_type_for(gate: &str) -> &'static str {
-    if TEST_GATES.contains(&gate) {
+    if crate::Gate::parse(gate).is_some_and(crate::Gate::is_test) {
         TEST_RESULT_PREDICATE
     } else {
         VERIFICATION_PREDICATE

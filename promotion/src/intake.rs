@@ -155,7 +155,10 @@ fn analysis_receipt(
     policies: &policy::Policies,
     actor: &str,
 ) -> Receipt {
-    let mut g = GateRun::start("static-analysis", STATIC_ANALYSIS_GATE_VERSION);
+    let mut g = GateRun::start(
+        crate::Gate::StaticAnalysis.name(),
+        STATIC_ANALYSIS_GATE_VERSION,
+    );
     g.input("module", &a.facts.module_digest)
         .input("policies", &policies.digest);
     for f in &a.findings {

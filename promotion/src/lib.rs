@@ -44,6 +44,7 @@
 pub mod approval;
 pub mod attest;
 pub mod codes;
+pub mod gate;
 pub mod intake;
 pub mod receipt;
 pub mod registry;
@@ -53,6 +54,7 @@ pub mod store;
 pub mod submitter;
 pub mod verify;
 
+pub use gate::Gate;
 pub use intake::{SkillId, Status, Submission, SubmitContext, default_actor, submit};
 pub use receipt::{GateFinding, GateId, Receipt, ReceiptSubject, Verdict};
 pub use source::SourcePolicy;

@@ -2,6 +2,7 @@
 
 use std::collections::{BTreeMap, BTreeSet};
 
+use promotion::Gate;
 use promotion::approval::{self, Approval, ReviewError};
 use promotion::attest::{self, KIND_ATTESTATION};
 use promotion::registry::{self, PLANNER_SCHEMA_VERSION};
@@ -17,7 +18,8 @@ use crate::{
 };
 
 /// Gates whose receipt names a replay report (`facts.report_digest`).
-const REPORT_GATES: [&str; 2] = ["held-out-replay", "counterexample-replay"];
+const REPORT_GATES: [&str; 2] =
+    promotion::gate::names([Gate::HeldOutReplay, Gate::CounterexampleReplay]);
 
 /// Builds the review card of the candidate `digest` (module or manifest digest) at time `at`
 /// (approvals are checked for validity at `at`).
@@ -92,12 +94,12 @@ pub fn build(
     let comparison = comparison(
         store,
         &c,
-        latest("held-out-replay"),
+        latest(Gate::HeldOutReplay.name()),
         latest("baseline-comparison"),
     )?;
     let counterexamples = counterexamples(
         store,
-        latest("counterexample-replay"),
+        latest(Gate::CounterexampleReplay.name()),
         latest("property-tests"),
     );
     let mut resource_profile = Vec::new();
@@ -169,7 +171,7 @@ fn identity(
     let analysis = receipts
         .iter()
         .rev()
-        .find(|r| r.receipt.gate.name == "static-analysis")
+        .find(|r| r.receipt.gate.name == Gate::StaticAnalysis.name())
         .and_then(|r| r.receipt.facts.get("analysis"));
     let producers = analysis
         .and_then(|a| a.get("producers"))
@@ -262,67 +264,68 @@ fn u(facts: &Value, key: &str) -> Option<u64> {
 
 /// One line on what a gate measured.
 fn summary(gate: &str, facts: &Value, verdict: Verdict) -> String {
-    let measured = match gate {
-        "held-out-replay" | "counterexample-replay" => {
-            match (u(facts, "passed"), u(facts, "checkpoints")) {
-                (Some(p), Some(n)) => Some(format!(
-                    "passed {p}/{n} checkpoints{}",
-                    u(facts, "episodes")
-                        .map(|e| format!(" over {e} episodes"))
-                        .unwrap_or_default()
+    let measured =
+        match Gate::parse(gate) {
+            Some(Gate::HeldOutReplay | Gate::CounterexampleReplay) => {
+                match (u(facts, "passed"), u(facts, "checkpoints")) {
+                    (Some(p), Some(n)) => Some(format!(
+                        "passed {p}/{n} checkpoints{}",
+                        u(facts, "episodes")
+                            .map(|e| format!(" over {e} episodes"))
+                            .unwrap_or_default()
+                    )),
+                    _ => None,
+                }
+            }
+            Some(Gate::PropertyTests) => match (facts.get("seed"), u(facts, "cases")) {
+                (Some(seed), Some(cases)) => Some(format!(
+                    "seed {}, {cases} cases, {} failures",
+                    text_of(seed),
+                    u(facts, "failures").map_or("?".to_owned(), |f| f.to_string())
                 )),
                 _ => None,
-            }
-        }
-        "property-tests" => match (facts.get("seed"), u(facts, "cases")) {
-            (Some(seed), Some(cases)) => Some(format!(
-                "seed {}, {cases} cases, {} failures",
-                text_of(seed),
-                u(facts, "failures").map_or("?".to_owned(), |f| f.to_string())
-            )),
-            _ => None,
-        },
-        "baseline-comparison" => facts
-            .get("references")
-            .and_then(Value::as_array)
-            .map(|refs| {
-                refs.iter()
-                    .map(|r| {
-                        let list = |k: &str| {
-                            r.get(k)
-                                .and_then(Value::as_array)
-                                .map(|a| a.iter().map(text_of).collect::<Vec<_>>().join(", "))
-                                .filter(|s| !s.is_empty())
-                                .unwrap_or_else(|| "none".to_owned())
-                        };
-                        format!(
-                            "vs {} {}: {}improved {}; degraded {}",
-                            r.get("role").map(text_of).unwrap_or_default(),
-                            r.get("skill").map(text_of).unwrap_or_default(),
-                            match r.get("beaten").and_then(Value::as_bool) {
-                                Some(true) => "beaten; ",
-                                Some(false) => "NOT beaten; ",
-                                None => "",
-                            },
-                            list("improved"),
-                            list("degraded")
-                        )
-                    })
-                    .collect::<Vec<_>>()
-                    .join(" | ")
+            },
+            Some(Gate::BaselineComparison) => facts
+                .get("references")
+                .and_then(Value::as_array)
+                .map(|refs| {
+                    refs.iter()
+                        .map(|r| {
+                            let list = |k: &str| {
+                                r.get(k)
+                                    .and_then(Value::as_array)
+                                    .map(|a| a.iter().map(text_of).collect::<Vec<_>>().join(", "))
+                                    .filter(|s| !s.is_empty())
+                                    .unwrap_or_else(|| "none".to_owned())
+                            };
+                            format!(
+                                "vs {} {}: {}improved {}; degraded {}",
+                                r.get("role").map(text_of).unwrap_or_default(),
+                                r.get("skill").map(text_of).unwrap_or_default(),
+                                match r.get("beaten").and_then(Value::as_bool) {
+                                    Some(true) => "beaten; ",
+                                    Some(false) => "NOT beaten; ",
+                                    None => "",
+                                },
+                                list("improved"),
+                                list("degraded")
+                            )
+                        })
+                        .collect::<Vec<_>>()
+                        .join(" | ")
+                }),
+            Some(Gate::StaticAnalysis) => facts.get("analysis").map(|a| {
+                format!(
+                    "{} bytes, {} imports, {} defined functions",
+                    u(a, "module_bytes").map_or("?".to_owned(), |n| n.to_string()),
+                    a.get("imports")
+                        .and_then(Value::as_array)
+                        .map_or(0, |i| i.len()),
+                    u(a, "defined_functions").map_or("?".to_owned(), |n| n.to_string()),
+                )
             }),
-        "static-analysis" => facts.get("analysis").map(|a| {
-            format!(
-                "{} bytes, {} imports, {} defined functions",
-                u(a, "module_bytes").map_or("?".to_owned(), |n| n.to_string()),
-                a.get("imports")
-                    .and_then(Value::as_array)
-                    .map_or(0, |i| i.len()),
-                u(a, "defined_functions").map_or("?".to_owned(), |n| n.to_string()),
-            )
-        }),
-        _ => None,
-    };
+            _ => None,
+        };
     let measured = measured.unwrap_or_else(|| {
         let mut facts_list = Vec::new();
         flatten("", facts, &mut facts_list, 1);
@@ -622,7 +625,7 @@ fn promoted_from_registry(
     let held_out = receipts
         .iter()
         .rev()
-        .find(|r| r.receipt.gate.name == "held-out-replay");
+        .find(|r| r.receipt.gate.name == Gate::HeldOutReplay.name());
     let rd = held_out.and_then(|r| report_digest(&r.receipt.facts));
     let mut col = match read_report(store, rd) {
         Ok(rep) => {

@@ -530,8 +530,39 @@ fn policies_show_the_promotion_gates() {
     assert_eq!(r["promotion"]["replay_workers"], 2);
     assert_eq!(r["envelope"]["max_objects"], 16);
     assert!(r["envelope"]["offered_skills"].as_array().unwrap().len() >= 9);
+    // Every gate, by name, stage and description, in the order a submission meets them.
+    let gates: Vec<(&str, &str)> = r["gates"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|g| {
+            assert!(!g["description"].as_str().unwrap().is_empty(), "{g}");
+            (g["name"].as_str().unwrap(), g["stage"].as_str().unwrap())
+        })
+        .collect();
+    assert_eq!(
+        gates,
+        vec![
+            ("static-analysis", "intake"),
+            ("source-tree", "source"),
+            ("dependencies", "source"),
+            ("forbid-unsafe", "source"),
+            ("cargo-deny", "source"),
+            ("reproducible-build", "source"),
+            ("smoke", "post-intake"),
+            ("resource-profile", "post-intake"),
+            ("held-out-replay", "post-intake"),
+            ("counterexample-replay", "post-intake"),
+            ("determinism", "post-intake"),
+            ("property-tests", "post-intake"),
+            ("baseline-comparison", "post-intake"),
+        ]
+    );
     let o = airlock(&["policies"]);
     let text = String::from_utf8_lossy(&o.stdout);
+    for (name, _) in &gates {
+        assert!(text.contains(&format!("  {name} ")), "{name} in {text}");
+    }
     assert!(
         text.contains("envelope  request ≤ 262144 B · objects ≤ 16"),
         "{text}"

@@ -54,6 +54,14 @@ pub fn run(g: &Global, _a: &PoliciesArgs) -> anyhow::Result<Verdict> {
                 "offered_skills": p.envelope.offered_skills,
             },
             "imports": p.runner.imports.allowed(),
+            "gates": promotion::Gate::ALL
+                .iter()
+                .map(|g| json!({
+                    "name": g.name(),
+                    "description": g.description(),
+                    "stage": gate_stage(*g),
+                }))
+                .collect::<Vec<_>>(),
             "promotion": {
                 "replay_workers": p.promotion.replay_workers,
                 "smoke_episodes": p.promotion.smoke_episodes,
@@ -123,6 +131,18 @@ pub fn run(g: &Global, _a: &PoliciesArgs) -> anyhow::Result<Verdict> {
                 ""
             }
         );
+        outln!(
+            "gates     {} (intake, then source intake for a crate, then after intake; every one must pass)",
+            promotion::Gate::ALL.len()
+        );
+        for g in promotion::Gate::ALL {
+            outln!(
+                "  {:<22} {:<12} {}",
+                g.name(),
+                gate_stage(g),
+                g.description()
+            );
+        }
         let pr = &p.promotion;
         outln!(
             "gates     smoke {} episode(s) · property {} case(s) seed {} · headroom ≥ fuel {} memory {} · tolerance passed {} rejections {} hand-offs {} unsafe {} fuel p95 {}",
@@ -139,4 +159,16 @@ pub fn run(g: &Global, _a: &PoliciesArgs) -> anyhow::Result<Verdict> {
         );
     }
     Ok(Verdict::Pass)
+}
+
+/// Where a gate runs: `intake` (every submission), `source` (a crate's source intake) or
+/// `post-intake` (the `gates` crate, on the module).
+fn gate_stage(g: promotion::Gate) -> &'static str {
+    if promotion::Gate::SOURCE.contains(&g) {
+        "source"
+    } else if promotion::Gate::POST_INTAKE.contains(&g) {
+        "post-intake"
+    } else {
+        "intake"
+    }
 }

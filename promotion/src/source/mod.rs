@@ -262,7 +262,7 @@ pub fn intake_crate(
             module: None,
         });
     }
-    let mut g = GateRun::start("reproducible-build", SOURCE_GATES_VERSION);
+    let mut g = GateRun::start(crate::Gate::ReproducibleBuild.name(), SOURCE_GATES_VERSION);
     g.input("source-tree", &c.tree)
         .input("Cargo.lock", &c.lock_digest);
     g.fact("timeout_s", policy.build_timeout.as_secs());
@@ -291,7 +291,7 @@ pub fn intake_crate(
     g.fact("toolchain", &jail.toolchain.version);
     g.fact("jail", jail.describe());
     let copy_b = c.work.copy_b();
-    let mut scratch = GateRun::start("source-tree", SOURCE_GATES_VERSION);
+    let mut scratch = GateRun::start(crate::Gate::SourceTree.name(), SOURCE_GATES_VERSION);
     let tree_b = tree::copy_tree(dir, &copy_b, policy, &mut scratch)?;
     let mut module = None;
     if tree_b.digest != c.tree {
@@ -344,7 +344,7 @@ fn checks(
     let copy_a = work.copy_a();
 
     // source-tree
-    let mut g = GateRun::start("source-tree", SOURCE_GATES_VERSION);
+    let mut g = GateRun::start(crate::Gate::SourceTree.name(), SOURCE_GATES_VERSION);
     let tree = tree::copy_tree(dir, &copy_a, policy, &mut g)?;
     g.fact("files", tree.files).fact("bytes", tree.bytes);
     g.input("source-tree", &tree.digest);
@@ -380,7 +380,7 @@ fn checks(
     let lock_digest = lock_digest.unwrap_or_default();
 
     // dependencies: vendoring and `cargo metadata`, jailed.
-    let mut g = GateRun::start("dependencies", SOURCE_GATES_VERSION);
+    let mut g = GateRun::start(crate::Gate::Dependencies.name(), SOURCE_GATES_VERSION);
     g.input("Cargo.lock", &lock_digest);
     let mut local: Vec<metadata::LocalCrate> = Vec::new();
     let mut bin_name = None;
@@ -420,13 +420,13 @@ fn checks(
     receipts.push(g.finish(subject, actor));
 
     // forbid-unsafe: the crate attribute or lint table, and no `unsafe` token anywhere.
-    let mut g = GateRun::start("forbid-unsafe", SOURCE_GATES_VERSION);
+    let mut g = GateRun::start(crate::Gate::ForbidUnsafe.name(), SOURCE_GATES_VERSION);
     lex::forbid_unsafe_gate(&copy_a, &tree.paths, &mut local, &mut g);
     let unsafe_ok = g.clean();
     receipts.push(g.finish(subject, actor));
 
     // cargo-deny
-    let mut g = GateRun::start("cargo-deny", SOURCE_GATES_VERSION);
+    let mut g = GateRun::start(crate::Gate::CargoDeny.name(), SOURCE_GATES_VERSION);
     g.input("guest-deny.toml", &sha256(policy.deny_toml.as_bytes()));
     g.input("Cargo.lock", &lock_digest);
     g.fact("checks", ["bans", "licenses", "sources"]);
