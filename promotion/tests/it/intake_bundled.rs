@@ -215,10 +215,7 @@ fn subject(guest: &str) -> ReceiptSubject {
 }
 
 fn deny_installed() -> bool {
-    Command::new("cargo-deny")
-        .arg("--version")
-        .output()
-        .is_ok_and(|o| o.status.success())
+    crate::cargo_deny_installed()
 }
 
 /// The snapshots of every bundled guest, taken once per test run (under the test target's

@@ -12,12 +12,7 @@ fn fixture(name: &str) -> PathBuf {
         .join(name)
 }
 
-fn cargo_deny_installed() -> bool {
-    std::process::Command::new("cargo-deny")
-        .arg("--version")
-        .output()
-        .is_ok_and(|o| o.status.success())
-}
+use crate::cargo_deny_installed;
 
 /// A copy of fixture `name` under `dir`, to alter.
 fn copy_fixture(name: &str, dir: &Path) -> PathBuf {

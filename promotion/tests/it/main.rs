@@ -120,3 +120,17 @@ pub fn tree(dir: &Path) -> Vec<String> {
     out.sort();
     out
 }
+
+/// Whether cargo-deny is on `PATH`. Under CI (`CI` set) it must be: `.ci/run` installs it, so
+/// its absence fails the test that needs it instead of skipping what it checks.
+pub fn cargo_deny_installed() -> bool {
+    let ok = std::process::Command::new("cargo-deny")
+        .arg("--version")
+        .output()
+        .is_ok_and(|o| o.status.success());
+    assert!(
+        ok || std::env::var_os("CI").is_none(),
+        "cargo-deny is not installed but CI is set: .ci/run installs it before the tests"
+    );
+    ok
+}
