@@ -248,7 +248,15 @@ mod tests {
             .1
             .replace("max_m = [0.9, 0.6, 0.7]", "max_m = [-0.9, 0.6, 0.7]");
         let e = builtin_with("cell.toml", &text).unwrap_err().to_string();
-        assert!(e.contains("workspace"), "{e}");
+        // The file and line of the bad value, the field, and why.
+        let line = text
+            .lines()
+            .position(|l| l.starts_with("max_m = [-0.9"))
+            .unwrap()
+            + 1;
+        assert!(e.contains(&format!("cell.toml:{line}:")), "{e}");
+        assert!(e.contains("workspace.max_m"), "{e}");
+        assert!(e.contains("min_m"), "names what it must exceed: {e}");
     }
 
     #[test]
