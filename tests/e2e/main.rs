@@ -136,6 +136,22 @@ fn run_baseline_on_contract_example_completes() {
 #[test]
 fn run_hostile_modules_print_their_outcome_and_exit_1() {
     let dir = tempfile::tempdir().unwrap();
+    // The built-in policies with a wall deadline far beyond what the fuel lasts: which limit
+    // a loop meets first must not depend on how loaded the machine is (fuel is deterministic,
+    // wall time is not). The deadline itself is the runner tests' to show.
+    let policies = dir.path().join("policies");
+    std::fs::create_dir(&policies).unwrap();
+    for e in std::fs::read_dir(root().join("policies")).unwrap() {
+        let p = e.unwrap().path();
+        let text = std::fs::read_to_string(&p).unwrap();
+        let text = if p.file_name().unwrap() == "runner.toml" {
+            assert!(text.contains("deadline_ms = 2_000"), "runner.toml changed");
+            text.replace("deadline_ms = 2_000", "deadline_ms = 120_000")
+        } else {
+            text
+        };
+        std::fs::write(policies.join(p.file_name().unwrap()), text).unwrap();
+    }
     let cases = [
         ("loop_forever", "out-of-fuel"),
         ("unreachable", "trap"),
@@ -159,6 +175,8 @@ fn run_hostile_modules_print_their_outcome_and_exit_1() {
             s(&path),
             "--request",
             s(&example_request()),
+            "--policies",
+            s(&policies),
             "--json",
         ]);
         assert_eq!(
