@@ -63,6 +63,10 @@ impl Gate {
         Gate::BaselineComparison,
     ];
 
+    /// The gates every candidate has a receipt of: static analysis, then [`Gate::POST_INTAKE`]
+    /// (a crate's source gates come on top).
+    pub const EVERY_CANDIDATE: [Gate; 8] = intake_then(Gate::POST_INTAKE);
+
     /// The gates of a crate's source intake (a `.wasm` submission has none).
     pub const SOURCE: [Gate; 5] = [
         Gate::SourceTree,
@@ -145,6 +149,18 @@ impl std::fmt::Display for Gate {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(self.name())
     }
+}
+
+/// Static analysis followed by `post`.
+#[allow(clippy::indexing_slicing)] // `i < 7` on both arrays
+const fn intake_then(post: [Gate; 7]) -> [Gate; 8] {
+    let mut out = [Gate::StaticAnalysis; 8];
+    let mut i = 0;
+    while i < 7 {
+        out[i + 1] = post[i];
+        i += 1;
+    }
+    out
 }
 
 /// The names of `gates`, in order (for the `&str` lists receipts are compared with).

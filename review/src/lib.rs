@@ -48,16 +48,7 @@ pub const CARD_SCHEMA: &str = "airlock.review-card/v1";
 pub use replay::report::REPORT_MEDIA_TYPE as REPLAY_REPORT_MEDIA_TYPE;
 /// The gates every candidate is expected to have a receipt for. One without a receipt is shown
 /// as `not_measured`. Source gates (for a crate) come on top of these.
-pub const EXPECTED_GATES: [&str; 8] = promotion::gate::names([
-    Gate::StaticAnalysis,
-    Gate::Smoke,
-    Gate::ResourceProfile,
-    Gate::HeldOutReplay,
-    Gate::CounterexampleReplay,
-    Gate::Determinism,
-    Gate::PropertyTests,
-    Gate::BaselineComparison,
-]);
+pub const EXPECTED_GATES: [&str; 8] = promotion::gate::names(Gate::EVERY_CANDIDATE);
 
 /// Why the card could not be built (exit 2).
 #[derive(Debug)]
