@@ -23,7 +23,8 @@ pub struct Authority {
 pub struct Submitter {
     /// The owner's name, e.g. `agent-7`.
     pub name: String,
-    /// The ed25519 public key, 64 lowercase hex digits.
+    /// The ed25519 public key, 64 lowercase hex digits (the table may give it as SPKI PEM:
+    /// see [`public_key_hex`]).
     pub public_key: String,
 }
 
@@ -33,7 +34,8 @@ pub struct Submitter {
 pub struct Reviewer {
     /// Reviewer name, e.g. `demo-reviewer`.
     pub name: String,
-    /// The ed25519 public key, 64 lowercase hex digits.
+    /// The ed25519 public key, 64 lowercase hex digits (the table may give it as SPKI PEM:
+    /// see [`public_key_hex`]).
     pub public_key: String,
     /// Risk classes they may approve (non-empty).
     pub risk_classes: Vec<String>,
@@ -109,6 +111,49 @@ fn is_key_hex(k: &str) -> bool {
     k.len() == 64
         && k.bytes()
             .all(|b| b.is_ascii_digit() || (b'a'..=b'f').contains(&b))
+}
+
+/// The DER prefix of every ed25519 SubjectPublicKeyInfo (RFC 8410 section 4: SEQUENCE {
+/// SEQUENCE { OID 1.3.101.112 }, BIT STRING (no unused bits) }), before the 32 key bytes. The
+/// algorithm takes no parameters, so DER leaves exactly one encoding.
+const ED25519_SPKI_PREFIX: [u8; 12] = [
+    0x30, 0x2a, 0x30, 0x05, 0x06, 0x03, 0x2b, 0x65, 0x70, 0x03, 0x21, 0x00,
+];
+
+/// An ed25519 public key as an authority table gives it, in the hex form every other file
+/// (approvals, submissions, receipts) names it by. Two forms are read:
+/// - SPKI PEM, a `-----BEGIN PUBLIC KEY-----` block (what `airlock keygen` prints first, and
+///   what `openssl pkey -pubout` writes);
+/// - 64 lowercase hex digits of the raw key (older tables; `airlock keygen` prints it too).
+///
+/// The error is one line naming what is wrong (never the whole block).
+pub fn public_key_hex(text: &str) -> Result<String, String> {
+    let text = text.trim();
+    if !text.starts_with("-----BEGIN") {
+        if is_key_hex(text) {
+            return Ok(text.to_owned());
+        }
+        let shown: String = text.chars().take(80).collect();
+        return Err(format!(
+            "`{shown}` is not an ed25519 public key (an SPKI PEM block `-----BEGIN PUBLIC KEY-----` or 64 lowercase hex digits)"
+        ));
+    }
+    // Room for any one public key a table might hold by mistake (RSA 4096 is 550 bytes).
+    let mut buf = [0u8; 1024];
+    let (label, der) = pem_rfc7468::decode(text.as_bytes(), &mut buf)
+        .map_err(|e| format!("not a PEM public key: {e}"))?;
+    if label != "PUBLIC KEY" {
+        return Err(format!(
+            "a PEM `{label}` block, not a `PUBLIC KEY` (give the public key: `openssl pkey -in KEY -pubout`)"
+        ));
+    }
+    match der.strip_prefix(&ED25519_SPKI_PREFIX[..]) {
+        Some(key) if key.len() == 32 => Ok(hex::encode(key)),
+        _ => Err(format!(
+            "the PEM public key is not an ed25519 key ({} DER bytes; ed25519 is the 44 of RFC 8410)",
+            der.len()
+        )),
+    }
 }
 
 #[derive(Deserialize)]
@@ -189,18 +234,9 @@ pub(crate) fn parse(
                 format!("`{}` defined twice", r.name),
             ));
         }
-        if !is_key_hex(&r.public_key) {
-            return Err(PolicyError::field(
-                file,
-                line,
-                &field("public_key"),
-                format!(
-                    "`{}` is not an ed25519 public key (64 lowercase hex digits)",
-                    r.public_key
-                ),
-            ));
-        }
-        if let Some(other) = reviewers.iter().find(|x| x.public_key == r.public_key) {
+        let public_key = public_key_hex(&r.public_key)
+            .map_err(|why| PolicyError::field(file, line, &field("public_key"), why))?;
+        if let Some(other) = reviewers.iter().find(|x| x.public_key == public_key) {
             return Err(PolicyError::field(
                 file,
                 line,
@@ -244,7 +280,7 @@ pub(crate) fn parse(
         }
         reviewers.push(Reviewer {
             name: r.name.clone(),
-            public_key: r.public_key.clone(),
+            public_key,
             risk_classes: r.risk_classes.clone(),
         });
     }
@@ -278,18 +314,9 @@ pub(crate) fn parse(
                 format!("`{}` defined twice", sub.name),
             ));
         }
-        if !is_key_hex(&sub.public_key) {
-            return Err(PolicyError::field(
-                file,
-                line,
-                &field("public_key"),
-                format!(
-                    "`{}` is not an ed25519 public key (64 lowercase hex digits)",
-                    sub.public_key
-                ),
-            ));
-        }
-        if let Some(other) = submitters.iter().find(|x| x.public_key == sub.public_key) {
+        let public_key = public_key_hex(&sub.public_key)
+            .map_err(|why| PolicyError::field(file, line, &field("public_key"), why))?;
+        if let Some(other) = submitters.iter().find(|x| x.public_key == public_key) {
             return Err(PolicyError::field(
                 file,
                 line,
@@ -300,7 +327,7 @@ pub(crate) fn parse(
         // One key, two names: the submitter could approve their own submission under the other.
         if let Some(r) = reviewers
             .iter()
-            .find(|r| r.public_key == sub.public_key && r.name != sub.name)
+            .find(|r| r.public_key == public_key && r.name != sub.name)
         {
             return Err(PolicyError::field(
                 file,
@@ -314,7 +341,7 @@ pub(crate) fn parse(
         }
         submitters.push(Submitter {
             name: sub.name.clone(),
-            public_key: sub.public_key.clone(),
+            public_key,
         });
     }
     let max_approval_hours = match &raw.max_approval_hours {
@@ -401,6 +428,53 @@ mod tests {
             "[[reviewer]]\nname = \"dana\"\npublic_key = \"{KEY_R}\"\nrisk_classes = [\"observe\"]\n[[submitter]]\nname = \"dana\"\npublic_key = \"{KEY_R}\"\n"
         ))
         .unwrap();
+    }
+
+    /// `KEY_A` as SPKI PEM (what `airlock keygen` and `openssl pkey -pubout` print).
+    const PEM_A: &str = "-----BEGIN PUBLIC KEY-----\nMCowBQYDK2VwAyEAjMTD55LJbOo4H35tysUgue4paF6hv8wr/lX7JfIL1dU=\n-----END PUBLIC KEY-----\n";
+
+    #[test]
+    fn public_keys_are_spki_pem_or_old_hex() {
+        assert_eq!(super::public_key_hex(PEM_A).unwrap(), KEY_A);
+        assert_eq!(super::public_key_hex(KEY_A).unwrap(), KEY_A);
+        // As a TOML multi-line string, and normalized: the same key in either form is one key.
+        let p = with_authority(&format!(
+            "[[submitter]]\nname = \"agent-7\"\npublic_key = \"\"\"\n{PEM_A}\"\"\"\n"
+        ))
+        .unwrap();
+        assert_eq!(p.authority.submitter_by_key(KEY_A).unwrap().name, "agent-7");
+        let e = with_authority(&format!(
+            "[[submitter]]\nname = \"a\"\npublic_key = \"\"\"\n{PEM_A}\"\"\"\n[[submitter]]\nname = \"b\"\npublic_key = \"{KEY_A}\"\n"
+        ))
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("the same key as submitter `a`"), "{e}");
+        // Bad PEM: one line, naming what is wrong.
+        let bad = |text: &str| super::public_key_hex(text).unwrap_err();
+        let private = bad(
+            "-----BEGIN PRIVATE KEY-----\nMC4CAQAwBQYDK2VwBCIEIEgcWL8dxavvb9kD6euB2bxKhJ8zMkfDyn3jt1WrLdvp\n-----END PRIVATE KEY-----\n",
+        );
+        assert!(private.contains("`PRIVATE KEY` block"), "{private}");
+        let garbled = bad(&PEM_A.replace("MCow", "M*ow"));
+        assert!(garbled.starts_with("not a PEM public key"), "{garbled}");
+        // A P-256 key is a PUBLIC KEY block too, but not ed25519.
+        let p256 = bad(
+            "-----BEGIN PUBLIC KEY-----\nMFkwEwYHKoZIzj0CAQYIKoZIzj0DAQcDQgAE6rRx7kuwRCwLyXAYn0/mC5uSrE+T\nXMC234enzW7gTxOdoRR5UxLzKQtKPJjlB/EyyuI+xWHPKgGAbjKsxWJgow==\n-----END PUBLIC KEY-----\n",
+        );
+        assert!(p256.contains("not an ed25519 key (91 DER bytes"), "{p256}");
+        for e in [&private, &garbled, &p256, &bad("zz")] {
+            assert!(!e.contains('\n'), "{e}");
+        }
+        let in_table = with_authority(
+            "[[reviewer]]\nname = \"x\"\npublic_key = \"-----BEGIN PUBLIC KEY-----\"\nrisk_classes = [\"observe\"]\n",
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            in_table.contains("reviewer[0].public_key")
+                && in_table.contains("not a PEM public key"),
+            "{in_table}"
+        );
     }
 
     #[test]

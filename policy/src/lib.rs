@@ -32,7 +32,7 @@ mod vocabulary;
 
 use sha2::{Digest, Sha256};
 
-pub use authority::{Actor, Authority, Reviewer};
+pub use authority::{Actor, Authority, Reviewer, public_key_hex};
 pub use cell::{
     BindingLimits, Cell, ContactLimits, Obstacle, OrientationLimits, PlanLimits, Workspace,
 };
