@@ -34,8 +34,9 @@
 //! - **stdout / stderr** (`limits.stdout_bytes`, `limits.stderr_bytes`): stdout past the limit
 //!   stops the guest as `output-too-large`; stderr past the limit is silently truncated.
 //! - **Determinism**: NaN canonicalization on, relaxed SIMD deterministic (and refused by the
-//!   default policy), clocks frozen at the request's `now`, random bytes from a ChaCha
-//!   generator seeded by `sha256(module digest, request digest)`, args `["planner"]`, empty
+//!   default policy), clocks frozen at the request's `now`, random bytes from ChaCha12
+//!   keyed by `sha256(module digest, request digest)` (the stream, byte for byte, is in
+//!   guest_sdk/ABI.md §5), args `["planner"]`, empty
 //!   environment, no preopened directory.
 //! - **Imports and features**: refused statically by the `analysis` crate before compilation
 //!   (see [`Runner::prepare`]); the engine is also configured with the refused features off.

@@ -7,8 +7,8 @@ use std::task::{Context, Poll};
 use std::time::Duration;
 
 use bytes::Bytes;
-use rand::SeedableRng;
-use rand::rngs::StdRng;
+use chacha20::ChaCha12Rng;
+use chacha20::rand_core::SeedableRng;
 use wasmtime_wasi::cli::{IsTerminal, StdoutStream};
 use wasmtime_wasi::p2::pipe::MemoryInputPipe;
 use wasmtime_wasi::p2::{OutputStream, Pollable, StreamError, StreamResult};
@@ -194,8 +194,12 @@ pub(crate) fn context(s: Setup<'_>) -> wasmtime::Result<wasmtime_wasi::p1::WasiP
         .args(&ARGS)
         .wall_clock(FrozenWall(Duration::from_nanos(s.now_unix_nanos)))
         .monotonic_clock(FrozenMonotonic(s.now_unix_nanos))
-        .secure_random(StdRng::from_seed(s.seed))
-        .insecure_random(StdRng::from_seed(derive(&s.seed, 1)))
+        // The guest's random stream, pinned by name (guest_sdk/ABI.md §5 states it byte for
+        // byte; `runner/tests/it/random.rs` checks it against an independent ChaCha12): a
+        // generator named after its algorithm, never `rand::rngs::StdRng`, whose algorithm
+        // any rand release may change. `random_get` draws from `secure_random`.
+        .secure_random(ChaCha12Rng::from_seed(s.seed))
+        .insecure_random(ChaCha12Rng::from_seed(derive(&s.seed, 1)))
         .insecure_random_seed(u128::from_le_bytes(first16(&derive(&s.seed, 2))))
         .max_random_size(1024 * 1024)
         .allow_tcp(false)

@@ -7,5 +7,6 @@ mod crash;
 mod determinism;
 mod host_options;
 mod hostile;
+mod random;
 mod report;
 mod support;
