@@ -8,11 +8,14 @@
 //!   `guests/wasm/`; prints name, size and sha256.
 //! - `repro`: two clean builds in two fresh temporary target directories; fails unless every
 //!   guest's digest is identical.
-//! - `test [ARGS…]`: `build-guests`, then `cargo test --workspace --locked ARGS…`.
-//! - `bench [ARGS…]`: `build-guests`, builds the Extism echo plugin of the separate `bench/`
+//!   Adds the `wasm32-wasip1` target with rustup when the toolchain lacks it.
+//! - `test [ARGS…]`: checks the tools the tests need (see [`prereq`]: cargo-deny is installed
+//!   when missing, a missing system tool is named with the `apt-get` line that installs it),
+//!   `build-guests`, then `cargo test --workspace --locked ARGS…`.
+//! - `bench [-- ARGS…]`: `build-guests`, builds the Extism echo plugin of the separate `bench/`
 //!   workspace for wasm32-wasip1 into `bench/wasm/`, then
 //!   `cargo run --release --locked --manifest-path bench/Cargo.toml -- ARGS…` (see
-//!   BENCHMARKS.md).
+//!   BENCHMARKS.md). A leading `--` is accepted and dropped.
 //! - `mutants [--sample N] [--seed S] [--json FILE]`: the airlock's mutation score on the
 //!   bundled candidate planner (see the `mutants` module).
 
@@ -23,32 +26,74 @@ use std::process::{Command, ExitCode};
 
 use sha2::{Digest, Sha256};
 
+#[cfg(test)]
+mod doc_commands;
 mod mutants;
+mod prereq;
 
 const TARGET: &str = "wasm32-wasip1";
 
 type Result<T, E = String> = std::result::Result<T, E>;
 
+/// One `cargo xtask` command line, parsed.
+#[derive(Debug, PartialEq)]
+enum Task {
+    BuildGuests,
+    Repro,
+    /// Arguments for `cargo test --workspace --locked` (a `--` in them stays: it separates
+    /// cargo's arguments from the test binaries').
+    Test(Vec<String>),
+    /// Arguments for the benchmark binary.
+    Bench(Vec<String>),
+    Mutants(mutants::Options),
+    Help,
+}
+
+/// Parses the arguments after `cargo xtask`. A `--` right after the command is accepted and
+/// dropped where the command's arguments are its own (`bench -- --json FILE`, the form
+/// BENCHMARKS.md gives, passes `--json FILE` to the benchmark binary, not `-- --json FILE`).
+fn parse(args: &[String]) -> Result<Task> {
+    let Some((cmd, rest)) = args.split_first() else {
+        return Err(format!("missing command\n\n{USAGE}"));
+    };
+    let own = match rest.split_first() {
+        Some((dash, tail)) if dash == "--" => tail,
+        _ => rest,
+    };
+    let no_args = |task: Task| {
+        if own.is_empty() {
+            Ok(task)
+        } else {
+            Err(format!(
+                "`{cmd}` takes no arguments (got `{}`)\n\n{USAGE}",
+                own.join(" ")
+            ))
+        }
+    };
+    match cmd.as_str() {
+        "build-guests" => no_args(Task::BuildGuests),
+        "repro" => no_args(Task::Repro),
+        "test" => Ok(Task::Test(rest.to_vec())),
+        "bench" => Ok(Task::Bench(own.to_vec())),
+        "mutants" => mutants::parse(own).map(Task::Mutants),
+        "help" | "--help" | "-h" => no_args(Task::Help),
+        other => Err(format!("unknown command `{other}`\n\n{USAGE}")),
+    }
+}
+
 fn main() -> ExitCode {
-    let mut args = std::env::args().skip(1);
-    let cmd = args.next();
-    let rest: Vec<String> = args.collect();
-    let result = match cmd.as_deref() {
-        Some("build-guests") if rest.is_empty() => build_guests().map(|_| ()),
-        Some("repro") if rest.is_empty() => repro(),
-        Some("test") => test(&rest),
-        Some("bench") => bench(&rest),
-        Some("mutants") => mutants::mutants(&rest),
-        Some("help" | "--help" | "-h") => {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let result = parse(&args).and_then(|task| match task {
+        Task::BuildGuests => build_guests().map(|_| ()),
+        Task::Repro => repro(),
+        Task::Test(extra) => test(&extra),
+        Task::Bench(extra) => bench(&extra),
+        Task::Mutants(o) => mutants::mutants(o),
+        Task::Help => {
             print!("{USAGE}");
             Ok(())
         }
-        Some(other) => Err(format!(
-            "unknown command or argument: `{other} {}`\n\n{USAGE}",
-            rest.join(" ")
-        )),
-        None => Err(format!("missing command\n\n{USAGE}")),
-    };
+    });
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
@@ -65,8 +110,9 @@ commands:
                  them to guests/wasm/ and print name, size and sha256
   repro          two clean builds in fresh temporary target dirs; fail unless the digests agree
   test [ARGS]    build-guests, then `cargo test --workspace --locked ARGS`
-  bench [ARGS]   build-guests and the Extism echo plugin, then run the benchmark suite
-                 (`bench/`, its own workspace) with ARGS, e.g. `--json bench.json`
+  bench [-- ARGS]
+                 build-guests and the Extism echo plugin, then run the benchmark suite
+                 (`bench/`, its own workspace) with ARGS, e.g. `-- --json bench.json`
   mutants [--sample N] [--seed S] [--json FILE]
                  mutants of guests/candidate_planner (cargo-mutants, installed when missing)
                  built to wasm and submitted with the default gates; prints the score
@@ -188,6 +234,7 @@ fn remap(from: &Path, to: &str) -> String {
 /// `cargo build --release --locked --target wasm32-wasip1` of every guest into `target_dir`.
 fn build_into(root: &Path, target_dir: &Path) -> Result<Vec<Built>> {
     let names = guests(root)?;
+    prereq::ensure_wasm_target(root)?;
     // rustc applies the last matching remapping: the target dir (which may lie inside the
     // workspace) goes last.
     let flags = [
@@ -341,6 +388,7 @@ fn repro() -> Result<()> {
 }
 
 fn test(extra: &[String]) -> Result<()> {
+    prereq::test_prerequisites(!extra.is_empty())?;
     build_guests()?;
     let root = workspace_root()?;
     run(Command::new(cargo())
@@ -488,6 +536,76 @@ impl<'a> Reader<'a> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn args(s: &str) -> Vec<String> {
+        s.split_whitespace().map(str::to_owned).collect()
+    }
+
+    #[test]
+    fn a_leading_double_dash_is_dropped_where_the_arguments_are_the_commands_own() {
+        // BENCHMARKS.md's form: the bench binary gets `--json FILE`, not `-- --json FILE`.
+        assert_eq!(
+            parse(&args("bench -- --json bench.json")),
+            Ok(Task::Bench(args("--json bench.json")))
+        );
+        assert_eq!(
+            parse(&args("bench --json bench.json")),
+            Ok(Task::Bench(args("--json bench.json")))
+        );
+        assert!(matches!(
+            parse(&args("mutants -- --sample 8 --seed 3")),
+            Ok(Task::Mutants(_))
+        ));
+        assert_eq!(parse(&args("build-guests --")), Ok(Task::BuildGuests));
+        // `cargo test` needs its own `--` (it separates the test binaries' arguments).
+        assert_eq!(
+            parse(&args("test -- --nocapture")),
+            Ok(Task::Test(args("-- --nocapture")))
+        );
+        let e = parse(&args("build-guests --release")).unwrap_err();
+        assert!(
+            e.starts_with("`build-guests` takes no arguments (got `--release`)"),
+            "{e}"
+        );
+        let e = parse(&args("bild-guests")).unwrap_err();
+        assert!(e.starts_with("unknown command `bild-guests`"), "{e}");
+        assert!(parse(&[]).unwrap_err().starts_with("missing command"));
+        assert!(parse(&args("mutants --sample x")).is_err());
+    }
+
+    /// Every `cargo xtask …` command of README.md, BENCHMARKS.md, RELIABILITY.md and
+    /// fuzz/README.md parses with the parser `main` uses.
+    #[test]
+    fn every_cargo_xtask_command_the_docs_give_parses() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap();
+        let found: Vec<doc_commands::DocCommand> = doc_commands::commands(root)
+            .into_iter()
+            .filter(|c| c.program == doc_commands::Program::Xtask)
+            .collect();
+        let mut bad = Vec::new();
+        let mut seen = std::collections::BTreeSet::new();
+        for c in &found {
+            for form in c.forms() {
+                seen.insert(form.first().cloned().unwrap_or_default());
+                if let Err(e) = parse(&form) {
+                    let first = e.lines().next().unwrap_or_default().to_owned();
+                    bad.push(format!("{}: `{}`: {first}", c.at, c.text));
+                }
+            }
+        }
+        assert!(
+            bad.is_empty(),
+            "commands in the docs that xtask refuses:\n{}",
+            bad.join("\n")
+        );
+        // The docs give these (a doc losing one would lose its check too).
+        for cmd in ["build-guests", "test", "bench", "mutants", "repro"] {
+            assert!(
+                seen.contains(cmd),
+                "no `cargo xtask {cmd}` found in the docs: {seen:?}"
+            );
+        }
+    }
 
     #[test]
     fn reads_imports_of_a_hand_made_module() {

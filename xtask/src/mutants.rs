@@ -30,13 +30,15 @@ const SOURCE: &str = "guests/candidate_planner/src/lib.rs";
 const PACKAGE: &str = "candidate_planner";
 
 /// Options of one run.
-struct Options {
+#[derive(Debug, PartialEq, Eq)]
+pub struct Options {
     sample: Option<usize>,
     seed: u64,
     json: Option<PathBuf>,
 }
 
-fn parse(args: &[String]) -> Result<Options> {
+/// Parses `--sample N`, `--seed S` and `--json FILE`.
+pub fn parse(args: &[String]) -> Result<Options> {
     let mut o = Options {
         sample: None,
         seed: 20_261_216,
@@ -370,8 +372,7 @@ fn outputs(d: &Door<'_>, wasm: &Path, corpus: &str) -> Result<Vec<String>> {
 }
 
 /// Runs `cargo xtask mutants ARGS`.
-pub fn mutants(args: &[String]) -> Result<()> {
-    let o = parse(args)?;
+pub fn mutants(o: Options) -> Result<()> {
     let root = workspace_root()?;
     ensure_cargo_mutants()?;
     let work = default_target_dir(&root)?.join("mutants");
