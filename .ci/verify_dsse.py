@@ -13,8 +13,10 @@ implementation:
     to the candidate module and manifest;
   - submissions (kind `submission`) against the submitter's key registered in authority.toml
     ([[submitter]]), about the candidate module.
-Every receipt must be covered by a verified attestation. Prints one line per problem and a
-closing `dsse: N passed, M failed`; exits 1 when anything fails, 2 on bad usage.
+Every receipt must be covered by a verified attestation. Public keys (keys/pipeline.pub and
+`public_key` in authority.toml) are SPKI PEM or, in older files, 64 hex digits; a PEM key is
+read with `cryptography`, not airlock. Prints one line per problem and a closing
+`dsse: N passed, M failed`; exits 1 when anything fails, 2 on bad usage.
 """
 
 import argparse
@@ -61,8 +63,25 @@ class Store:
         return layer["digest"], self.blob(layer["digest"])
 
 
-def key_for(public_hex):
-    # airlock's keyid: sha256 of the raw 32-byte public key.
+def raw_hex(public_key):
+    """The 64-hex form of an ed25519 public key given as SPKI PEM or hex."""
+    text = public_key.strip()
+    if not text.startswith("-----BEGIN"):
+        bytes.fromhex(text)  # raises ValueError on anything else
+        return text
+    from cryptography.hazmat.primitives import serialization
+    from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PublicKey
+
+    key = serialization.load_pem_public_key(text.encode())
+    if not isinstance(key, Ed25519PublicKey):
+        raise ValueError(f"not an ed25519 public key: {type(key).__name__}")
+    return key.public_bytes(serialization.Encoding.Raw, serialization.PublicFormat.Raw).hex()
+
+
+def key_for(public_key):
+    # securesystemslib matches keyids before it tries a key, so give the key airlock's keyid
+    # (sha256 of the raw 32-byte public key, the one its envelopes carry).
+    public_hex = raw_hex(public_key)
     keyid = hashlib.sha256(bytes.fromhex(public_hex)).hexdigest()
     return SSlibKey(keyid, "ed25519", "ed25519", {"public": public_hex})
 
@@ -173,7 +192,7 @@ def main():
                 r = submitters.get(pred["submitter"])
                 if r is None:
                     raise ValueError(f"submitter {pred['submitter']} is not in {', '.join(args.authority)}")
-                if r["public_key"] != pred["submitter_key"]:
+                if raw_hex(r["public_key"]) != pred["submitter_key"]:
                     raise ValueError(f"signed with {pred['submitter_key']}, not {pred['submitter']}'s registered key")
                 st = verify(data, key_for(r["public_key"]))
                 if st.get("predicateType") != SUBMISSION:
@@ -184,7 +203,7 @@ def main():
                 r = reviewers.get(pred["reviewer"])
                 if r is None:
                     raise ValueError(f"reviewer {pred['reviewer']} is not in {', '.join(args.authority)}")
-                if r["public_key"] != pred["reviewer_key"]:
+                if raw_hex(r["public_key"]) != pred["reviewer_key"]:
                     raise ValueError(f"signed with {pred['reviewer_key']}, not {pred['reviewer']}'s registered key")
                 st = verify(data, key_for(r["public_key"]))
                 if st.get("predicateType") != APPROVAL:

@@ -99,7 +99,7 @@ enum Command {
     Registry(cmd::registry::RegistryArgs),
     /// Recompute every digest, signature and the registry chain; name the first bad thing.
     Verify(cmd::verify::VerifyArgs),
-    /// The whole path on the bundled guests, policies and corpus, in a temporary store.
+    /// The whole path on the bundled guests, policies and corpus, kept in ./airlock-demo/.
     Demo(cmd::demo::DemoArgs),
 }
 

@@ -4,13 +4,24 @@
 //! - The envelope is `{payload, payloadType, signatures: [{keyid, sig}]}` with the payload in
 //!   standard base64; the signature is over [`pae`] exactly as the DSSE v1 spec defines it:
 //!   `"DSSEv1" SP LEN(type) SP type SP LEN(body) SP body`, lengths in ASCII decimal.
-//! - `keyid` is the lowercase hex sha256 of the raw 32-byte ed25519 public key ([`keyid`]).
+//! - `keyid` is the lowercase hex sha256 of the raw 32-byte ed25519 public key ([`keyid`]) in
+//!   the envelopes airlock writes. It is only a hint: the DSSE spec makes it optional and
+//!   unauthenticated, so an envelope from another tool (securesystemslib, cosign, …) with no
+//!   keyid, an empty one or its own key id parses, and verification tries the trusted key on
+//!   every signature (one whose keyid matches first). A signature that verifies under no
+//!   trusted key is the refusal; the keyid never is. Unknown envelope fields are ignored.
+//! - Keys are standard files: a private key is PKCS#8 PEM (`-----BEGIN PRIVATE KEY-----`, RFC
+//!   8410, what `openssl genpkey -algorithm ed25519` writes) and a public key SPKI PEM
+//!   (`-----BEGIN PUBLIC KEY-----`, what `openssl pkey -pubout` writes). The older formats
+//!   are still read: the JSON key file `airlock.ed25519-key/v1` (hex) and 64-hex public keys.
 //! - The statement's subject is the candidate module by sha256. Test gates (see [`crate::Gate::is_test`])
 //!   use the in-toto test-result predicate, every other gate a SLSA verification-summary
 //!   predicate. Both carry an `airlock` extension naming the receipt blob by digest, so the
 //!   envelope is bound to exactly one receipt in the store.
 //! - The pipeline key is generated once per store, on first use, under the store lock, and kept
-//!   at `keys/pipeline.ed25519` (mode 0600) with its public half in `keys/pipeline.pub`.
+//!   at `keys/pipeline.ed25519` (PKCS#8 PEM, mode 0600) with its public half in
+//!   `keys/pipeline.pub` (SPKI PEM; a store made by an older airlock has the JSON key file and
+//!   hex there, still read).
 //!
 //! Anyone holding write access to the store also holds the pipeline key: the signatures prove
 //! that the pipeline of *this* store made a receipt, not that the store was never rewritten
@@ -21,6 +32,8 @@ use std::sync::atomic::{AtomicU64, Ordering};
 
 use cap_std::ambient_authority;
 use cap_std::fs::{Dir, OpenOptions, OpenOptionsExt};
+use ed25519_dalek::pkcs8::spki::der::pem::LineEnding;
+use ed25519_dalek::pkcs8::{DecodePrivateKey, DecodePublicKey, EncodePrivateKey, EncodePublicKey};
 use ed25519_dalek::{Signer, SigningKey, Verifier, VerifyingKey};
 use serde::{Deserialize, Serialize};
 
@@ -44,14 +57,18 @@ pub const VERIFIER_ID: &str = "https://airlock.invalid/gates/";
 const KEYS_DIR: &str = "keys";
 const PIPELINE_KEY: &str = "keys/pipeline.ed25519";
 const PIPELINE_PUB: &str = "keys/pipeline.pub";
-/// The schema id of a key file.
+/// The schema id of the older JSON key file (still read; [`key_file_bytes`] writes PKCS#8 PEM).
 pub const KEY_FILE_SCHEMA: &str = "airlock.ed25519-key/v1";
+/// The first line of a private key file (PKCS#8 PEM, unencrypted).
+pub const PRIVATE_KEY_PEM_BEGIN: &str = "-----BEGIN PRIVATE KEY-----";
+/// The first line of a public key (SPKI PEM).
+pub const PUBLIC_KEY_PEM_BEGIN: &str = "-----BEGIN PUBLIC KEY-----";
 
 static TEMP_COUNTER: AtomicU64 = AtomicU64::new(0);
 
-/// A DSSE envelope.
+/// A DSSE envelope. Fields the DSSE spec does not define are ignored when read (other tools
+/// may add them; nothing outside `payload` is signed anyway) and never written.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
 pub struct Envelope {
     /// Standard base64 of the payload.
     pub payload: String,
@@ -64,12 +81,22 @@ pub struct Envelope {
 
 /// One DSSE signature.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
 pub struct EnvelopeSignature {
-    /// [`keyid`] of the signing key.
+    /// A hint naming the signing key ([`keyid`] in the envelopes airlock writes); empty when
+    /// the envelope has none (absent, `null` or `""`), and then not written. Unauthenticated:
+    /// verification never depends on it.
+    #[serde(
+        default,
+        deserialize_with = "null_as_empty",
+        skip_serializing_if = "String::is_empty"
+    )]
     pub keyid: String,
     /// Standard base64 of the 64-byte ed25519 signature.
     pub sig: String,
+}
+
+fn null_as_empty<'de, D: serde::Deserializer<'de>>(d: D) -> Result<String, D::Error> {
+    Ok(Option::<String>::deserialize(d)?.unwrap_or_default())
 }
 
 /// Why an envelope or a key does not check out (one line, for the report).
@@ -116,6 +143,30 @@ pub fn public_key_from_hex(hex_key: &str) -> Result<VerifyingKey, BadSignature> 
         .map_err(|_| BadSignature::new(format!("`{hex_key}` is not an ed25519 public key")))
 }
 
+/// Parses an SPKI PEM ed25519 public key (`-----BEGIN PUBLIC KEY-----`).
+pub fn public_key_from_pem(pem: &str) -> Result<VerifyingKey, BadSignature> {
+    VerifyingKey::from_public_key_pem(pem.trim())
+        .map_err(|e| BadSignature::new(format!("not an SPKI PEM ed25519 public key: {e}")))
+}
+
+/// Parses a public key in either form an airlock file may hold: SPKI PEM, or (older files)
+/// 64 hex digits.
+pub fn public_key_from_text(text: &str) -> Result<VerifyingKey, BadSignature> {
+    let text = text.trim();
+    if text.starts_with("-----BEGIN") {
+        public_key_from_pem(text)
+    } else {
+        public_key_from_hex(text)
+    }
+}
+
+/// The SPKI PEM of a public key (one `-----BEGIN PUBLIC KEY-----` block, LF line ends, a
+/// final newline): what `openssl pkey -pubout` prints for the same key.
+pub fn public_key_pem(key: &VerifyingKey) -> Result<String, PromotionError> {
+    key.to_public_key_pem(LineEnding::LF)
+        .map_err(|e| store_err(format!("cannot encode public key: {e}")))
+}
+
 /// Signs `payload` as a DSSE envelope.
 pub fn sign_envelope(key: &SigningKey, payload_type: &str, payload: &[u8]) -> Envelope {
     let sig = key.sign(&pae(payload_type, payload));
@@ -135,25 +186,72 @@ impl Envelope {
         b64_decode(&self.payload).ok_or_else(|| BadSignature::new("payload is not base64"))
     }
 
-    /// Verifies that a signature by `key` (matched by keyid) covers the payload; returns the
-    /// payload.
+    /// Verifies that a signature by `key` covers the payload; returns the payload. Every
+    /// signature is tried under `key`, those whose keyid names it first: the keyid is a hint,
+    /// so a missing, empty or foreign one is no refusal by itself.
     pub fn verify(&self, key: &VerifyingKey) -> Result<Vec<u8>, BadSignature> {
+        self.verify_trusted(std::slice::from_ref(key))
+            .map(|(payload, _)| payload)
+    }
+
+    /// Verifies the envelope against a set of trusted keys: returns the payload and the first
+    /// trusted key (in `trusted` order, a key some signature's keyid names first) under which
+    /// some signature verifies. Refused when none does, whatever the keyids say.
+    pub fn verify_trusted<'k>(
+        &self,
+        trusted: &'k [VerifyingKey],
+    ) -> Result<(Vec<u8>, &'k VerifyingKey), BadSignature> {
         let payload = self.payload_bytes()?;
-        let id = keyid(key);
-        let sig = self
+        if self.signatures.is_empty() {
+            return Err(BadSignature::new("the envelope has no signature"));
+        }
+        let message = pae(&self.payload_type, &payload);
+        // (keyid, the signature when it is 64 base64 bytes)
+        type Sig<'a> = (&'a str, Option<ed25519_dalek::Signature>);
+        let sigs: Vec<Sig<'_>> = self
             .signatures
             .iter()
-            .find(|s| s.keyid == id)
-            .ok_or_else(|| BadSignature::new(format!("no signature by key `{id}`")))?;
-        let raw: [u8; 64] = b64_decode(&sig.sig)
-            .and_then(|b| b.try_into().ok())
-            .ok_or_else(|| BadSignature::new("signature is not 64 base64 bytes"))?;
-        key.verify(
-            &pae(&self.payload_type, &payload),
-            &ed25519_dalek::Signature::from_bytes(&raw),
-        )
-        .map_err(|_| BadSignature::new(format!("signature by key `{id}` does not verify")))?;
-        Ok(payload)
+            .map(|s| {
+                let raw: Option<[u8; 64]> = b64_decode(&s.sig).and_then(|b| b.try_into().ok());
+                (
+                    s.keyid.as_str(),
+                    raw.map(|r| ed25519_dalek::Signature::from_bytes(&r)),
+                )
+            })
+            .collect();
+        // Trusted keys some signature's keyid names first, then the others, each in order.
+        let (named, unnamed): (Vec<_>, Vec<_>) = trusted
+            .iter()
+            .map(|k| (k, keyid(k)))
+            .partition(|(_, id)| sigs.iter().any(|(k, _)| k == id));
+        for (key, id) in named.into_iter().chain(unnamed) {
+            // This key's own keyid first, then every other signature (a keyid is a hint).
+            let (mine, others): (Vec<&Sig<'_>>, Vec<&Sig<'_>>) =
+                sigs.iter().partition(|(k, _)| *k == id);
+            let found = mine
+                .into_iter()
+                .chain(others)
+                .filter_map(|sig| sig.1.as_ref())
+                .any(|s| key.verify(&message, s).is_ok());
+            if found {
+                return Ok((payload, key));
+            }
+        }
+        if sigs.iter().all(|(_, s)| s.is_none()) {
+            return Err(BadSignature::new("signature is not 64 base64 bytes"));
+        }
+        Err(match trusted {
+            [key] => BadSignature::new(format!(
+                "signature by key `{}` does not verify ({} signature{} tried)",
+                keyid(key),
+                sigs.len(),
+                if sigs.len() == 1 { "" } else { "s" }
+            )),
+            _ => BadSignature::new(format!(
+                "no signature verifies under any of the {} trusted keys",
+                trusted.len()
+            )),
+        })
     }
 
     /// The verified payload parsed as an in-toto statement.
@@ -355,7 +453,7 @@ pub fn pipeline_key(store: &Store) -> Result<SigningKey, PromotionError> {
     write_atomic(
         &dir,
         PIPELINE_PUB,
-        key_hex(&key.verifying_key()).as_bytes(),
+        public_key_pem(&key.verifying_key())?.as_bytes(),
         0o644,
     )?;
     write_atomic(&dir, PIPELINE_KEY, &key_file_bytes(&key)?, 0o600)?;
@@ -374,7 +472,7 @@ pub fn pipeline_public_key(store: &Store) -> Result<Option<VerifyingKey>, Promot
     dir.open(PIPELINE_PUB)
         .and_then(|mut f| f.read_to_string(&mut text))
         .map_err(io_err("cannot read `keys/pipeline.pub`"))?;
-    if text.trim() != key_hex(&public) {
+    if public_key_from_text(&text).ok() != Some(public) {
         return Err(store_err(
             "`keys/pipeline.pub` does not match the pipeline key",
         ));
@@ -610,8 +708,23 @@ pub fn key_hex(key: &VerifyingKey) -> String {
     hex::encode(key.as_bytes())
 }
 
-/// The bytes of a key file: `{"schema", "public_key", "secret_key"}` (hex), one line.
+/// The bytes of a private key file: PKCS#8 PEM (`-----BEGIN PRIVATE KEY-----`), the RFC 8410
+/// v1 form that `openssl genpkey -algorithm ed25519` writes (the seed only; the public half is
+/// derived), LF line ends.
 pub fn key_file_bytes(key: &SigningKey) -> Result<Vec<u8>, PromotionError> {
+    let bytes = ed25519_dalek::pkcs8::KeypairBytes {
+        secret_key: key.to_bytes(),
+        public_key: None,
+    };
+    let pem = bytes
+        .to_pkcs8_pem(LineEnding::LF)
+        .map_err(|e| store_err(format!("cannot encode key: {e}")))?;
+    Ok(pem.as_bytes().to_vec())
+}
+
+/// The bytes of the older JSON key file `{"schema", "public_key", "secret_key"}` (hex), one
+/// line: still read by [`parse_key_file`], written only to test that it is.
+pub fn legacy_key_file_bytes(key: &SigningKey) -> Result<Vec<u8>, PromotionError> {
     let mut v = canonical_json(&serde_json::json!({
         "schema": KEY_FILE_SCHEMA,
         "public_key": key_hex(&key.verifying_key()),
@@ -630,8 +743,52 @@ struct KeyFile {
     secret_key: String,
 }
 
-/// Parses a key file, checking that its public half belongs to its secret half.
+/// Parses a private key file: PKCS#8 PEM (v1, or v2 with a public key that must belong to the
+/// private one), or the older JSON key file (whose public half must belong to its secret half).
 pub fn parse_key_file(bytes: &[u8]) -> Result<SigningKey, BadSignature> {
+    let text = std::str::from_utf8(bytes)
+        .map_err(|_| BadSignature::new("not a key file: not UTF-8 text"))?
+        .trim();
+    if text.starts_with("-----BEGIN") {
+        return parse_pem_key(text);
+    }
+    if !text.starts_with('{') {
+        return Err(BadSignature::new(format!(
+            "not a key file: neither PKCS#8 PEM (`{PRIVATE_KEY_PEM_BEGIN}`) nor an airlock JSON key file"
+        )));
+    }
+    parse_legacy_key_file(text.as_bytes())
+}
+
+fn parse_pem_key(text: &str) -> Result<SigningKey, BadSignature> {
+    let first = text.lines().next().unwrap_or_default().trim();
+    if first != PRIVATE_KEY_PEM_BEGIN {
+        let hint = if first.contains("ENCRYPTED") {
+            ": an encrypted key; decrypt it first (`openssl pkey -in KEY -out PLAIN`)"
+        } else if first.contains("PUBLIC") {
+            ": a public key; give the private key file"
+        } else {
+            ""
+        };
+        let shown: String = first.chars().take(64).collect();
+        return Err(BadSignature::new(format!(
+            "PEM `{shown}` is not `{PRIVATE_KEY_PEM_BEGIN}` (an unencrypted PKCS#8 ed25519 key){hint}"
+        )));
+    }
+    let pair = ed25519_dalek::pkcs8::KeypairBytes::from_pkcs8_pem(text)
+        .map_err(|e| BadSignature::new(format!("not a PKCS#8 ed25519 private key: {e}")))?;
+    let key = SigningKey::from_bytes(&pair.secret_key);
+    if let Some(public) = &pair.public_key
+        && public.to_bytes() != key.verifying_key().to_bytes()
+    {
+        return Err(BadSignature::new(
+            "the PKCS#8 public key does not belong to its private key",
+        ));
+    }
+    Ok(key)
+}
+
+fn parse_legacy_key_file(bytes: &[u8]) -> Result<SigningKey, BadSignature> {
     let f: KeyFile = serde_json::from_slice(bytes)
         .map_err(|e| BadSignature::new(format!("not an airlock key file: {e}")))?;
     if f.schema != KEY_FILE_SCHEMA {
@@ -691,6 +848,19 @@ pub fn read_key_file(path: &std::path::Path) -> Result<SigningKey, PromotionErro
         )));
     }
     parse_key_file(&bytes).map_err(|e| usage(e.to_string()))
+}
+
+/// Reads a public key file (SPKI PEM, or 64 hex digits): at most [`MAX_KEY_FILE_BYTES`].
+pub fn read_public_key_file(path: &std::path::Path) -> Result<VerifyingKey, PromotionError> {
+    let usage = |why: String| PromotionError::Usage {
+        message: format!("public key `{}`: {why}", path.display()),
+    };
+    let f = std::fs::File::open(path).map_err(|e| usage(format!("cannot read: {e}")))?;
+    let mut text = String::new();
+    f.take(MAX_KEY_FILE_BYTES + 1)
+        .read_to_string(&mut text)
+        .map_err(|e| usage(format!("cannot read: {e}")))?;
+    public_key_from_text(&text).map_err(|e| usage(e.to_string()))
 }
 
 /// Writes a new key file at `path` (mode 0600; refuses to overwrite).
@@ -857,14 +1027,80 @@ mod tests {
         assert!(e.contains("does not verify"), "{e}");
         let other = SigningKey::from_bytes(&[8; 32]);
         let e = env.verify(&other.verifying_key()).unwrap_err().to_string();
-        assert!(e.contains("no signature by key"), "{e}");
+        assert!(e.contains("does not verify (1 signature tried)"), "{e}");
+    }
+
+    #[test]
+    fn keyid_is_a_hint_and_unknown_fields_are_ignored() {
+        let key = SigningKey::from_bytes(&[7; 32]);
+        let other = SigningKey::from_bytes(&[8; 32]);
+        let env = sign_envelope(&key, IN_TOTO_PAYLOAD_TYPE, b"{}");
+        let sig = &env.signatures[0].sig;
+        let payload = &env.payload;
+        // No keyid, a null one, an empty one, a foreign one; extra fields at both levels.
+        for sig_doc in [
+            format!(r#"{{"sig":"{sig}"}}"#),
+            format!(r#"{{"keyid":null,"sig":"{sig}"}}"#),
+            format!(r#"{{"keyid":"","sig":"{sig}","extension":{{"kind":"x"}}}}"#),
+            format!(r#"{{"keyid":"SHA256:foreign","sig":"{sig}"}}"#),
+        ] {
+            let text = format!(
+                r#"{{"payload":"{payload}","payloadType":"{IN_TOTO_PAYLOAD_TYPE}","signatures":[{sig_doc}],"mediaType":"x"}}"#
+            );
+            let parsed = Envelope::from_bytes(text.as_bytes()).unwrap();
+            assert_eq!(
+                parsed.verify(&key.verifying_key()).unwrap(),
+                b"{}",
+                "{text}"
+            );
+            let trusted = [other.verifying_key(), key.verifying_key()];
+            let (_, by) = parsed.verify_trusted(&trusted).unwrap();
+            assert_eq!(by, &key.verifying_key());
+            // Written back without the unknown fields, and without an empty keyid.
+            let back = String::from_utf8(parsed.to_bytes().unwrap()).unwrap();
+            assert!(
+                !back.contains("mediaType") && !back.contains("extension"),
+                "{back}"
+            );
+            assert_eq!(
+                back.contains("keyid"),
+                sig_doc.contains("foreign"),
+                "{back}"
+            );
+        }
+        // A keyid naming the trusted key does not make another key's signature verify.
+        let mut forged = sign_envelope(&other, IN_TOTO_PAYLOAD_TYPE, b"{}");
+        forged.signatures[0].keyid = keyid(&key.verifying_key());
+        let e = forged.verify(&key.verifying_key()).unwrap_err().to_string();
+        assert!(e.contains("does not verify"), "{e}");
+        let e = forged
+            .verify_trusted(&[
+                key.verifying_key(),
+                SigningKey::from_bytes(&[1; 32]).verifying_key(),
+            ])
+            .unwrap_err()
+            .to_string();
+        assert_eq!(e, "no signature verifies under any of the 2 trusted keys");
+        assert!(forged.verify_trusted(&[]).is_err());
+        // Two signatures: the one by the trusted key counts, wherever it is.
+        let mut two = sign_envelope(&other, IN_TOTO_PAYLOAD_TYPE, b"{}");
+        two.signatures.extend(env.signatures.clone());
+        two.signatures[1].keyid.clear();
+        assert!(two.verify(&key.verifying_key()).is_ok());
+        two.signatures.truncate(1);
+        assert!(two.verify(&key.verifying_key()).is_err());
+        two.signatures.clear();
+        let e = two.verify(&key.verifying_key()).unwrap_err().to_string();
+        assert_eq!(e, "the envelope has no signature");
     }
 
     #[test]
     fn key_file_round_trips_and_refuses_a_mismatched_public_key() {
         let key = SigningKey::from_bytes(&[9; 32]);
         let bytes = key_file_bytes(&key).unwrap();
+        assert!(bytes.starts_with(PRIVATE_KEY_PEM_BEGIN.as_bytes()));
         assert_eq!(parse_key_file(&bytes).unwrap().to_bytes(), key.to_bytes());
+        let bytes = legacy_key_file_bytes(&key).unwrap();
         let other = key_hex(&SigningKey::from_bytes(&[1; 32]).verifying_key());
         let text = String::from_utf8(bytes)
             .unwrap()

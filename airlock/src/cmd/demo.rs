@@ -1,5 +1,7 @@
 //! `airlock demo [--keep DIR]`: the whole promotion path on the bundled guests, the built-in
-//! policies and the corpus, in a temporary store.
+//! policies and the corpus, in a store that is kept: `./airlock-demo/` by default (an earlier
+//! demo there is replaced), or `--keep DIR` (new or empty). Every path it prints exists after
+//! it exits, so the review card can be opened and the store inspected.
 //!
 //! 1. a demo reviewer key and a demo submitter key (`keygen`) and a policies directory: the
 //!    policies in force plus that reviewer and that submitter in `authority.toml` (every submission
@@ -39,8 +41,9 @@ pub const DEMO_PROMOTER: &str = "demo-promoter";
 /// Arguments of `airlock demo`.
 #[derive(Debug, Args)]
 pub struct DemoArgs {
-    /// Keep the store, policies, key and review card in DIR (created; must be empty) instead
-    /// of a temporary directory removed at the end.
+    /// Write the store, policies, keys and review card to DIR (created; must be new or empty)
+    /// instead of `./airlock-demo/`, which is created or, when it holds an earlier demo,
+    /// replaced. Both are kept after the demo exits.
     #[arg(long, value_name = "DIR")]
     pub keep: Option<PathBuf>,
     /// Where the bundled guest modules are (default: `guests/wasm` here, else the source tree's).
@@ -68,9 +71,10 @@ pub struct Step {
 pub struct Summary {
     /// True when every step did what it should.
     pub ok: bool,
-    /// The working directory (removed at the end unless `--keep`).
+    /// The working directory (absolute; `./airlock-demo/` unless `--keep DIR`).
     pub dir: PathBuf,
-    /// True when `dir` is kept.
+    /// True: `dir` is kept after the demo exits (always, since `./airlock-demo/` became the
+    /// default; the field stays for readers of the summary).
     pub kept: bool,
     /// The store.
     pub store: PathBuf,
@@ -139,46 +143,88 @@ impl Demo<'_> {
     }
 }
 
-/// The working directory: a fresh temporary one, or `--keep DIR` (created, must be empty).
-enum Work {
-    Temp(tempfile::TempDir),
-    Kept(PathBuf),
+/// Where the demo writes when `--keep` is not given (relative to the current directory).
+pub const DEFAULT_DIR: &str = "airlock-demo";
+
+/// The file that marks a directory as one `airlock demo` wrote (so a later demo may replace it).
+const MARKER: &str = ".airlock-demo";
+
+/// Everything a demo writes in its directory: a directory holding only these (and the marker)
+/// is an earlier demo's, which the default directory may replace.
+const WRITES: [&str; 6] = [
+    "store",
+    "policies",
+    "demo-reviewer.key",
+    "demo-submitter.key",
+    CARD_FILE,
+    "summary.json",
+];
+
+/// The candidate's review card, in the demo directory.
+const CARD_FILE: &str = "review-tabletop-planner-1.1.0.html";
+
+/// The names in `dir` (empty when it does not exist).
+fn entries(dir: &Path) -> anyhow::Result<Vec<String>> {
+    if !dir.exists() {
+        return Ok(Vec::new());
+    }
+    let mut names = Vec::new();
+    for e in std::fs::read_dir(dir).with_context(|| format!("cannot read `{}`", dir.display()))? {
+        let e = e.with_context(|| format!("cannot read `{}`", dir.display()))?;
+        names.push(e.file_name().to_string_lossy().into_owned());
+    }
+    names.sort();
+    Ok(names)
 }
 
-impl Work {
-    fn path(&self) -> &Path {
-        match self {
-            Work::Temp(t) => t.path(),
-            Work::Kept(p) => p,
-        }
-    }
+/// The working directory, created, absolute. `--keep DIR` must be new or empty; the default
+/// `./airlock-demo/` may also hold an earlier demo (its marker and only what a demo writes),
+/// which is removed first. Anything else there is left alone and refused.
+fn workdir(keep: Option<&Path>) -> anyhow::Result<PathBuf> {
+    workdir_or(keep, Path::new(DEFAULT_DIR))
 }
 
-fn workdir(keep: Option<&Path>) -> anyhow::Result<Work> {
-    match keep {
-        None => Ok(Work::Temp(
-            tempfile::Builder::new()
-                .prefix("airlock-demo-")
-                .tempdir()
-                .context("cannot create a temporary directory")?,
-        )),
-        Some(p) => {
-            if p.exists()
-                && std::fs::read_dir(p)
-                    .with_context(|| format!("cannot read `{}`", p.display()))?
-                    .next()
-                    .is_some()
-            {
-                bail!(
-                    "`{}` is not empty: --keep needs a new or empty directory",
-                    p.display()
-                );
-            }
-            std::fs::create_dir_all(p)
-                .with_context(|| format!("cannot create `{}`", p.display()))?;
-            Ok(Work::Kept(p.to_owned()))
+/// [`workdir`] with `default` for `./airlock-demo/`.
+fn workdir_or(keep: Option<&Path>, default: &Path) -> anyhow::Result<PathBuf> {
+    let dir = keep.unwrap_or(default);
+    let names = entries(dir)?;
+    if !names.is_empty() {
+        let earlier = names.iter().any(|n| n == MARKER)
+            && names
+                .iter()
+                .all(|n| n == MARKER || WRITES.contains(&n.as_str()));
+        if keep.is_some() {
+            bail!(
+                "`{}` is not empty: --keep needs a new or empty directory",
+                dir.display()
+            );
+        }
+        if !earlier {
+            bail!(
+                "`{}` exists and is not an earlier demo's directory (it holds `{}`): remove it, \
+                 or give --keep DIR for a new or empty directory",
+                dir.display(),
+                names.first().map(String::as_str).unwrap_or_default()
+            );
+        }
+        for n in &names {
+            let p = dir.join(n);
+            let removed = if p.is_dir() && !p.is_symlink() {
+                std::fs::remove_dir_all(&p)
+            } else {
+                std::fs::remove_file(&p)
+            };
+            removed
+                .with_context(|| format!("cannot remove the earlier demo's `{}`", p.display()))?;
         }
     }
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create `{}`", dir.display()))?;
+    std::fs::write(
+        dir.join(MARKER),
+        "written by `airlock demo`; a later `airlock demo` replaces this directory\n",
+    )
+    .with_context(|| format!("cannot write `{}`", dir.join(MARKER).display()))?;
+    std::fs::canonicalize(dir).with_context(|| format!("cannot resolve `{}`", dir.display()))
 }
 
 /// Writes the policies in force plus the demo reviewer (every risk class of the registry) to
@@ -286,8 +332,7 @@ pub fn run(g: &Global, a: &DemoArgs) -> anyhow::Result<Verdict> {
     let Some(corpus) = corpus_dir() else {
         bail!("the corpus is not here (no `corpus/` in the current directory or the source tree)");
     };
-    let work = workdir(a.keep.as_deref())?;
-    let dir = work.path().to_owned();
+    let dir = workdir(a.keep.as_deref())?;
     let store_path = dir.join("store");
     let policies_dir = dir.join("policies");
     let key_path = dir.join("demo-reviewer.key");
@@ -498,7 +543,7 @@ pub fn run(g: &Global, a: &DemoArgs) -> anyhow::Result<Verdict> {
     }
 
     // The candidate's review card.
-    let card_path = dir.join("review-tabletop-planner-1.1.0.html");
+    let card_path = dir.join(CARD_FILE);
     let card = super::review::card(&policies, &store_path, &cand_digest, Some(&card_path))?;
     d.step(
         "review card",
@@ -602,11 +647,10 @@ pub fn run(g: &Global, a: &DemoArgs) -> anyhow::Result<Verdict> {
     verify_step(&mut d, &store, &policies, "verify again")?;
 
     let ok = d.steps.iter().all(|s| s.ok);
-    let kept = matches!(work, Work::Kept(_));
     let summary = Summary {
         ok,
         dir: dir.clone(),
-        kept,
+        kept: true,
         store: store_path,
         policies: policies_dir,
         reviewer_key: key_path,
@@ -616,8 +660,15 @@ pub fn run(g: &Global, a: &DemoArgs) -> anyhow::Result<Verdict> {
         baseline_digest: base_digest.clone(),
         steps: d.steps,
     };
+    let doc = serde_json::to_value(&summary).context("cannot encode the summary")?;
+    let summary_path = dir.join("summary.json");
+    std::fs::write(
+        &summary_path,
+        serde_json::to_vec_pretty(&doc).context("cannot encode the summary")?,
+    )
+    .with_context(|| format!("cannot write `{}`", summary_path.display()))?;
     if g.json {
-        super::print_json(&serde_json::to_value(&summary).context("cannot encode the summary")?)?;
+        super::print_json(&doc)?;
     } else {
         let failed: Vec<&str> = summary
             .steps
@@ -631,19 +682,13 @@ pub fn run(g: &Global, a: &DemoArgs) -> anyhow::Result<Verdict> {
             outln!("demo FAILED at: {}", failed.join(", "));
         }
         outln!("review card {}", card_path.display());
-        if kept {
-            outln!(
-                "kept in {} (e.g. `airlock verify --store {} --policies {}`)",
-                dir.display(),
-                summary.store.display(),
-                summary.policies.display()
-            );
-        } else {
-            outln!("(temporary directory removed at exit; `--keep DIR` keeps it)");
-        }
-    }
-    if let Work::Temp(t) = work {
-        t.close().context("cannot remove the temporary directory")?;
+        outln!(
+            "kept in {} (e.g. `airlock verify --store {} --policies {}`; summary.json is the \
+             --json summary)",
+            dir.display(),
+            summary.store.display(),
+            summary.policies.display()
+        );
     }
     Ok(if ok { Verdict::Pass } else { Verdict::Fail })
 }
@@ -754,4 +799,43 @@ fn verify_step(
         },
     );
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_default_directory_is_created_replaced_when_it_is_a_demos_and_refused_otherwise() {
+        let tmp = tempfile::tempdir().unwrap();
+        let default = tmp.path().join("airlock-demo");
+        let dir = workdir_or(None, &default).unwrap();
+        assert!(dir.is_absolute());
+        assert!(dir.join(MARKER).is_file());
+        // What an earlier demo left is replaced.
+        std::fs::create_dir_all(dir.join("store/blobs")).unwrap();
+        std::fs::write(dir.join(CARD_FILE), "old card").unwrap();
+        let again = workdir_or(None, &default).unwrap();
+        assert_eq!(again, dir);
+        assert_eq!(entries(&dir).unwrap(), [MARKER]);
+        // Anything a demo does not write is left alone and refused.
+        std::fs::write(dir.join("notes.txt"), "mine").unwrap();
+        let e = workdir_or(None, &default).unwrap_err().to_string();
+        assert!(e.contains("is not an earlier demo's directory"), "{e}");
+        assert!(e.contains("--keep DIR"), "{e}");
+        assert_eq!(
+            std::fs::read_to_string(dir.join("notes.txt")).unwrap(),
+            "mine"
+        );
+        // A directory without the marker is not a demo's, whatever it holds.
+        let other = tmp.path().join("other");
+        std::fs::create_dir_all(other.join("store")).unwrap();
+        assert!(workdir_or(None, &other).is_err());
+        assert!(other.join("store").is_dir());
+        // --keep DIR must be new or empty, even when it holds an earlier demo.
+        let e = workdir_or(Some(&dir), &default).unwrap_err().to_string();
+        assert!(e.contains("--keep needs a new or empty directory"), "{e}");
+        let fresh = workdir_or(Some(&tmp.path().join("new/kept")), &default).unwrap();
+        assert!(fresh.join(MARKER).is_file());
+    }
 }

@@ -6,6 +6,7 @@ mod intake_skopeo;
 mod intake_source;
 mod intake_store;
 mod intake_wasm;
+mod keys;
 mod review;
 
 use std::path::{Path, PathBuf};

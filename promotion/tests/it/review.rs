@@ -645,6 +645,72 @@ fn forged_approvals_are_detected() {
     assert!(p.message.contains("key-mismatch"), "{p}");
 }
 
+/// The DSSE keyid is a hint: an approval whose envelope has no keyid, an empty or a foreign
+/// one, or fields DSSE does not define, verifies by the reviewer's registered key; one signed
+/// by another key is refused whatever keyid it names.
+#[test]
+fn approvals_verify_by_the_registered_key_not_the_keyid() {
+    let f = fixture();
+    let d = candidate(&f, b"module-a", "planner@1.0.0");
+    let good = approve(&f, &d);
+    let c = f.store.find_candidate(&d).unwrap().unwrap();
+    let bytes = std::fs::read(blob_path(&f, &good.envelope)).unwrap();
+    let check = |edit: &dyn Fn(&mut serde_json::Value)| {
+        let mut v: serde_json::Value = serde_json::from_slice(&bytes).unwrap();
+        edit(&mut v);
+        let m = f
+            .store
+            .attach(
+                &c.manifest_digest,
+                approval::KIND_APPROVAL,
+                DSSE_MEDIA_TYPE,
+                &serde_json::to_vec(&v).unwrap(),
+            )
+            .unwrap();
+        let stored =
+            attest::stored_envelopes(&f.store, &c.manifest_digest, approval::KIND_APPROVAL)
+                .unwrap()
+                .into_iter()
+                .find(|e| e.manifest == m)
+                .unwrap();
+        approval::check_approval(&f.store, &policies(), &c, &stored, t0() + hours(1))
+    };
+    type Edit<'a> = &'a dyn Fn(&mut serde_json::Value);
+    let cases: [(&str, Edit<'_>); 4] = [
+        ("no keyid", &|v| {
+            v["signatures"][0].as_object_mut().unwrap().remove("keyid");
+        }),
+        ("empty keyid", &|v| v["signatures"][0]["keyid"] = "".into()),
+        ("a wrong keyid", &|v| {
+            v["signatures"][0]["keyid"] =
+                attest::keyid(&crate::test_key("agent-8").verifying_key()).into();
+        }),
+        ("unknown fields", &|v| {
+            v["signatures"][0]["extension"] = serde_json::json!({"kind": "x"});
+            v["extra"] = true.into();
+        }),
+    ];
+    for (name, edit) in cases {
+        let a = check(edit).unwrap_or_else(|e| panic!("{name}: {e:?}"));
+        assert_eq!(a, good.approval, "{name}");
+    }
+    // Promote takes such an approval as any other.
+    promote(&f, &d, t0() + hours(1)).unwrap();
+    assert!(verified(&f).ok, "{:#?}", verified(&f).problems);
+
+    // Another key signs the same approval (naming the reviewer's key and keyid): refused.
+    let mallory = SigningKey::from_bytes(&[4; 32]);
+    let env: Envelope = serde_json::from_slice(&bytes).unwrap();
+    let forged = attest::sign_envelope(&mallory, &env.payload_type, &env.payload_bytes().unwrap());
+    let forged_keyid = attest::keyid(&demo_key().verifying_key());
+    let r = refusal(check(&|v| {
+        v["signatures"][0]["sig"] = forged.signatures[0].sig.clone().into();
+        v["signatures"][0]["keyid"] = forged_keyid.clone().into();
+    }));
+    assert_eq!(r.code, "approval-signature", "{r}");
+    assert!(r.message.contains("does not verify"), "{r}");
+}
+
 #[test]
 fn rollback_appends_and_never_returns_to_a_bad_version() {
     let f = fixture();
