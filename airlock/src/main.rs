@@ -101,6 +101,8 @@ enum Command {
     Verify(cmd::verify::VerifyArgs),
     /// The whole path on the bundled guests, policies and corpus, kept in ./airlock-demo/.
     Demo(cmd::demo::DemoArgs),
+    /// Scaffold a new planner guest (Rust or C) that passes intake as it stands.
+    New(cmd::new::NewArgs),
 }
 
 /// What a verb found: pass (exit 0) or the checked thing failed (exit 1).
@@ -163,6 +165,7 @@ fn dispatch(cli: &Cli) -> anyhow::Result<Verdict> {
         Command::Registry(a) => cmd::registry::run(&cli.global, a),
         Command::Verify(a) => cmd::verify::run(&cli.global, a),
         Command::Demo(a) => cmd::demo::run(&cli.global, a),
+        Command::New(a) => cmd::new::run(&cli.global, a),
     }
 }
 

@@ -6,6 +6,7 @@ pub mod check;
 pub mod counterexample;
 pub mod demo;
 pub mod keygen;
+pub mod new;
 pub mod policies;
 pub mod promote;
 pub mod registry;

@@ -1,6 +1,7 @@
 //! Dependencies of a submission: build-time code (build scripts, proc-macros) only from the
 //! audited lists, matched by name, exact version and Cargo.lock checksum; the crates of the
-//! submission itself never have any; exactly one binary.
+//! submission itself never have any; exactly one binary. A vendored `guest_sdk` is recorded
+//! with its digest and whether it is the one this airlock was built with (`guest_sdk` fact).
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -113,6 +114,15 @@ pub(crate) fn check_dependencies(
                     }
                 }
             }
+        }
+        if own
+            && name == "guest_sdk"
+            && let Some(rel) = local_dir(p, root)
+        {
+            g.fact(
+                "guest_sdk",
+                super::snapshot::guest_sdk_fact(root, &rel, &version),
+            );
         }
         if own {
             let roots = p

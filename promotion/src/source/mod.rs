@@ -28,7 +28,8 @@
 //!
 //! Modules: [`manifest`] (self-containment, the forbid rule), [`tree`] (the copy), [`metadata`]
 //! (typed `cargo metadata`), [`deps`] (audited build-time code), [`deny`] (cargo-deny),
-//! [`lex`] (the `unsafe` token scan), [`build`] (the jail and the builds).
+//! [`lex`] (the `unsafe` token scan), [`build`] (the jail and the builds), [`snapshot`]
+//! (self-contained submissions from workspace crates, and the guest SDK they vendor).
 
 pub mod build;
 pub mod deny;
@@ -36,6 +37,7 @@ pub mod deps;
 pub mod lex;
 pub mod manifest;
 pub mod metadata;
+pub mod snapshot;
 pub mod tree;
 
 use std::path::Path;

@@ -13,6 +13,7 @@ use std::process::Command;
 use std::sync::OnceLock;
 
 use promotion::receipt::ReceiptSubject;
+use promotion::source::snapshot::{self, standalone_manifest};
 use promotion::source::{AuditedCrate, SourcePolicy, check_crate};
 use promotion::{Status, Verdict};
 
@@ -80,53 +81,12 @@ fn path_deps(manifest: &toml::Table, ws_deps: &toml::Table) -> Vec<String> {
         .collect()
 }
 
-/// `manifest` made fit for the snapshot: no dev-dependencies, no optional dependency (and no
-/// feature naming one), path dependencies pointing into `vendor/` (`prefix` leads there).
-fn rewrite(mut manifest: toml::Table, prefix: &str, local: &[String]) -> toml::Table {
-    manifest.remove("dev-dependencies");
-    let mut dropped: Vec<String> = Vec::new();
-    if let Some(deps) = manifest
-        .get_mut("dependencies")
-        .and_then(|d| d.as_table_mut())
-    {
-        deps.retain(|name, spec| {
-            let optional = spec.get("optional").and_then(|o| o.as_bool()) == Some(true);
-            if optional {
-                dropped.push(name.to_string());
-            }
-            !optional
-        });
-        for (name, spec) in deps.iter_mut() {
-            if local.contains(name)
-                && let Some(t) = spec.as_table_mut()
-                && t.contains_key("path")
-            {
-                t.insert(
-                    "path".to_owned(),
-                    toml::Value::String(format!("{prefix}{name}")),
-                );
-            }
-        }
-    }
-    if let Some(features) = manifest.get_mut("features").and_then(|f| f.as_table_mut()) {
-        features.retain(|_, v| {
-            !v.as_array().into_iter().flatten().any(|x| {
-                let x = x.as_str().unwrap_or_default();
-                dropped.iter().any(|d| {
-                    x == format!("dep:{d}") || x == d.as_str() || x.starts_with(&format!("{d}/"))
-                })
-            })
-        });
-    }
-    manifest
-}
-
 /// Writes a self-contained snapshot of bundled guest `guest` into `out`: the form a generator
-/// submits. Returns `out`.
+/// submits (the library's [`standalone_manifest`] for every crate, the path crates under
+/// `vendor/`, guest_sdk as [`snapshot::guest_sdk`] vendors it). Returns `out`.
 pub fn snapshot(guest: &str, out: &Path) -> PathBuf {
     let root = read_toml(&repo().join("Cargo.toml"));
-    let ws = root["workspace"].as_table().unwrap();
-    let ws_deps = ws["dependencies"].as_table().unwrap();
+    let ws_deps = root["workspace"]["dependencies"].as_table().unwrap();
     // The closure of path crates.
     let mut local = vec![guest.to_owned()];
     let mut i = 0;
@@ -139,53 +99,34 @@ pub fn snapshot(guest: &str, out: &Path) -> PathBuf {
         i += 1;
     }
     let vendored: Vec<String> = local[1..].to_vec();
-    // Workspace dependencies any of them inherits.
-    let mut used = toml::Table::new();
-    for name in &local {
-        let m = read_toml(&crate_dir(name).join("Cargo.toml"));
-        for (dep, spec) in m
-            .get("dependencies")
-            .and_then(|d| d.as_table())
-            .into_iter()
-            .flatten()
-        {
-            if spec.get("workspace").and_then(|w| w.as_bool()) == Some(true)
-                && spec.get("optional").and_then(|o| o.as_bool()) != Some(true)
-            {
-                let mut s = ws_deps[dep.as_str()].clone();
-                if let Some(t) = s.as_table_mut()
-                    && t.contains_key("path")
-                {
-                    t.insert(
-                        "path".to_owned(),
-                        toml::Value::String(format!("vendor/{dep}")),
-                    );
-                }
-                used.insert(dep.clone(), s);
-            }
-        }
-    }
     for name in &vendored {
         let dir = out.join("vendor").join(name);
+        if name == "guest_sdk" {
+            snapshot::guest_sdk().unwrap().write_to(&dir).unwrap();
+            continue;
+        }
         copy_dir(&crate_dir(name).join("src"), &dir.join("src"));
-        let m = rewrite(
-            read_toml(&crate_dir(name).join("Cargo.toml")),
-            "../",
+        let m = standalone_manifest(
+            &read_toml(&crate_dir(name).join("Cargo.toml")),
+            &root,
             &vendored,
-        );
+            "../",
+        )
+        .unwrap();
         std::fs::write(dir.join("Cargo.toml"), toml::to_string(&m).unwrap()).unwrap();
     }
     copy_dir(&crate_dir(guest).join("src"), &out.join("src"));
-    let mut m = rewrite(
-        read_toml(&crate_dir(guest).join("Cargo.toml")),
-        "vendor/",
+    let mut m = standalone_manifest(
+        &read_toml(&crate_dir(guest).join("Cargo.toml")),
+        &root,
         &vendored,
+        "vendor/",
+    )
+    .unwrap();
+    m.insert(
+        "workspace".to_owned(),
+        toml::Value::Table(toml::Table::new()),
     );
-    let mut workspace = toml::Table::new();
-    workspace.insert("package".to_owned(), ws["package"].clone());
-    workspace.insert("dependencies".to_owned(), toml::Value::Table(used));
-    workspace.insert("lints".to_owned(), ws["lints"].clone());
-    m.insert("workspace".to_owned(), toml::Value::Table(workspace));
     let mut profile = toml::Table::new();
     profile.insert("release".to_owned(), root["profile"]["release"].clone());
     m.insert("profile".to_owned(), toml::Value::Table(profile));
@@ -345,6 +286,15 @@ fn bundled_guest_snapshots_pass_every_source_check() {
         let list = deps.facts["dependencies"].as_array().unwrap();
         let sdk = list.iter().find(|d| d["name"] == "guest_sdk").unwrap();
         assert_eq!(sdk["source"], "path:vendor/guest_sdk", "{g}");
+        // ... and recognised as the guest SDK this airlock was built with.
+        let fact = &deps.facts["guest_sdk"];
+        assert_eq!(fact["recognised"], true, "{g}: {fact}");
+        assert_eq!(fact["path"], "vendor/guest_sdk");
+        assert_eq!(
+            fact["digest"],
+            snapshot::guest_sdk().unwrap().digest().as_str(),
+            "{g}"
+        );
         let serde = list.iter().find(|d| d["name"] == "serde").unwrap();
         assert_eq!(serde["version"], "1.0.228");
         assert_eq!(serde["checksum"].as_str().unwrap().len(), 64);
@@ -420,6 +370,26 @@ fn a_build_script_in_a_crate_the_submission_carries_is_refused() {
         "{}",
         deps.findings[0].message
     );
+}
+
+#[test]
+fn a_changed_vendored_guest_sdk_is_recorded_as_not_recognised() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = snapshot("echo", &tmp.path().join("echo"));
+    let lib = dir.join("vendor/guest_sdk/src/lib.rs");
+    let text =
+        std::fs::read_to_string(&lib).unwrap() + "\n/// One more line.\npub const EXTRA: u8 = 1;\n";
+    std::fs::write(&lib, text).unwrap();
+    let out = check_crate(&dir, &subject("echo"), &SourcePolicy::builtin(), "test").unwrap();
+    let deps = &out.receipts[1];
+    // Still first-party code under every rule, and no refusal: the receipt says what it is.
+    assert_eq!(deps.verdict, Verdict::Pass, "{:?}", deps.findings);
+    let fact = &deps.facts["guest_sdk"];
+    assert_eq!(fact["recognised"], false, "{fact}");
+    assert_eq!(fact["version"], "0.1.0");
+    let ours = snapshot::guest_sdk().unwrap();
+    assert_eq!(fact["airlock_guest_sdk"]["digest"], ours.digest().as_str());
+    assert_ne!(fact["digest"], ours.digest().as_str());
 }
 
 #[test]
