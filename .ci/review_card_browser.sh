@@ -4,6 +4,7 @@
 # card's JSON gives it, the overall verdict, and both distribution plots as SVG.
 #
 # Usage: .ci/review_card_browser.sh [AIRLOCK_BINARY]   (default: builds `airlock` with cargo)
+# (AIRLOCK_DEMO_COPY=DIR keeps a copy of the demo and the card JSON in DIR.)
 # Needs: chromium (`apt-get install -y chromium`), python3. Exit 0 when the page renders and
 # shows the verdicts; 1 when it does not; 2 when a tool is missing.
 set -euo pipefail
@@ -44,6 +45,12 @@ set -e
 if [[ $status -ge 2 ]]; then
     echo "review_card_browser: airlock review failed (exit $status)" >&2
     exit 1
+fi
+# AIRLOCK_DEMO_COPY=DIR: keep a copy of the demo (store, policies, keys), its summary and
+# the card's JSON in DIR, for the schemas step of .ci/run (one demo run serves both).
+if [[ -n "${AIRLOCK_DEMO_COPY:-}" ]]; then
+    cp -R "$work/demo" "$AIRLOCK_DEMO_COPY/demo"
+    cp "$work/demo.json" "$work/card.json" "$AIRLOCK_DEMO_COPY/"
 fi
 
 "$browser" --headless --no-sandbox --disable-gpu --disable-dev-shm-usage \

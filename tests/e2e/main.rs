@@ -7,6 +7,7 @@
 
 mod new;
 mod review_demo;
+mod schemas;
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
