@@ -39,7 +39,13 @@ macro_rules! errln {
     };
 }
 
+#[cfg(test)]
+mod cli_tests;
 mod cmd;
+mod corpus;
+#[cfg(test)]
+#[path = "../../xtask/src/doc_commands.rs"]
+mod doc_commands;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -52,13 +58,22 @@ use clap::{Args, Parser, Subcommand};
 /// candidates are checked by a broker against the cell's registry and limits, replayed against
 /// held-out episodes, reviewed by a named human and only then promoted, digest-pinned.
 #[derive(Debug, Parser)]
-#[command(name = "airlock", version, propagate_version = true)]
+#[command(name = "airlock", version = VERSION, propagate_version = true)]
 struct Cli {
     #[command(flatten)]
     global: Global,
     #[command(subcommand)]
     command: Command,
 }
+
+/// `airlock --version`: the package version and the commit it was built from (`build.rs`;
+/// `unknown` when built without git).
+const VERSION: &str = concat!(
+    env!("CARGO_PKG_VERSION"),
+    " (commit ",
+    env!("AIRLOCK_GIT_COMMIT"),
+    ")"
+);
 
 /// Flags every verb takes.
 #[derive(Debug, Clone, Args)]
@@ -75,6 +90,10 @@ struct Global {
 enum Command {
     /// Validate the policy set and print a summary (registry, cell limits, sandbox limits).
     Policies(cmd::policies::PoliciesArgs),
+    /// Print the shell completion script for SHELL (bash, zsh, fish, elvish, powershell).
+    Completions(cmd::completions::CompletionsArgs),
+    /// Print the manual page (roff), or write one page per verb with `--out DIR`.
+    Man(cmd::man::ManArgs),
     /// Run a guest module once in the sandbox (`{outcome, fuel_used, peak_memory_bytes, …}`).
     Run(cmd::run::RunArgs),
     /// Replay a module on a corpus, event by event, through the runner and the broker.
@@ -152,6 +171,8 @@ fn stdout_result(r: std::io::Result<()>) {
 fn dispatch(cli: &Cli) -> anyhow::Result<Verdict> {
     match &cli.command {
         Command::Policies(a) => cmd::policies::run(&cli.global, a),
+        Command::Completions(a) => cmd::completions::run(&cli.global, a),
+        Command::Man(a) => cmd::man::run(&cli.global, a),
         Command::Run(a) => cmd::run::run(&cli.global, a),
         Command::Replay(a) => cmd::replay::run(&cli.global, a),
         Command::Counterexample(a) => cmd::counterexample::run(&cli.global, a),

@@ -98,7 +98,9 @@ pub fn seed_bytes(seed: u64, pass: u32) -> [u8; 32] {
     h.finalize().into()
 }
 
-/// proptest's configuration, every field set here (no `PROPTEST_*` variable changes a gate).
+/// proptest's configuration, every field set here (no `PROPTEST_*` variable changes a gate;
+/// `fork` and `timeout` do not exist: proptest is built without those features, so a case
+/// always runs in this process).
 pub fn config(p: &policy::PropertyPolicy) -> Config {
     Config {
         cases: p.cases,
@@ -111,8 +113,6 @@ pub fn config(p: &policy::PropertyPolicy) -> Config {
         failure_persistence: None,
         source_file: None,
         test_name: None,
-        fork: false,
-        timeout: 0,
         verbose: 0,
         result_cache: noop_result_cache,
         rng_algorithm: RngAlgorithm::ChaCha,

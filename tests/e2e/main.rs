@@ -412,7 +412,7 @@ fn airlock_in(dir: &Path, args: &[&str]) -> Output {
 
 #[test]
 fn submit_baseline_from_any_directory_passes_every_gate_and_awaits_review() {
-    // Run from a directory without `corpus/`: the defaults fall back to the built checkout's.
+    // Run from a directory without `corpus/`: the defaults fall back to the corpus built into the binary.
     let dir = tempfile::tempdir().unwrap();
     let o = airlock_in(
         dir.path(),

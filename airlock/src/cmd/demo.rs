@@ -112,11 +112,6 @@ pub fn guests_dir(explicit: Option<&Path>) -> anyhow::Result<PathBuf> {
     Ok(dir)
 }
 
-/// The held-out corpus directory the gates replay, found like the guests.
-pub fn corpus_dir() -> Option<PathBuf> {
-    locate(None, "corpus")
-}
-
 struct Demo<'a> {
     g: &'a Global,
     steps: Vec<Step>,
@@ -329,9 +324,9 @@ const CATCHING_GATES: [&str; 3] = ["held-out-replay", "counterexample-replay", "
 /// Runs the demo.
 pub fn run(g: &Global, a: &DemoArgs) -> anyhow::Result<Verdict> {
     let guests = guests_dir(a.guests.as_deref())?;
-    let Some(corpus) = corpus_dir() else {
-        bail!("the corpus is not here (no `corpus/` in the current directory or the source tree)");
-    };
+    // `corpus/` here (held-out and counterexamples), else the copy built into the binary.
+    let corpus_source = crate::corpus::default_dir("corpus", "a `corpus/` directory")?;
+    let corpus = corpus_source.path().to_path_buf();
     let dir = workdir(a.keep.as_deref())?;
     let store_path = dir.join("store");
     let policies_dir = dir.join("policies");

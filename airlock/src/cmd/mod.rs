@@ -3,9 +3,11 @@
 
 pub mod approve;
 pub mod check;
+pub mod completions;
 pub mod counterexample;
 pub mod demo;
 pub mod keygen;
+pub mod man;
 pub mod new;
 pub mod policies;
 pub mod promote;

@@ -27,11 +27,11 @@ pub struct SubmitArgs {
     pub key: Option<PathBuf>,
     #[command(flatten)]
     pub store: super::StoreArg,
-    /// Held-out corpus of the replay gates [default: `corpus/held-out`, else the checkout the
-    /// binary was built from].
+    /// Held-out corpus of the replay gates [default: `corpus/held-out` here, else the copy
+    /// built into the binary].
     #[arg(long, value_name = "DIR")]
     pub corpus: Option<PathBuf>,
-    /// Counterexample corpus [default: `corpus/counterexamples`, else the built checkout's].
+    /// Counterexample corpus [default: `corpus/counterexamples` here, else the built-in copy].
     #[arg(long, value_name = "DIR")]
     pub counterexamples: Option<PathBuf>,
     /// Also compare against this module (besides the skill's promoted version).
@@ -65,15 +65,17 @@ pub fn run(g: &Global, a: &SubmitArgs) -> anyhow::Result<Verdict> {
         Err(r) => return super::promote::refused(g, "submitted", &r),
     };
     let ctx = promotion::SubmitContext::new(&policies, &source_policy, &submitter);
+    let held_out = match &a.corpus {
+        Some(dir) => crate::corpus::Located::Dir(dir.clone()),
+        None => crate::corpus::default_dir("corpus/held-out", "--corpus DIR")?,
+    };
+    let counterexamples = match &a.counterexamples {
+        Some(dir) => crate::corpus::Located::Dir(dir.clone()),
+        None => crate::corpus::default_dir("corpus/counterexamples", "--counterexamples DIR")?,
+    };
     let inputs = gates::Inputs {
-        corpus: a
-            .corpus
-            .clone()
-            .unwrap_or_else(|| super::checkout_dir("corpus/held-out")),
-        counterexamples: a
-            .counterexamples
-            .clone()
-            .unwrap_or_else(|| super::checkout_dir("corpus/counterexamples")),
+        corpus: held_out.path().to_path_buf(),
+        counterexamples: counterexamples.path().to_path_buf(),
         baseline: a.baseline.clone(),
         seed: a.seed,
         save_counterexamples: a.save_counterexamples.clone(),
@@ -92,7 +94,7 @@ pub fn run(g: &Global, a: &SubmitArgs) -> anyhow::Result<Verdict> {
             "recorded": s.recorded.is_some(),
             "cause": s.cause,
             "seed": s.seed,
-            "corpus": inputs.corpus,
+            "corpus": held_out.describe(),
             "counterexamples": s.counterexamples,
         }))?;
     } else {
