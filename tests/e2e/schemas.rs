@@ -758,3 +758,63 @@ fn replay_reports_and_bundles_have_the_schemas_fields() {
     same_fields(&doc["finding"], f, "/properties/finding");
     refuses_unknown_fields::<replay::Bundle>(&doc, f);
 }
+
+#[test]
+fn verify_and_registry_outputs_have_the_schemas_fields() {
+    let problem = promotion::verify::Problem {
+        kind: "blob",
+        name: D1.to_owned(),
+        message: "does not match its digest".to_owned(),
+    };
+    let report = promotion::verify::VerifyReport {
+        ok: false,
+        pipeline_key: Some("00".repeat(32)),
+        blobs: 1,
+        candidates: 1,
+        receipts: 0,
+        attestations: 0,
+        approvals: 0,
+        submissions: 0,
+        entries: 0,
+        head: Some(promotion::registry::Head {
+            seq: 0,
+            hash: D2.to_owned(),
+        }),
+        notes: vec![],
+        problems: vec![problem.clone()],
+        first_bad: Some(problem),
+    };
+    let doc = serde_json::to_value(&report).expect("verify report");
+    same_fields(&doc, "verify-report.schema.json", "");
+    same_fields(
+        &doc["problems"][0],
+        "verify-report.schema.json",
+        "/$defs/Problem",
+    );
+    assert_eq!(index()["verbs"]["verify"], "verify-report.schema.json");
+
+    let view = promotion::registry::SkillView {
+        skill: "tabletop-planner".to_owned(),
+        current: Some("1.1.0".to_owned()),
+        rollback_target: Some("1.0.0".to_owned()),
+        versions: vec![promotion::registry::VersionView {
+            version: "1.1.0".to_owned(),
+            status: "current",
+            implementation_digest: D1.to_owned(),
+            schema_version: promotion::registry::PLANNER_SCHEMA_VERSION.to_owned(),
+            reviewer: "reviewer".to_owned(),
+            approval_id: "approval-0123456789abcdef".to_owned(),
+            promoted_at: "2026-07-16T10:00:00Z".to_owned(),
+            rollback_target: Some("1.0.0".to_owned()),
+        }],
+    };
+    let doc = serde_json::to_value(&view).expect("skill view");
+    let f = "registry-list.schema.json";
+    same_fields(&doc, f, "/properties/skills/items");
+    same_fields(
+        &doc["versions"][0],
+        f,
+        "/properties/skills/items/properties/versions/items",
+    );
+    assert_eq!(index()["verbs"]["registry"], f);
+}
