@@ -64,6 +64,39 @@ fn lock_pins(path: &Path) -> Vec<(String, String, String)> {
     out
 }
 
+/// How to rewrite the lock template from the workspace's pins.
+const STALE: &str =
+    "AIRLOCK_BLESS=1 cargo test -p airlock --test e2e new_rust rewrites the template";
+
+/// Rewrites `airlock/templates/rust/Cargo.lock.in` from the workspace's Cargo.lock: cargo prunes
+/// it to the scaffold at `dir` (offline, nothing upgraded), and the scaffold's own entry is
+/// dropped (`airlock new` adds it under the new crate's name).
+fn bless_lock_template(dir: &Path) {
+    std::fs::copy(root().join("Cargo.lock"), dir.join("Cargo.lock")).unwrap();
+    let o = Command::new(env!("CARGO"))
+        .args([
+            "metadata",
+            "--offline",
+            "--format-version",
+            "1",
+            "--manifest-path",
+        ])
+        .arg(dir.join("Cargo.toml"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let lock = std::fs::read_to_string(dir.join("Cargo.lock")).unwrap();
+    let root_entry = "[[package]]\nname = \"probe-planner\"\n";
+    let kept: Vec<&str> = lock
+        .trim_end()
+        .split("\n\n")
+        .filter(|b| !b.starts_with(root_entry))
+        .collect();
+    let path = root().join("airlock/templates/rust/Cargo.lock.in");
+    std::fs::write(&path, kept.join("\n\n") + "\n").unwrap();
+    println!("rewrote {}: rebuild and run the test again", path.display());
+}
+
 /// Whether cargo-deny is installed; under CI (`CI` set) it must be (`.ci/run` installs it).
 fn deny_installed() -> bool {
     let ok = Command::new("cargo-deny")
@@ -107,6 +140,10 @@ fn new_rust_scaffold_passes_every_intake_gate_as_it_stands() {
             p.display()
         );
     }
+    if std::env::var_os("AIRLOCK_BLESS").is_some() {
+        bless_lock_template(&dir);
+        return;
+    }
     // The lock is exactly what cargo resolves (nothing to change under `--locked`), and pins
     // what the workspace pins: the versions and checksums intake's audited lists cover.
     let lock = std::fs::read(dir.join("Cargo.lock")).unwrap();
@@ -125,7 +162,8 @@ fn new_rust_scaffold_passes_every_intake_gate_as_it_stands() {
     assert!(
         o.status.success(),
         "the scaffold's Cargo.lock is stale against its manifests \
-         (airlock/templates/rust/Cargo.lock.in must be the guest SDK's locked graph): {}",
+         (airlock/templates/rust/Cargo.lock.in must be the guest SDK's locked graph; \
+         `{STALE}`): {}",
         String::from_utf8_lossy(&o.stderr)
     );
     assert_eq!(std::fs::read(dir.join("Cargo.lock")).unwrap(), lock);
@@ -133,8 +171,7 @@ fn new_rust_scaffold_passes_every_intake_gate_as_it_stands() {
     for pin in lock_pins(&dir.join("Cargo.lock")) {
         assert!(
             repo_pins.contains(&pin),
-            "{pin:?} is not what the workspace's Cargo.lock pins: regenerate \
-             airlock/templates/rust/Cargo.lock.in from it"
+            "{pin:?} is not what the workspace's Cargo.lock pins: `{STALE}`"
         );
     }
 
