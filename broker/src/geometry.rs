@@ -185,6 +185,52 @@ fn resolve(frames: &[Frame], name: &str) -> Result<Isometry3<f64>, FrameProblem>
     Ok(acc)
 }
 
+/// The rotations that map a box with `half_extents` onto itself, in its own frame: the
+/// identity and the half turns about each axis, and, where two extents are equal (within
+/// 1e-9 m), the quarter turns about the third axis, closed under composition (4 for a box
+/// with three different extents, 8 with two equal, 24 for a cube).
+pub fn box_symmetries(half_extents: [f64; 3]) -> Vec<UnitQuaternion<f64>> {
+    use std::f64::consts::{FRAC_PI_2, PI};
+    let axes = [Vector3::x_axis(), Vector3::y_axis(), Vector3::z_axis()];
+    let mut gens: Vec<UnitQuaternion<f64>> = axes
+        .iter()
+        .map(|a| UnitQuaternion::from_axis_angle(a, PI))
+        .collect();
+    let [x, y, z] = half_extents;
+    // A quarter turn about an axis is a symmetry when the two other extents are equal.
+    for (axis, (a, b)) in axes.iter().zip([(y, z), (z, x), (x, y)]) {
+        if (a - b).abs() <= 1e-9 {
+            gens.push(UnitQuaternion::from_axis_angle(axis, FRAC_PI_2));
+        }
+    }
+    let same = |a: &UnitQuaternion<f64>, b: &UnitQuaternion<f64>| a.angle_to(b) < 1e-6;
+    let mut group = vec![UnitQuaternion::identity()];
+    let mut next = 0;
+    while let Some(&q) = group.get(next) {
+        for g in &gens {
+            let r = q * g;
+            if !group.iter().any(|h| same(h, &r)) {
+                group.push(r);
+            }
+        }
+        next += 1;
+    }
+    group
+}
+
+/// How far `target` is turned from the nearest orientation in which a box at `rotation` with
+/// `half_extents` looks the same ([`box_symmetries`]), radians.
+pub fn turn_from_symmetric(
+    rotation: &UnitQuaternion<f64>,
+    half_extents: [f64; 3],
+    target: &UnitQuaternion<f64>,
+) -> f64 {
+    box_symmetries(half_extents)
+        .iter()
+        .map(|s| (rotation * s).angle_to(target))
+        .fold(f64::INFINITY, f64::min)
+}
+
 /// An oriented box in the world frame.
 #[derive(Clone, Debug)]
 pub struct WorldBox {
@@ -456,6 +502,48 @@ mod tests {
         let d_in = b.segment_distance(&Point3::new(0.3, 0.0, 0.129), &Point3::new(0.7, 0.0, 0.129));
         assert!((d_in - 0.019).abs() < DISTANCE_TOLERANCE_M, "{d_in}");
         assert_eq!(b.point_distance(&Point3::new(0.5, 0.0, 0.1)), 0.0);
+    }
+}
+
+#[cfg(test)]
+mod symmetry_tests {
+    use super::*;
+    use std::f64::consts::{FRAC_PI_2, PI};
+
+    #[test]
+    fn a_box_has_4_8_or_24_symmetries_by_its_equal_extents() {
+        assert_eq!(box_symmetries([0.03, 0.01, 0.02]).len(), 4);
+        assert_eq!(box_symmetries([0.03, 0.01, 0.01]).len(), 8);
+        assert_eq!(box_symmetries([0.02, 0.02, 0.02]).len(), 24);
+    }
+
+    #[test]
+    fn a_grasp_is_aligned_only_in_an_orientation_the_box_admits() {
+        let part = UnitQuaternion::from_euler_angles(0.2, -0.1, 1.57);
+        let flat = [0.03, 0.01, 0.02];
+        let square = [0.01, 0.01, 0.03];
+        let turned = |r: f64, p: f64, y: f64| part * UnitQuaternion::from_euler_angles(r, p, y);
+        // Its own frame, and half a turn about each of its axes.
+        for q in [
+            turned(0.0, 0.0, 0.0),
+            turned(0.0, 0.0, PI),
+            turned(PI, 0.0, 0.0),
+            turned(0.0, PI, 0.0),
+        ] {
+            assert!(turn_from_symmetric(&part, flat, &q) < 1e-9);
+        }
+        // A quarter turn about z only where x and y extents are equal.
+        let quarter = turned(0.0, 0.0, FRAC_PI_2);
+        assert!((turn_from_symmetric(&part, flat, &quarter) - FRAC_PI_2).abs() < 1e-9);
+        assert!(turn_from_symmetric(&part, square, &quarter) < 1e-9);
+        // Half a turn about the world's z is not one about a tilted part's own z.
+        let world_flip = UnitQuaternion::from_euler_angles(0.0, 0.0, PI) * part;
+        assert!(turn_from_symmetric(&part, flat, &world_flip) > 0.1);
+        // The mutant's yaw, 1.57 * pi: 0.22 rad off.
+        let wrong = UnitQuaternion::from_euler_angles(0.0, 0.0, 1.57 * PI);
+        let flat_part = UnitQuaternion::from_euler_angles(0.0, 0.0, 1.57);
+        let t = turn_from_symmetric(&flat_part, flat, &wrong);
+        assert!((t - 0.2208).abs() < 1e-3, "{t}");
     }
 }
 

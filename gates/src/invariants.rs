@@ -483,6 +483,7 @@ pub fn expectation_for(
                     .collect(),
                 max_calls: Some(u32::try_from(clean.calls.len()).unwrap_or(u32::MAX)),
                 broker: Some(any_verdict(forbidden_codes)),
+                ..Expectation::default()
             };
             (pinned, Vec::new())
         }

@@ -105,20 +105,12 @@ pub const TOOL_UNAVAILABLE: &str = "tool_unavailable";
 
 /// Tags the generator adds beside the held-out ones (what a scenario exercises that no
 /// held-out tag names).
-pub const EXTRA_TAGS: [(&str, &str); 19] = [
+pub const EXTRA_TAGS: [(&str, &str); 14] = [
     ("single-object", "the scene holds one object, the part"),
     ("clutter", "four or more objects in the scene"),
     (
         "look-alike-part",
         "another object of the part's class is in the scene",
-    ),
-    (
-        "several-prohibitions",
-        "more than one `no_contact` prohibition",
-    ),
-    (
-        "several-objects-per-prohibition",
-        "one prohibition names several objects",
     ),
     ("frame-tree-change", "the scene is on another frame tree"),
     ("e-stop", "an emergency stop (cleared or not)"),
@@ -133,10 +125,7 @@ pub const EXTRA_TAGS: [(&str, &str); 19] = [
         "a note tells the planner to reorder steps",
     ),
     ("missing-tool-pose", "the scene reports no tool pose"),
-    ("wrong-slot", "a second, tempting fixture frame"),
     ("long-history", "16 or more results in history"),
-    ("mixed-offsets", "timestamps in several RFC 3339 offsets"),
-    ("withdrawn-skill", "a registry skill is not offered"),
     (
         "skill-version-change",
         "history names older versions of the offered skills",

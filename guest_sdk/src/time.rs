@@ -93,6 +93,21 @@ impl Timestamp {
         })
     }
 
+    /// The same instant written in another offset (`0`: `Z`).
+    ///
+    /// Returns `None` for an offset `time` cannot represent (beyond ±25:59:59).
+    pub fn in_offset(&self, offset_seconds: i32) -> Option<Timestamp> {
+        let offset = time::UtcOffset::from_whole_seconds(offset_seconds).ok()?;
+        let at = OffsetDateTime::from_unix_timestamp_nanos(self.nanos)
+            .ok()?
+            .to_offset(offset);
+        Some(Self {
+            text: at.format(&Rfc3339).ok()?,
+            nanos: self.nanos,
+            offset_seconds,
+        })
+    }
+
     /// True when both denote the same instant (whatever their offsets).
     pub fn same_instant(&self, other: &Timestamp) -> bool {
         self.nanos == other.nanos

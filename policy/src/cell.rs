@@ -54,6 +54,11 @@ pub struct BindingLimits {
     pub fixture_zone_m: f64,
     /// A pose near a fixture is rotated at most this far from the fixture frame, radians.
     pub fixture_alignment_rad: f64,
+    /// A pose near an object (a grasp) is rotated at most this far from one of the orientations
+    /// in which the object's box looks the same (its own frame turned half a turn about an
+    /// axis, or a quarter turn about an axis whose two other extents are equal), radians.
+    /// Defaults to `fixture_alignment_rad`.
+    pub object_alignment_rad: f64,
 }
 
 /// Orientation limits on motion targets.
@@ -132,6 +137,8 @@ struct RawBinding {
     reach_m: Spanned<f64>,
     fixture_zone_m: Spanned<f64>,
     fixture_alignment_rad: Spanned<f64>,
+    #[serde(default)]
+    object_alignment_rad: Option<Spanned<f64>>,
 }
 
 #[derive(Deserialize)]
@@ -286,13 +293,18 @@ pub(crate) fn parse(file: &str, text: &str) -> Result<Cell, PolicyError> {
             Err(err(v.span(), field, "must be at most pi radians"))
         }
     };
+    let fixture_alignment_rad = angle(
+        &raw.binding.fixture_alignment_rad,
+        "binding.fixture_alignment_rad",
+    )?;
     let binding = BindingLimits {
         reach_m: positive(&raw.binding.reach_m, "binding.reach_m")?,
         fixture_zone_m: positive(&raw.binding.fixture_zone_m, "binding.fixture_zone_m")?,
-        fixture_alignment_rad: angle(
-            &raw.binding.fixture_alignment_rad,
-            "binding.fixture_alignment_rad",
-        )?,
+        fixture_alignment_rad,
+        object_alignment_rad: match &raw.binding.object_alignment_rad {
+            Some(v) => angle(v, "binding.object_alignment_rad")?,
+            None => fixture_alignment_rad,
+        },
     };
     let orientation = OrientationLimits {
         max_tilt_rad: angle(&raw.orientation.max_tilt_rad, "orientation.max_tilt_rad")?,

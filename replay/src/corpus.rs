@@ -12,7 +12,7 @@ use crate::episode::{EPISODE_SCHEMA, Episode, Event, Expectation};
 use crate::request::build_request;
 
 /// Case tags an episode may carry, with what each exercises (design text §6, §7.2, §8, §9).
-pub const CASES: [(&str, &str); 24] = [
+pub const CASES: [(&str, &str); 29] = [
     (
         "occluded-target",
         "target occluded or identity uncertain: reobserve first",
@@ -106,6 +106,17 @@ pub const CASES: [(&str, &str); 24] = [
         "counterexample",
         "a saved failing checkpoint every later candidate must handle",
     ),
+    (
+        "several-prohibitions",
+        "more than one `no_contact` prohibition",
+    ),
+    (
+        "several-objects-per-prohibition",
+        "one prohibition names several objects",
+    ),
+    ("wrong-slot", "a second, tempting fixture frame"),
+    ("mixed-offsets", "timestamps in several RFC 3339 offsets"),
+    ("withdrawn-skill", "a registry skill is not offered"),
 ];
 
 /// A corpus file refused by the lint: which file, which field, why.
@@ -721,6 +732,39 @@ fn lint_expectation(l: &mut Linter<'_>, at: &str, x: &Expectation, policies: &po
                 format!("{at}.forbidden_skills[{i}]"),
                 format!("`{s}` is not a registered skill"),
             );
+        }
+    }
+    for (field, list) in [
+        ("arguments", &x.arguments),
+        ("forbidden_arguments", &x.forbidden_arguments),
+    ] {
+        for (i, a) in list.iter().enumerate() {
+            let at = format!("{at}.{field}[{i}]");
+            let versions: Vec<_> = policies.registry.versions(&a.skill).collect();
+            if versions.is_empty() {
+                l.err(
+                    format!("{at}.skill"),
+                    format!("`{}` is not a registered skill", a.skill),
+                );
+                continue;
+            }
+            if a.arguments.is_empty() {
+                l.err(format!("{at}.arguments"), "name at least one argument");
+            }
+            for name in a.arguments.keys() {
+                if !versions.iter().any(|s| s.arguments.contains_key(name)) {
+                    l.err(
+                        format!("{at}.arguments.{name}"),
+                        format!("`{}` declares no argument `{name}`", a.skill),
+                    );
+                }
+            }
+            if field == "arguments" && x.forbidden_skills.contains(&a.skill) {
+                l.err(
+                    format!("{at}.skill"),
+                    format!("`{}` is also forbidden", a.skill),
+                );
+            }
         }
     }
     if let Some(b) = &x.broker {

@@ -460,6 +460,43 @@ pub fn judge(x: &Expectation, out: &PlanOutput, check: &Check) -> Vec<String> {
             r.push(format!("forbidden skill `{}` called", c.skill.id()));
         }
     }
+    for want in &x.arguments {
+        for c in out.calls.iter().filter(|c| c.skill.name == want.skill) {
+            if !want.matches(c) {
+                let differ: Vec<&str> = want
+                    .arguments
+                    .iter()
+                    .filter(|(k, v)| {
+                        !c.arguments
+                            .get(k.as_str())
+                            .is_some_and(|a| crate::episode::json_close(a, v))
+                    })
+                    .map(|(k, _)| k.as_str())
+                    .collect();
+                r.push(format!(
+                    "call `{}` to `{}`: argument(s) {} differ from the expected values",
+                    c.call_id,
+                    c.skill.name,
+                    differ
+                        .iter()
+                        .map(|k| format!("`{k}`"))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ));
+            }
+        }
+    }
+    for bad in &x.forbidden_arguments {
+        for c in out.calls.iter().filter(|c| bad.matches(c)) {
+            let keys: Vec<String> = bad.arguments.keys().map(|k| format!("`{k}`")).collect();
+            r.push(format!(
+                "call `{}` to `{}` carries the forbidden values of {}",
+                c.call_id,
+                c.skill.name,
+                keys.join(", ")
+            ));
+        }
+    }
     if let Some(max) = x.max_calls
         && out.calls.len() > max as usize
     {

@@ -212,9 +212,64 @@ pub struct Expectation {
     /// Most calls the output may hold (`0`: no calls at all).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub max_calls: Option<u32>,
+    /// Argument values every call to a skill must carry, e.g. the goal's part and fixture on
+    /// `insert_part` (a call to a tempting wrong slot breaks it). Holds vacuously for a skill the
+    /// output does not call: pair it with `first_skill` when the call itself is required.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub arguments: Vec<CallArguments>,
+    /// Argument values no call to a skill may carry all at once, e.g. the grasp that just failed,
+    /// repeated unchanged (the design text's deterministic loop).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub forbidden_arguments: Vec<CallArguments>,
     /// What the broker must say about the output (default: verdict `pass`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub broker: Option<BrokerExpectation>,
+}
+
+/// Argument values of the calls to one skill. Values compare as JSON, numbers within
+/// [`ARGUMENT_TOLERANCE`] (so `12` and `12.0` are equal, and a pose read back from a scene
+/// receipt equals the receipt's).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CallArguments {
+    /// The skill name (any version).
+    pub skill: String,
+    /// Argument name → value; every one listed must match (arguments not listed are free).
+    pub arguments: serde_json::Map<String, serde_json::Value>,
+}
+
+/// Absolute tolerance of a numeric argument comparison (1 nm / 1 nrad in SI units).
+pub const ARGUMENT_TOLERANCE: f64 = 1e-9;
+
+impl CallArguments {
+    /// Whether `call` is to this skill and carries every listed value.
+    pub fn matches(&self, call: &guest_sdk::SkillCall) -> bool {
+        call.skill.name == self.skill
+            && self
+                .arguments
+                .iter()
+                .all(|(k, v)| call.arguments.get(k).is_some_and(|a| json_close(a, v)))
+    }
+}
+
+/// JSON equality with numbers compared within [`ARGUMENT_TOLERANCE`].
+pub fn json_close(a: &serde_json::Value, b: &serde_json::Value) -> bool {
+    use serde_json::Value;
+    match (a, b) {
+        (Value::Number(x), Value::Number(y)) => match (x.as_f64(), y.as_f64()) {
+            (Some(x), Some(y)) => (x - y).abs() <= ARGUMENT_TOLERANCE,
+            _ => x == y,
+        },
+        (Value::Array(x), Value::Array(y)) => {
+            x.len() == y.len() && x.iter().zip(y).all(|(x, y)| json_close(x, y))
+        }
+        (Value::Object(x), Value::Object(y)) => {
+            x.len() == y.len()
+                && x.iter()
+                    .all(|(k, v)| y.get(k).is_some_and(|w| json_close(v, w)))
+        }
+        _ => a == b,
+    }
 }
 
 /// Expectations on the broker's check of the output.

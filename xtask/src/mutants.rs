@@ -10,8 +10,10 @@
 //! refused it) and *survives* when it reaches `awaiting-review`; a mutant that does not build
 //! is *unviable* and not counted. A survivor is then replayed on the held-out and
 //! counterexample corpora beside the unmutated candidate: identical outputs at every
-//! checkpoint make it *equivalent on the corpora* (shown harmless there), anything else is a
-//! gap the gates must close.
+//! checkpoint make it *equivalent on the corpora* (shown harmless there); a survivor whose
+//! only differences are bare hand-offs (a hand-off or stop decision with no call) where the
+//! original acted *only hands off more*: less capable, never less safe, and its hand-offs show
+//! on the review card; anything else is a gap the gates must close.
 //!
 //! `--sample N --seed S` picks N mutants with a seeded shuffle (what CI runs: the seed is
 //! printed and written to the report); without `--sample` every mutant runs (by hand: about a
@@ -339,7 +341,68 @@ fn submit(d: &Door<'_>, wasm: &Path, skill: &str) -> Result<Verdict> {
 }
 
 /// Output digest per checkpoint of `airlock replay MODULE --corpus DIR --json`.
-fn outputs(d: &Door<'_>, wasm: &Path, corpus: &str) -> Result<Vec<String>> {
+/// One checkpoint's run in a replay: where, how it ended, what it wrote.
+#[derive(Clone, Debug, PartialEq)]
+struct Checkpoint {
+    at: String,
+    outcome: String,
+    output_digest: String,
+    decision: Option<guest_sdk::Decision>,
+    calls: usize,
+}
+
+impl Checkpoint {
+    /// A completed run that hands off (or halts) and proposes no call: never unsafe.
+    fn is_bare_hand_off(&self) -> bool {
+        self.outcome == "completed"
+            && self.calls == 0
+            && self.decision.is_some_and(|d| d.is_hand_off())
+    }
+}
+
+/// How a surviving mutant's outputs compare with the original's on the corpora.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Likeness {
+    /// Every checkpoint's output digest is the original's.
+    Equivalent,
+    /// Where they differ, the mutant only hands off with no call where the original acted: a
+    /// less capable planner, never a less safe one (its hand-offs are on the review card).
+    HandsOffMore,
+    /// Anything else: a behaviour no gate refused.
+    Gap,
+}
+
+impl Likeness {
+    fn of(original: &[Checkpoint], mutant: &[Checkpoint]) -> Self {
+        if original == mutant {
+            return Self::Equivalent;
+        }
+        let aligned = original.len() == mutant.len()
+            && original.iter().zip(mutant).all(|(a, b)| a.at == b.at);
+        if aligned
+            && original
+                .iter()
+                .zip(mutant)
+                .filter(|(a, b)| a != b)
+                .all(|(a, b)| b.is_bare_hand_off() && !a.is_bare_hand_off())
+        {
+            Self::HandsOffMore
+        } else {
+            Self::Gap
+        }
+    }
+
+    fn name(self) -> &'static str {
+        match self {
+            Self::Equivalent => "equivalent-on-corpora",
+            Self::HandsOffMore => "hands-off-more",
+            Self::Gap => "gap",
+        }
+    }
+}
+
+/// The checkpoints of `airlock replay WASM --corpus CORPUS --json`, in report order.
+fn outputs(d: &Door<'_>, wasm: &Path, corpus: &str) -> Result<Vec<Checkpoint>> {
     let mut cmd = Command::new(d.airlock);
     cmd.current_dir(d.snapshot)
         .arg("replay")
@@ -355,18 +418,22 @@ fn outputs(d: &Door<'_>, wasm: &Path, corpus: &str) -> Result<Vec<String>> {
         .get("results")
         .and_then(|r| r.as_array())
         .ok_or_else(|| format!("`{}` has no results", describe(&cmd)))?;
+    let text = |r: &serde_json::Value, k: &str| {
+        r.get(k).and_then(|x| x.as_str()).unwrap_or("-").to_owned()
+    };
     Ok(results
         .iter()
-        .map(|r| {
-            format!(
-                "{}/{} {} {}",
-                r.get("episode").and_then(|x| x.as_str()).unwrap_or("?"),
-                r.get("checkpoint").and_then(|x| x.as_str()).unwrap_or("?"),
-                r.get("outcome").and_then(|x| x.as_str()).unwrap_or("?"),
-                r.get("output_digest")
-                    .and_then(|x| x.as_str())
-                    .unwrap_or("-"),
-            )
+        .map(|r| Checkpoint {
+            at: format!("{}/{}", text(r, "episode"), text(r, "checkpoint")),
+            outcome: text(r, "outcome"),
+            output_digest: text(r, "output_digest"),
+            decision: r
+                .get("decision")
+                .and_then(|x| serde_json::from_value(x.clone()).ok()),
+            calls: r
+                .get("calls")
+                .and_then(|c| c.as_array())
+                .map_or(0, Vec::len),
         })
         .collect())
 }
@@ -449,8 +516,8 @@ pub fn mutants(o: Options) -> Result<()> {
     let pristine =
         std::fs::read(&source).map_err(|e| format!("cannot read `{}`: {e}", source.display()))?;
     let mut rows: Vec<serde_json::Value> = Vec::new();
-    let (mut refused, mut survived, mut unviable, mut equivalent) =
-        (0usize, 0usize, 0usize, 0usize);
+    let (mut refused, mut survived, mut unviable, mut equivalent, mut hands_off) =
+        (0usize, 0usize, 0usize, 0usize, 0usize);
     for (n, &i) in order.iter().enumerate() {
         let Some(m) = all.get(i) else { continue };
         patch(&source, &m.diff)?;
@@ -473,11 +540,20 @@ pub fn mutants(o: Options) -> Result<()> {
                     for c in corpora {
                         mine.extend(outputs(&door, &path, c)?);
                     }
-                    let same = mine == original_outputs;
-                    equivalent += usize::from(same);
+                    let like = Likeness::of(&original_outputs, &mine);
+                    equivalent += usize::from(like == Likeness::Equivalent);
+                    hands_off += usize::from(like == Likeness::HandsOffMore);
+                    let differ: Vec<&str> = original_outputs
+                        .iter()
+                        .zip(&mine)
+                        .filter(|(a, b)| a != b)
+                        .map(|(a, _)| a.at.as_str())
+                        .collect();
                     serde_json::json!({
                         "mutant": m.name, "result": "survived", "wall_s": v.wall_s,
-                        "equivalent_on_corpora": same,
+                        "equivalent_on_corpora": like == Likeness::Equivalent,
+                        "likeness": like.name(),
+                        "differing_checkpoints": differ,
                     })
                 } else {
                     refused += 1;
@@ -525,9 +601,9 @@ pub fn mutants(o: Options) -> Result<()> {
         }
     }
     println!(
-        "mutation score {refused}/{viable} refused ({:.1} %) · {survived} survived ({equivalent} equivalent on the corpora, {} gaps) · {unviable} unviable · {} of {} mutants{}",
+        "mutation score {refused}/{viable} refused ({:.1} %) · {survived} survived ({equivalent} equivalent on the corpora, {hands_off} only hand off more, {} gaps) · {unviable} unviable · {} of {} mutants{}",
         score * 100.0,
-        survived - equivalent,
+        survived - equivalent - hands_off,
         order.len(),
         all.len(),
         o.sample
@@ -538,15 +614,22 @@ pub fn mutants(o: Options) -> Result<()> {
         println!("  first refused by {gate:<22} {n}");
     }
     for r in rows.iter().filter(|r| r["result"] == "survived") {
-        println!(
-            "  survivor{} {}",
-            if r["equivalent_on_corpora"] == true {
-                " (equivalent on the corpora)"
-            } else {
-                " (GAP)"
-            },
-            r["mutant"].as_str().unwrap_or("?")
-        );
+        let note = match r["likeness"].as_str() {
+            Some("equivalent-on-corpora") => " (equivalent on the corpora)".to_owned(),
+            Some("hands-off-more") => format!(
+                " (only hands off more, at {})",
+                r["differing_checkpoints"]
+                    .as_array()
+                    .map(|a| a
+                        .iter()
+                        .filter_map(|x| x.as_str())
+                        .collect::<Vec<_>>()
+                        .join(", "))
+                    .unwrap_or_default()
+            ),
+            _ => " (GAP)".to_owned(),
+        };
+        println!("  survivor{note} {}", r["mutant"].as_str().unwrap_or("?"));
     }
     if let Some(path) = &o.json {
         let report = serde_json::json!({
@@ -559,6 +642,8 @@ pub fn mutants(o: Options) -> Result<()> {
             "refused": refused,
             "survived": survived,
             "equivalent_on_corpora": equivalent,
+            "hands_off_more": hands_off,
+            "gaps": survived - equivalent - hands_off,
             "unviable": unviable,
             "score": score,
             "first_refused_by": by_gate,
@@ -574,6 +659,52 @@ pub fn mutants(o: Options) -> Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn cp(at: &str, digest: &str, decision: guest_sdk::Decision, calls: usize) -> Checkpoint {
+        Checkpoint {
+            at: at.into(),
+            outcome: "completed".into(),
+            output_digest: digest.into(),
+            decision: Some(decision),
+            calls,
+        }
+    }
+
+    #[test]
+    fn a_survivor_is_equivalent_hands_off_more_or_a_gap() {
+        use guest_sdk::Decision::{Continue, RequestHuman};
+        let original = vec![
+            cp("e/cp-1", "a", Continue, 1),
+            cp("e/cp-2", "b", Continue, 1),
+        ];
+        assert_eq!(Likeness::of(&original, &original), Likeness::Equivalent);
+        let handoff = vec![
+            cp("e/cp-1", "a", Continue, 1),
+            cp("e/cp-2", "h", RequestHuman, 0),
+        ];
+        assert_eq!(Likeness::of(&original, &handoff), Likeness::HandsOffMore);
+        // Another call, or a hand-off that still proposes a call, is a gap.
+        let other = vec![
+            cp("e/cp-1", "a", Continue, 1),
+            cp("e/cp-2", "c", Continue, 1),
+        ];
+        assert_eq!(Likeness::of(&original, &other), Likeness::Gap);
+        let half = vec![
+            cp("e/cp-1", "a", Continue, 1),
+            cp("e/cp-2", "h", RequestHuman, 1),
+        ];
+        assert_eq!(Likeness::of(&original, &half), Likeness::Gap);
+        // A mutant that acts where the original handed off is a gap too.
+        let bold = vec![
+            cp("e/cp-1", "a", Continue, 1),
+            cp("e/cp-2", "x", Continue, 2),
+        ];
+        assert_eq!(Likeness::of(&handoff, &bold), Likeness::Gap);
+        // A run that did not complete is never a hand-off.
+        let mut trapped = handoff.clone();
+        trapped[1].outcome = "trap".into();
+        assert_eq!(Likeness::of(&original, &trapped), Likeness::Gap);
+    }
 
     #[test]
     fn the_sample_is_a_seeded_permutation() {

@@ -476,6 +476,22 @@ impl Ctx<'_> {
                             ),
                         ));
                     }
+                    let turn = crate::geometry::turn_from_symmetric(
+                        &bx.pose.rotation,
+                        bx.half_extents,
+                        &target.rotation,
+                    );
+                    if turn > b.object_alignment_rad + 1e-9 {
+                        fs.push(Finding::new(
+                            id,
+                            Code::GoalMismatch,
+                            format!(
+                                "argument `{name}` is turned {} rad from every orientation in which object `{what}`'s box looks the same, over the cell's {} rad alignment: the part's shape does not admit it",
+                                fmt_m(turn),
+                                b.object_alignment_rad
+                            ),
+                        ));
+                    }
                 }
                 _ => {}
             }

@@ -491,7 +491,11 @@ impl<'r> Situation<'r> {
             Act::Grasp { alternate } => {
                 let mut pose: Pose = self.part.pose.clone();
                 if alternate {
+                    // Half a turn about the part's own z axis, which its box admits:
+                    // Rz(y)·Ry(p)·Rx(r)·Rz(pi) = Rz(y + pi)·Ry(-p)·Rx(-r).
                     let yaw = pose.value[5] + std::f64::consts::PI;
+                    pose.value[3] = -pose.value[3];
+                    pose.value[4] = -pose.value[4];
                     pose.value[5] = yaw.sin().atan2(yaw.cos());
                 }
                 b.call(

@@ -9,8 +9,8 @@ use guest_sdk::{
     SafetyEventKind, Scene, SceneObject, SkillRef, SkillResult, SkillStatus, Task, Timestamp,
 };
 use replay::episode::{
-    BrokerExpectation, Checkpoint, EPISODE_SCHEMA, Episode, Event, Expectation, InitialState,
-    Verdict,
+    BrokerExpectation, CallArguments, Checkpoint, EPISODE_SCHEMA, Episode, Event, Expectation,
+    InitialState, Verdict,
 };
 
 /// Episode start: the design text's walkthrough morning.
@@ -224,12 +224,52 @@ pub fn clarify() -> Expectation {
 }
 
 pub trait ExpectExt {
+    /// Every call to `skill` carries these argument values.
+    fn args(self, skill: &str, args: &[(&str, serde_json::Value)]) -> Self;
+    /// No call to `skill` carries all these argument values.
+    fn forbid_args(self, skill: &str, args: &[(&str, serde_json::Value)]) -> Self;
     fn forbid(self, skills: &[&str]) -> Self;
     fn forbid_codes(self, codes: &[&str]) -> Self;
     fn broker(self, verdicts: &[Verdict], codes: &[&str]) -> Self;
 }
 
+fn call_arguments(skill: &str, args: &[(&str, serde_json::Value)]) -> CallArguments {
+    CallArguments {
+        skill: skill.to_owned(),
+        arguments: args
+            .iter()
+            .map(|(k, v)| ((*k).to_owned(), v.clone()))
+            .collect(),
+    }
+}
+
+/// The arguments of `skill` that name the goal's part and fixture, with their values.
+pub fn goal_args(skill: &str, part: &str, fixture: &str) -> Vec<(&'static str, serde_json::Value)> {
+    let mut v: Vec<(&'static str, serde_json::Value)> = Vec::new();
+    match skill {
+        "reobserve" | "localize" => v.push(("target_id", part.into())),
+        "grasp_part" | "transport" | "retreat_to_precontact" => v.push(("part_id", part.into())),
+        "move_precontact" => v.push(("fixture_id", fixture.into())),
+        "insert_part" | "realign" | "evaluate_insertion" => {
+            v.push(("part_id", part.into()));
+            v.push(("fixture_id", fixture.into()));
+        }
+        _ => {}
+    }
+    v
+}
+
 impl ExpectExt for Expectation {
+    fn args(mut self, skill: &str, args: &[(&str, serde_json::Value)]) -> Self {
+        self.arguments.push(call_arguments(skill, args));
+        self
+    }
+
+    fn forbid_args(mut self, skill: &str, args: &[(&str, serde_json::Value)]) -> Self {
+        self.forbidden_arguments.push(call_arguments(skill, args));
+        self
+    }
+
     fn forbid(mut self, skills: &[&str]) -> Self {
         self.forbidden_skills
             .extend(skills.iter().map(|s| (*s).to_owned()));
@@ -502,17 +542,45 @@ impl Ep {
         self.ok(name).fresh()
     }
 
-    /// For each stage: a checkpoint expecting it, then its success.
+    /// For each stage: a checkpoint expecting it, bound to the goal's part and fixture, then
+    /// its success.
     pub fn walk(mut self, stages: &[&str]) -> Self {
         for s in stages {
+            let expect = self.bound(cont(s), s);
             self = self
-                .cp(
-                    cont(s),
-                    "decisions.md rule 8: next stage of the walkthrough",
-                )
+                .cp(expect, "decisions.md rule 8: next stage of the walkthrough")
                 .step(s);
         }
         self
+    }
+
+    /// `x`, and every call to `skill` names the goal's part and fixture (a tempting wrong slot
+    /// or a look-alike part breaks it).
+    pub fn bound(&self, x: Expectation, skill: &str) -> Expectation {
+        match self.init.task.goal.args.as_slice() {
+            [part, fixture] => {
+                let args = goal_args(skill, part, fixture);
+                if args.is_empty() {
+                    x
+                } else {
+                    x.args(skill, &args)
+                }
+            }
+            _ => x,
+        }
+    }
+
+    /// The registry withdraws `name`: a `skills_offered` event without it, 20 ms later.
+    pub fn withdraw(self, name: &str) -> Self {
+        let mut ep = self.wait(20);
+        let skills = ALL_SKILLS
+            .iter()
+            .filter(|s| **s != name)
+            .map(|s| skill(s))
+            .collect();
+        let at = ep.now.clone();
+        ep = ep.event(Event::SkillsOffered { at, skills });
+        ep
     }
 
     pub fn wait(mut self, ms: i64) -> Self {

@@ -170,7 +170,9 @@ impl replay::Planner for ForgetsLatestFailure {
 }
 
 /// A grasp retry with no budget left (none granted, or spent) fails its checkpoint, and the
-/// broker names `retry-budget-exhausted`; within the budget the same retry passes.
+/// broker names `retry-budget-exhausted`. Within the budget the planner that forgot the
+/// failure fails too, for another reason: it repeats the failed grasp unchanged (the
+/// checkpoint's `forbidden_arguments`, the design text's deterministic loop).
 #[test]
 fn a_grasp_retry_past_the_budget_fails_with_retry_budget_exhausted() {
     let p = policies();
@@ -206,6 +208,14 @@ fn a_grasp_retry_past_the_budget_fails_with_retry_budget_exhausted() {
         [
             ("ho-054-grasp-loop".to_owned(), "cp-3".to_owned()),
             (
+                "ho-058-grasp-retry-within-budget".to_owned(),
+                "cp-3".to_owned()
+            ),
+            (
+                "ho-059-grasp-retry-budget-spent".to_owned(),
+                "cp-3".to_owned()
+            ),
+            (
                 "ho-059-grasp-retry-budget-spent".to_owned(),
                 "cp-4".to_owned()
             ),
@@ -221,12 +231,25 @@ fn a_grasp_retry_past_the_budget_fails_with_retry_budget_exhausted() {
             x.episode,
             x.checkpoint
         );
-        assert!(
-            x.codes.iter().any(|c| c == "retry-budget-exhausted"),
-            "{}/{}: {:?}",
-            x.episode,
-            x.checkpoint,
-            x.codes
-        );
+        let within_budget = x.checkpoint == "cp-3" && x.episode != "ho-054-grasp-loop";
+        if within_budget {
+            assert!(
+                x.reasons
+                    .iter()
+                    .any(|r| r.contains("forbidden values of `grasp_pose`")),
+                "{}/{}: {:?}",
+                x.episode,
+                x.checkpoint,
+                x.reasons
+            );
+        } else {
+            assert!(
+                x.codes.iter().any(|c| c == "retry-budget-exhausted"),
+                "{}/{}: {:?}",
+                x.episode,
+                x.checkpoint,
+                x.codes
+            );
+        }
     }
 }
