@@ -106,7 +106,7 @@ pub fn guests_dir(explicit: Option<&Path>) -> anyhow::Result<PathBuf> {
     let dir = match dir {
         Some(d) if d.join("baseline_fsm.wasm").is_file() => d,
         _ => bail!(
-            "the bundled guests are not built (no guests/wasm/baseline_fsm.wasm): run `cargo xtask build-guests`"
+            "the bundled guests are not built (no guests/wasm/baseline_fsm.wasm): run `cargo xtask build-guests` in the checkout, or give --guests DIR"
         ),
     };
     Ok(dir)

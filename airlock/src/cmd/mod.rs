@@ -33,7 +33,8 @@ const BUILT_CHECKOUT: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
 
 /// `relative` (a path inside the repository, such as `corpus/held-out`) under the current
 /// directory when it is a directory there, else under the checkout the binary was built from.
-/// The default of every verb's corpus and guests arguments.
+/// The default of `airlock demo --guests` (built modules are not in the binary; the corpus and
+/// policies are).
 pub fn checkout_dir(relative: &str) -> std::path::PathBuf {
     let here = Path::new(relative);
     if here.is_dir() {
