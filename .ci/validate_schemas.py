@@ -3,7 +3,7 @@
 with an outside validator (Python `jsonschema`, Draft 2020-12), not airlock's own code.
 
 Usage: python3 .ci/validate_schemas.py STORE_DIR [--verb VERB=FILE]... [--doc FILE]...
-                                       [--schemas DIR] [--self-test]
+                                       [--envelope FILE]... [--schemas DIR] [--self-test]
 
 It reads the OCI layout by hand: `oci-layout`, `index.json`, every manifest the index lists,
 and each manifest's config and layers by their media type; every file under `blobs/sha256`
@@ -11,7 +11,8 @@ is hashed and must be reached that way (a JSON blob nothing names has no known t
 fails). A DSSE envelope's payload is decoded and checked against its payloadType's schema
 (the in-toto Statement), and the statement's predicate against its predicateType's.
 `registry.jsonl` is checked line by line, `registry.head` whole. `--verb run=out.json`
-checks a verb's `--json` output, `--doc FILE` a document by its `schema` field.
+checks a verb's `--json` output, `--doc FILE` a document by its `schema` field,
+`--envelope FILE` a DSSE envelope file with its payload and predicate.
 `keys/` is not read (key files are secrets, not documents).
 
 schemas/index.json maps media types, `schema` ids, predicate types, payload types, store
@@ -284,11 +285,14 @@ def main(argv):
                    help="a verb's --json output, checked against index.json `verbs`")
     p.add_argument("--doc", action="append", default=[], metavar="FILE",
                    help="a document checked by its `schema` field")
+    p.add_argument("--envelope", action="append", default=[], metavar="FILE",
+                   help="a DSSE envelope file (e.g. one another tool signed), checked with its "
+                        "payload and predicate")
     p.add_argument("--self-test", action="store_true",
                    help="also check that one document of each closed type with an unknown "
                         "field added is refused")
     a = p.parse_args(argv)
-    if not a.store and not a.verb and not a.doc:
+    if not a.store and not a.verb and not a.doc and not a.envelope:
         p.print_usage(sys.stderr)
         return 2
     try:
@@ -308,6 +312,8 @@ def main(argv):
                 run.fail(path, "no `schema` field to tell its type")
                 continue
             run.check(path, doc, "schemas", sid, f"{sid} document")
+        for path in a.envelope:
+            check_envelope(run, path, read_json(path, path), os.path.basename(path))
         tried = run.self_test() if a.self_test else None
     except Usage as e:
         print(f"validate_schemas: {e}", file=sys.stderr)
