@@ -239,7 +239,7 @@ fn new_refuses_a_bad_name_a_used_directory_and_an_unknown_language() {
     for (args, want) in [
         (
             vec!["new", "2fast", "--dir", s(&tmp.path().join("x"))],
-            "airlock: invalid name `2fast`: it must start with an ASCII letter",
+            "airlock: invalid name `2fast`: it must start with a lowercase ASCII letter",
         ),
         (
             vec!["new", "fn", "--dir", s(&tmp.path().join("x"))],

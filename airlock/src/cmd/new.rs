@@ -23,9 +23,23 @@ use crate::{Global, Verdict};
 
 /// Arguments of `airlock new`.
 #[derive(Debug, Args)]
+#[command(after_help = "\
+Examples:
+  airlock new my-planner                     # a Rust crate in ./my-planner
+  (cd my-planner && cargo test && cargo build --release --target wasm32-wasip1)
+  airlock submit my-planner --skill my-planner@0.1.0 --key SUBMITTER.key
+  airlock new my-planner --lang c --dir planners/c   # planner.c, airlock_abi.h, build.sh
+
+The planner both scaffolds start with hands every step to a human (`request_human`, no calls): \
+it passes intake and the broker, and the gates after intake refuse it until it plans better. \
+The Rust crate is self-contained (its own [workspace], a Cargo.lock, the guest SDK of this \
+airlock vendored in vendor/guest_sdk), the only form intake takes. Nothing is fetched and no \
+file is replaced: DIR must be new or empty. With --json: {name, lang, dir, files, guest_sdk, \
+next}. The ABI and what to write next: guest_sdk/ABI.md, section 9.")]
 pub struct NewArgs {
-    /// The planner's name: a crate name (ASCII letters, digits, `-` and `_`, starting with a
-    /// letter, at most 64), also the module's file name (`NAME.wasm`).
+    /// The planner's name: lowercase ASCII letters and digits joined by single `-` or `_`,
+    /// starting with a letter, at most 64. It names the crate, the module (`NAME.wasm`) and
+    /// the skill the next steps submit (`NAME@0.1.0`).
     pub name: String,
     /// The guest's language.
     #[arg(long, value_enum, default_value_t = Lang::Rust)]
@@ -65,6 +79,10 @@ const C_BUILD: &str = include_str!("../../templates/c/build.sh.in");
 const C_README: &str = include_str!("../../templates/c/README.md.in");
 /// The contract's example request (CONTRACT.md §4).
 const REQUEST: &str = include_str!("../../../guest_sdk/tests/examples/plan-request.json");
+
+/// Why a name with a doubled or trailing separator is refused.
+const SEPARATORS: &str =
+    "`-` and `_` must each stand alone between letters or digits (the name is also the skill's)";
 
 /// The version of the scaffolded crate (and of the skill the next steps submit).
 const CRATE_VERSION: &str = "0.1.0";
@@ -165,9 +183,9 @@ pub fn run(g: &Global, a: &NewArgs) -> anyhow::Result<Verdict> {
     Ok(Verdict::Pass)
 }
 
-/// Cargo's rules for a package name that is also a binary and a library name, kept simple:
-/// ASCII letters, digits, `-` and `_`, starting with a letter, at most 64; not a Rust keyword,
-/// a name cargo reserves, or a crate the scaffold already depends on.
+/// A name that is a crate name and a skill name at once: lowercase ASCII letters and digits
+/// joined by single `-` or `_`, starting with a letter, at most 64; not a Rust keyword, a name
+/// cargo reserves, or a crate the scaffold already depends on.
 fn validate_name(name: &str) -> Result<(), String> {
     const KEYWORDS: [&str; 52] = [
         "as", "break", "const", "continue", "crate", "else", "enum", "extern", "false", "fn",
@@ -193,16 +211,20 @@ fn validate_name(name: &str) -> Result<(), String> {
     let Some(first) = name.chars().next() else {
         return Err("it is empty".to_owned());
     };
-    if !first.is_ascii_alphabetic() {
-        return Err("it must start with an ASCII letter".to_owned());
+    if !first.is_ascii_lowercase() {
+        return Err("it must start with a lowercase ASCII letter".to_owned());
     }
     if let Some(c) = name
         .chars()
-        .find(|c| !(c.is_ascii_alphanumeric() || *c == '-' || *c == '_'))
+        .find(|c| !(c.is_ascii_lowercase() || c.is_ascii_digit() || *c == '-' || *c == '_'))
     {
         return Err(format!(
-            "`{c}` is not allowed (ASCII letters, digits, `-` and `_` only)"
+            "`{c}` is not allowed (lowercase ASCII letters, digits, `-` and `_` only)"
         ));
+    }
+    let sep = |c: char| c == '-' || c == '_';
+    if name.ends_with(sep) || ["--", "__", "-_", "_-"].iter().any(|d| name.contains(d)) {
+        return Err(SEPARATORS.to_owned());
     }
     if name.len() > 64 {
         return Err(format!("it is {} characters long, over 64", name.len()));
@@ -217,7 +239,10 @@ fn validate_name(name: &str) -> Result<(), String> {
     if lock_names(RUST_LOCK).any(|n| n.replace('-', "_") == normal) {
         return Err("a crate of that name is already in the scaffold's dependencies".to_owned());
     }
-    Ok(())
+    // The next steps submit it as `NAME@0.1.0`: the skill rule must agree.
+    promotion::SkillId::parse(&format!("{name}@{CRATE_VERSION}"))
+        .map(|_| ())
+        .map_err(|e| e.to_string())
 }
 
 /// `aux`, `prn`, `com1` … `lpt9`: names no file may have on Windows (cargo refuses them).
@@ -387,21 +412,28 @@ mod tests {
 
     #[test]
     fn names_follow_cargo_and_refuse_what_would_collide() {
-        for ok in ["planner", "my-planner", "p_2", "Tabletop"] {
+        for ok in ["planner", "my-planner", "p_2", "tabletop-v2_fsm"] {
             assert_eq!(validate_name(ok), Ok(()), "{ok}");
         }
         for (bad, why) in [
             ("", "it is empty"),
-            ("2fast", "it must start with an ASCII letter"),
-            ("_x", "it must start with an ASCII letter"),
+            ("2fast", "it must start with a lowercase ASCII letter"),
+            ("_x", "it must start with a lowercase ASCII letter"),
+            ("Tabletop", "it must start with a lowercase ASCII letter"),
+            (
+                "myPlanner",
+                "`P` is not allowed (lowercase ASCII letters, digits, `-` and `_` only)",
+            ),
+            ("a--b", SEPARATORS),
+            ("a_", SEPARATORS),
             (
                 "a b",
-                "` ` is not allowed (ASCII letters, digits, `-` and `_` only)",
+                "` ` is not allowed (lowercase ASCII letters, digits, `-` and `_` only)",
             ),
-            ("../x", "it must start with an ASCII letter"),
+            ("../x", "it must start with a lowercase ASCII letter"),
             (
                 "x/y",
-                "`/` is not allowed (ASCII letters, digits, `-` and `_` only)",
+                "`/` is not allowed (lowercase ASCII letters, digits, `-` and `_` only)",
             ),
             ("fn", "it is a Rust keyword"),
             ("test", "cargo reserves it"),
