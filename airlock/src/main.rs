@@ -106,7 +106,7 @@ enum Command {
     Submit(cmd::submit::SubmitArgs),
     /// The review card of a candidate: gates, side-by-side replay, plot, approvals, rollback.
     Review(cmd::review::ReviewArgs),
-    /// Write a new ed25519 reviewer key file (0600) and print its public key.
+    /// Write a new ed25519 key file (PKCS#8 PEM, 0600) and print its public key (SPKI PEM, hex).
     Keygen(cmd::keygen::KeygenArgs),
     /// Sign an approval of a candidate: digest, skill@version, risk classes, expiry.
     Approve(cmd::approve::ApproveArgs),

@@ -197,18 +197,17 @@ fn verify_names_changed_blobs_receipts_and_registry_lines() {
         },
     );
     tampered(&base, "pipeline key replaced", "attestation", |env| {
-        let o = env.run(&["keygen", "--out", s(&env.dir.path().join("k"))]);
+        let o = env.run(&["keygen", "--out", s(&env.dir.path().join("k")), "--json"]);
         assert_eq!(status(&o), 0);
         std::fs::copy(
             env.dir.path().join("k"),
             env.store.join("keys/pipeline.ed25519"),
         )
         .unwrap();
-        let k: Value =
-            serde_json::from_slice(&std::fs::read(env.dir.path().join("k")).unwrap()).unwrap();
+        let k: Value = json(&o);
         std::fs::write(
             env.store.join("keys/pipeline.pub"),
-            k["public_key"].as_str().unwrap(),
+            k["public_key_pem"].as_str().unwrap(),
         )
         .unwrap();
     });
