@@ -109,7 +109,8 @@ commands:
   build-guests   build every guest (release, locked, wasm32-wasip1, remapped paths), copy
                  them to guests/wasm/ and print name, size and sha256
   repro          two clean builds in fresh temporary target dirs; fail unless the digests agree
-  test [ARGS]    build-guests, then `cargo test --workspace --locked ARGS`
+  test [ARGS]    check the tests' prerequisites (installs cargo-deny, names missing system
+                 tools), build-guests, then `cargo test --workspace --locked ARGS`
   bench [-- ARGS]
                  build-guests and the Extism echo plugin, then run the benchmark suite
                  (`bench/`, its own workspace) with ARGS, e.g. `-- --json bench.json`

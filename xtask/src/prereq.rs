@@ -88,6 +88,9 @@ pub struct Missing {
     pub command: &'static str,
     pub package: &'static str,
     pub used_by: &'static str,
+    /// The tests need it (for this environment: `InCi` only under CI).
+    pub needed: bool,
+    /// The run stops for it.
     pub fatal: bool,
 }
 
@@ -112,6 +115,7 @@ pub fn missing(
                 command: t.command,
                 package: t.package,
                 used_by: t.used_by,
+                needed,
                 fatal: needed && !filtered,
             }
         })
@@ -135,10 +139,10 @@ pub fn report(missing: &[Missing], root_user: bool) -> Result<String, String> {
             m.command,
             m.package,
             m.used_by,
-            if m.fatal {
-                ""
-            } else {
-                " [not needed for this run]"
+            match (m.fatal, m.needed) {
+                (true, _) => "",
+                (false, true) => " [the whole suite needs it; a filtered run may not]",
+                (false, false) => " [optional here]",
             }
         ));
     }
