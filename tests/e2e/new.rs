@@ -23,6 +23,20 @@ fn scaffold(dir: &Path, name: &str, lang: &str) -> Value {
         .collect();
     listed.sort();
     assert_eq!(listed, files_under(dir), "{r}");
+    // The document has exactly the fields of its schema (schemas/index.json `verbs.new`).
+    let index: Value =
+        serde_json::from_slice(&std::fs::read(root().join("schemas/index.json")).unwrap()).unwrap();
+    assert_eq!(index["verbs"]["new"], "new-report.schema.json");
+    let schema: Value = serde_json::from_slice(
+        &std::fs::read(root().join("schemas/new-report.schema.json")).unwrap(),
+    )
+    .unwrap();
+    let keys = |v: &Value| v.as_object().unwrap().keys().cloned().collect::<Vec<_>>();
+    assert_eq!(keys(&r), keys(&schema["properties"]), "{r}");
+    let sdk_schema = &schema["properties"]["guest_sdk"]["oneOf"][1]["properties"];
+    if !r["guest_sdk"].is_null() {
+        assert_eq!(keys(&r["guest_sdk"]), keys(sdk_schema), "{r}");
+    }
     r
 }
 
