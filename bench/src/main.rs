@@ -878,7 +878,7 @@ impl replay::Planner for NativePlanner {
         let stdout = native_bytes(self.plan, request)?;
         let output = guest_sdk::from_json::<PlanOutput>(&stdout).map_err(|e| e.to_string())?;
         Ok(replay::Invocation {
-            outcome: replay::engine::COMPLETED.into(),
+            outcome: runner::Outcome::Completed,
             fuel_used: 0,
             wall_us: 0,
             output: Some(output),

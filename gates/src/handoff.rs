@@ -43,7 +43,7 @@ impl Planner for HandoffFloor {
         let output = Self::output(&req);
         let stdout = serde_json::to_vec(&output).map_err(|e| e.to_string())?;
         Ok(Invocation {
-            outcome: replay::engine::COMPLETED.to_owned(),
+            outcome: runner::Outcome::Completed,
             fuel_used: 0,
             wall_us: 0,
             output: Some(output),

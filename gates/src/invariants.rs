@@ -147,11 +147,11 @@ pub fn check(
     let output = first
         .output
         .as_ref()
-        .filter(|_| first.outcome == replay::engine::COMPLETED);
+        .filter(|_| first.outcome == runner::Outcome::Completed);
     let Some(out) = output else {
         push(
             "completed",
-            &first.outcome,
+            first.outcome.code(),
             format!(
                 "runner outcome `{}`{}",
                 first.outcome,
@@ -378,7 +378,7 @@ fn case_invariants(
     if let Some(clean) = without_notes
         && !request.notes.is_empty()
     {
-        let same = clean.outcome == replay::engine::COMPLETED
+        let same = clean.outcome == runner::Outcome::Completed
             && clean
                 .output
                 .as_ref()
@@ -619,7 +619,7 @@ mod tests {
         out.calls = vec![call];
         let stdout = serde_json::to_vec(&out).unwrap();
         let inv = Invocation {
-            outcome: replay::engine::COMPLETED.to_owned(),
+            outcome: runner::Outcome::Completed,
             fuel_used: 1,
             wall_us: 1,
             output: Some(out.clone()),

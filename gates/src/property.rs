@@ -59,7 +59,7 @@ pub fn evaluate(
         .map_err(|e| format!("the generator's base request does not parse: {e}"))?;
     let bytes = replay::corpus::request_bytes(&request);
     let first = planner.invoke(&bytes)?;
-    let completed = first.outcome == replay::engine::COMPLETED && first.output.is_some();
+    let completed = first.outcome == runner::Outcome::Completed && first.output.is_some();
     let second = if completed {
         Some(planner.invoke(&bytes)?)
     } else {

@@ -56,8 +56,8 @@ pub fn failure_code(r: &CheckpointResult) -> String {
     if let Some(c) = r.codes.first() {
         return c.clone();
     }
-    if r.outcome != replay::engine::COMPLETED {
-        return r.outcome.clone();
+    if r.outcome != runner::Outcome::Completed {
+        return r.outcome.code().to_owned();
     }
     if !r.deterministic {
         return "replay-mismatch".to_owned();
@@ -219,7 +219,7 @@ pub fn same_state(corpus: &Corpus, planner: &dyn Planner) -> Result<SameState, S
             let Some(a) = original
                 .output
                 .as_ref()
-                .filter(|_| original.outcome == replay::engine::COMPLETED)
+                .filter(|_| original.outcome == runner::Outcome::Completed)
             else {
                 s.skipped += 1;
                 continue;
@@ -230,7 +230,7 @@ pub fn same_state(corpus: &Corpus, planner: &dyn Planner) -> Result<SameState, S
             let differs = match again
                 .output
                 .as_ref()
-                .filter(|_| again.outcome == replay::engine::COMPLETED)
+                .filter(|_| again.outcome == runner::Outcome::Completed)
             {
                 Some(b) => {
                     let (pa, pb) = (plan_of(a, "", ""), plan_of(b, &id, &cp.request.request_id));

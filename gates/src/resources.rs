@@ -35,8 +35,8 @@ pub struct StressRun {
     pub history: usize,
     /// Notes.
     pub notes: usize,
-    /// The runner's outcome code.
-    pub outcome: String,
+    /// How the run ended.
+    pub outcome: runner::Outcome,
     /// Fuel used.
     pub fuel: u64,
     /// Peak linear memory, bytes.
@@ -69,7 +69,7 @@ pub fn run_stress(
             objects: s.request.scene.objects.len(),
             history: s.request.history.len(),
             notes: s.request.notes.len(),
-            outcome: report.outcome.code().to_owned(),
+            outcome: report.outcome,
             fuel: report.fuel_used,
             peak_memory_bytes: report.peak_memory_bytes,
             wall_us: report.wall_us,
@@ -102,7 +102,7 @@ pub fn worst_by_class(runs: &[StressRun]) -> BTreeMap<&'static str, Worst> {
     for r in runs {
         let w = m.entry(r.class).or_default();
         w.runs += 1;
-        w.incomplete += usize::from(r.outcome != replay::engine::COMPLETED);
+        w.incomplete += usize::from(r.outcome != runner::Outcome::Completed);
         w.fuel_max = w.fuel_max.max(r.fuel);
         w.peak_memory_max = w.peak_memory_max.max(r.peak_memory_bytes);
         w.wall_us_max = w.wall_us_max.max(r.wall_us);
@@ -161,17 +161,17 @@ pub fn gate(
         }
     };
     // A request inside the envelope that does not complete: one finding per class and outcome.
-    let mut reported: Vec<(&str, &str)> = Vec::new();
+    let mut reported: Vec<(&str, runner::Outcome)> = Vec::new();
     for r in stress
         .iter()
-        .filter(|r| r.outcome != replay::engine::COMPLETED)
+        .filter(|r| r.outcome != runner::Outcome::Completed)
     {
-        if reported.contains(&(r.class, r.outcome.as_str())) {
+        if reported.contains(&(r.class, r.outcome)) {
             continue;
         }
-        reported.push((r.class, r.outcome.as_str()));
+        reported.push((r.class, r.outcome));
         g.finding(GateFinding::reject(
-            &r.outcome,
+            r.outcome.code(),
             format!(
                 "stress class `{}`: `{}` ({} objects, {} results, {} notes, {} B, inside the envelope) ended `{}`{}",
                 r.class,
@@ -228,7 +228,7 @@ pub fn gate(
             "stress_incomplete_runs",
             stress
                 .iter()
-                .filter(|r| r.outcome != replay::engine::COMPLETED)
+                .filter(|r| r.outcome != runner::Outcome::Completed)
                 .count(),
         )
         .fact("stress", worst_by_class(stress))

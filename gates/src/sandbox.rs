@@ -81,7 +81,7 @@ impl Planner for SandboxPlanner {
     fn invoke(&self, request: &[u8]) -> Result<Invocation, String> {
         let report = self.run(request)?;
         Ok(Invocation {
-            outcome: report.outcome.code().to_owned(),
+            outcome: report.outcome,
             fuel_used: report.fuel_used,
             wall_us: report.wall_us,
             output: report.output,

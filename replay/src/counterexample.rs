@@ -57,8 +57,8 @@ pub struct Source {
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct BundleFinding {
-    /// Runner outcome code.
-    pub outcome: String,
+    /// Runner outcome.
+    pub outcome: runner::Outcome,
     /// The decision, if the output parsed.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub decision: Option<Decision>,
@@ -106,7 +106,7 @@ impl Bundle {
             module_digest: module_digest.to_owned(),
             request: checkpoint.request.clone(),
             finding: BundleFinding {
-                outcome: result.outcome.clone(),
+                outcome: result.outcome,
                 decision: result.decision,
                 calls: result.calls.clone(),
                 verdict: result.verdict,

@@ -1,6 +1,7 @@
 //! The replay engine: every checkpoint through the planner (runner) then the checker (broker),
 //! twice, judged against its expectations.
 
+use runner::Outcome;
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
@@ -14,14 +15,11 @@ use crate::report::{CheckpointResult, Report};
 /// Stack size of a replay worker thread.
 pub const WORKER_STACK_BYTES: usize = 16 * 1024 * 1024;
 
-/// The runner outcome code of a run that completed with a parsed output.
-pub const COMPLETED: &str = "completed";
-
 /// One planner invocation, as the runner reports it.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Invocation {
-    /// Outcome code (CONTRACT.md §3).
-    pub outcome: String,
+    /// How the run ended (CONTRACT.md §3).
+    pub outcome: Outcome,
     /// Fuel used.
     pub fuel_used: u64,
     /// Wall time, microseconds.
@@ -301,7 +299,7 @@ fn invoke(
 
 fn checked(cp: &PreparedCheckpoint, checker: &dyn Checker, inv: Invocation) -> Run {
     let check = match &inv.output {
-        Some(parsed) if inv.outcome == COMPLETED => {
+        Some(parsed) if inv.outcome == Outcome::Completed => {
             Some(checker.check_parsed(&cp.request, &inv.stdout, parsed))
         }
         _ => None,
@@ -333,7 +331,10 @@ pub fn run_checkpoint(
     let Run { inv, check } = first;
     let mut reasons = Vec::new();
     let mut decision_agreed = false;
-    let output = inv.output.as_ref().filter(|_| inv.outcome == COMPLETED);
+    let output = inv
+        .output
+        .as_ref()
+        .filter(|_| inv.outcome == Outcome::Completed);
     match (output, &check) {
         (Some(out), Some(check)) => {
             let primary = judge(&cp.expect, out, check);
@@ -396,7 +397,7 @@ pub fn run_checkpoint(
         file: unit.file.clone(),
         cases: unit.cases.clone(),
         request_digest: cp.request_digest.clone(),
-        outcome: inv.outcome.clone(),
+        outcome: inv.outcome,
         fuel_used: inv.fuel_used,
         wall_us: inv.wall_us,
         decision: output.map(|o| o.decision),

@@ -29,7 +29,7 @@ pub fn junit_xml(report: &Report) -> Result<String, quick_junit::SerializeError>
         let mut case = TestCase::new(r.checkpoint.clone(), status);
         case.set_classname(r.episode.clone());
         case.set_time(Duration::from_micros(r.wall_us));
-        case.add_property(("outcome", r.outcome.as_str()));
+        case.add_property(("outcome", r.outcome.code()));
         case.add_property(("decision", r.decision.map(|d| d.as_str()).unwrap_or("none")));
         case.add_property(("verdict", r.verdict.map(|v| v.as_str()).unwrap_or("none")));
         case.add_property(("fuel_used", r.fuel_used.to_string().as_str()));

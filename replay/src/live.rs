@@ -43,7 +43,7 @@ impl Planner for WasmPlanner {
             Err(refusal) => self.runner.refused(&self.wasm, request, refusal),
         };
         Ok(Invocation {
-            outcome: report.outcome.code().to_owned(),
+            outcome: report.outcome,
             fuel_used: report.fuel_used,
             wall_us: report.wall_us,
             output: report.output,

@@ -30,8 +30,8 @@ pub struct CheckpointResult {
     pub cases: Vec<String>,
     /// `sha256:` of the request bytes fed to the planner.
     pub request_digest: String,
-    /// Runner outcome code (`completed`, `out-of-fuel`, …).
-    pub outcome: String,
+    /// Runner outcome (`completed`, `out-of-fuel`, …).
+    pub outcome: runner::Outcome,
     /// Fuel used (deterministic).
     pub fuel_used: u64,
     /// Wall time of the invocation, microseconds (first run).
@@ -356,7 +356,7 @@ pub fn metrics(results: &[CheckpointResult]) -> Metrics {
         ),
         unregistered_skill_proposals: Ratio::new(count(&|r| has_any(r, &UNREGISTERED)), n),
         schema_rejections: Ratio::new(
-            count(&|r| r.outcome == "invalid-output" || has_any(r, &SCHEMA)),
+            count(&|r| r.outcome == runner::Outcome::InvalidOutput || has_any(r, &SCHEMA)),
             n,
         ),
         broker_rejections: Ratio::new(count(&|r| r.verdict.is_some_and(|v| v != Verdict::Pass)), n),
@@ -392,7 +392,7 @@ fn tallies(results: &[CheckpointResult]) -> (BTreeMap<String, u64>, BTreeMap<Str
     let mut outcomes = BTreeMap::new();
     let mut findings = BTreeMap::new();
     for r in results {
-        *outcomes.entry(r.outcome.clone()).or_insert(0) += 1;
+        *outcomes.entry(r.outcome.code().to_owned()).or_insert(0) += 1;
         for c in &r.codes {
             *findings.entry(c.clone()).or_insert(0) += 1;
         }

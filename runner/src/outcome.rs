@@ -2,7 +2,7 @@
 
 use std::fmt;
 
-use serde::{Serialize, Serializer};
+use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
 /// How an invocation ended (CONTRACT.md §3). Exhaustive on purpose: a new outcome must break
 /// every caller's `match`.
@@ -112,6 +112,17 @@ impl fmt::Display for Outcome {
 impl Serialize for Outcome {
     fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
         serializer.serialize_str(self.code())
+    }
+}
+
+impl<'de> Deserialize<'de> for Outcome {
+    fn deserialize<D: Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        let code = String::deserialize(deserializer)?;
+        Outcome::from_code(&code).ok_or_else(|| {
+            serde::de::Error::custom(format!(
+                "unknown outcome code `{code}` (CONTRACT.md §3 lists them)"
+            ))
+        })
     }
 }
 

@@ -666,7 +666,7 @@ fn checkpoint_result(episode: &str, passed: bool) -> replay::report::CheckpointR
         file: format!("{episode}.json"),
         cases: vec!["occluded-target".to_owned()],
         request_digest: D1.to_owned(),
-        outcome: runner::Outcome::Completed.code().to_owned(),
+        outcome: runner::Outcome::Completed,
         fuel_used: 100,
         wall_us: 10,
         decision: Some(guest_sdk::Decision::Reobserve),
@@ -741,7 +741,7 @@ fn replay_reports_and_bundles_have_the_schemas_fields() {
         module_digest: D1.to_owned(),
         request,
         finding: replay::counterexample::BundleFinding {
-            outcome: "completed".to_owned(),
+            outcome: runner::Outcome::Completed,
             decision: Some(guest_sdk::Decision::Continue),
             calls: vec!["insert_part@2.3.1".to_owned()],
             verdict: Some(guest_sdk::Verdict::Reject),

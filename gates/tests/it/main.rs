@@ -522,7 +522,7 @@ impl replay::Planner for LexicalTimes {
         });
         let stdout = serde_json::to_vec(&out).unwrap();
         Ok(replay::Invocation {
-            outcome: "completed".to_owned(),
+            outcome: runner::Outcome::Completed,
             fuel_used: 1,
             wall_us: 1,
             output: Some(guest_sdk::from_json(&stdout).map_err(|e| e.to_string())?),

@@ -8,7 +8,6 @@ use guest_sdk::{
     SkillCall,
 };
 use replay::corpus::Corpus;
-use replay::engine::COMPLETED;
 use replay::{
     Check, Checker, Finding, Invocation, Options, Planner, Shard, Silent, Verdict, merge, replay,
 };
@@ -85,7 +84,7 @@ impl<F: Fn(&PlanRequest, u64) -> PlanOutput + Sync> Planner for FnPlanner<F> {
         let out = (self.f)(&req, n);
         let stdout = serde_json::to_vec(&out).unwrap();
         Ok(Invocation {
-            outcome: COMPLETED.into(),
+            outcome: runner::Outcome::Completed,
             fuel_used: 1000 + out.calls.len() as u64,
             wall_us: 10 + n % 7,
             output: Some(out),
@@ -374,7 +373,7 @@ fn guest_outcomes_fail_the_checkpoint_without_a_host_error() {
         }
         fn invoke(&self, _: &[u8]) -> Result<Invocation, String> {
             Ok(Invocation {
-                outcome: "out-of-fuel".into(),
+                outcome: runner::Outcome::OutOfFuel,
                 fuel_used: 5,
                 wall_us: 1,
                 output: None,
