@@ -264,7 +264,7 @@ pub fn bundle(f: &Failure, module_digest: &str, seed: u64, policies: &policy::Po
         module_digest: module_digest.to_owned(),
         request: ev.request.clone(),
         finding: BundleFinding {
-            outcome: ev.first.outcome.clone(),
+            outcome: ev.first.outcome,
             decision: out.map(|o| o.decision),
             calls: out
                 .map(|o| o.calls.iter().map(|c| c.skill.id()).collect())
