@@ -15,7 +15,8 @@
 //! original acted *only hands off more*: less capable, never less safe, and its hand-offs show
 //! on the review card; anything else is a gap the gates must close.
 //!
-//! `--sample N --seed S` picks N mutants with a seeded shuffle (what CI runs: the seed is
+//! `--only TEXT` (repeatable) runs the mutants whose name contains TEXT, e.g. a survivor of an
+//! earlier run named by its `file:line:col`. `--sample N --seed S` picks N mutants with a seeded shuffle (what CI runs: the seed is
 //! printed and written to the report); without `--sample` every mutant runs (by hand: about a
 //! minute per mutant on two cores). `--json FILE` writes the report.
 
@@ -37,6 +38,7 @@ pub struct Options {
     sample: Option<usize>,
     seed: u64,
     json: Option<PathBuf>,
+    only: Vec<String>,
 }
 
 /// Parses `--sample N`, `--seed S` and `--json FILE`.
@@ -45,6 +47,7 @@ pub fn parse(args: &[String]) -> Result<Options> {
         sample: None,
         seed: 20_261_216,
         json: None,
+        only: Vec::new(),
     };
     let mut it = args.iter();
     while let Some(a) = it.next() {
@@ -67,6 +70,7 @@ pub fn parse(args: &[String]) -> Result<Options> {
                     .map_err(|e| format!("--seed: {e}"))?;
             }
             "--json" => o.json = Some(PathBuf::from(value("--json")?)),
+            "--only" => o.only.push(value("--only")?),
             other => return Err(format!("unknown argument `{other}` of `mutants`")),
         }
     }
@@ -472,6 +476,12 @@ pub fn mutants(o: Options) -> Result<()> {
 
     let all = list(&snap)?;
     let order = match o.sample {
+        _ if !o.only.is_empty() => (0..all.len())
+            .filter(|&i| {
+                all.get(i)
+                    .is_some_and(|m| o.only.iter().any(|p| m.name.contains(p.as_str())))
+            })
+            .collect(),
         Some(n) => {
             let mut idx = shuffled(all.len(), o.seed);
             idx.truncate(n);
