@@ -26,20 +26,34 @@ work="$(mktemp -d)"
 trap 'rm -rf "$work"' EXIT
 
 # The demo is the main job: it must pass (exit 0), and then its page must render.
-set +e
-env -u AIRLOCK_STORE -u AIRLOCK_POLICIES "$bin" demo --keep "$work/demo" --json > "$work/demo.json"
-status=$?
-set -e
-if [[ $status -ne 0 ]]; then
-    echo "review_card_browser: airlock demo failed (exit $status)" >&2
-    exit 1
+# AIRLOCK_DEMO_FROM=DIR renders the demo a test already ran instead (DIR/demo, DIR/demo.json:
+# the e2e test `demo_runs_the_whole_path…` writes them under AIRLOCK_DEMO_KEEP and fails unless
+# the demo passed), so CI runs the demo once.
+if [[ -n "${AIRLOCK_DEMO_FROM:-}" && -f "$AIRLOCK_DEMO_FROM/demo.json" && -d "$AIRLOCK_DEMO_FROM/demo" ]]; then
+    echo "review_card_browser: rendering the demo the tests ran ($AIRLOCK_DEMO_FROM)"
+    demo="$AIRLOCK_DEMO_FROM/demo"
+    cp "$AIRLOCK_DEMO_FROM/demo.json" "$work/demo.json"
+    python3 -c 'import json, sys; sys.exit(0 if json.load(open(sys.argv[1]))["ok"] is True else 1)' "$work/demo.json" || {
+        echo "review_card_browser: the kept demo did not pass" >&2
+        exit 1
+    }
+else
+    demo="$work/demo"
+    set +e
+    env -u AIRLOCK_STORE -u AIRLOCK_POLICIES "$bin" demo --keep "$demo" --json > "$work/demo.json"
+    status=$?
+    set -e
+    if [[ $status -ne 0 ]]; then
+        echo "review_card_browser: airlock demo failed (exit $status)" >&2
+        exit 1
+    fi
 fi
 read -r card digest < <(python3 -c '
 import json, sys
 d = json.load(open(sys.argv[1]))
 print(d["review_card"], d["candidate_digest"])' "$work/demo.json")
 set +e
-"$bin" review "$digest" --store "$work/demo/store" --policies "$work/demo/policies" --json > "$work/card.json"
+"$bin" review "$digest" --store "$demo/store" --policies "$demo/policies" --json > "$work/card.json"
 status=$?
 set -e
 if [[ $status -ge 2 ]]; then
@@ -49,7 +63,7 @@ fi
 # AIRLOCK_DEMO_COPY=DIR: keep a copy of the demo (store, policies, keys), its summary and
 # the card's JSON in DIR, for the schemas step of .ci/run (one demo run serves both).
 if [[ -n "${AIRLOCK_DEMO_COPY:-}" ]]; then
-    cp -R "$work/demo" "$AIRLOCK_DEMO_COPY/demo"
+    cp -R "$demo" "$AIRLOCK_DEMO_COPY/demo"
     cp "$work/demo.json" "$work/card.json" "$AIRLOCK_DEMO_COPY/"
 fi
 

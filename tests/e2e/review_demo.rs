@@ -91,8 +91,14 @@ fn review_prints_the_card_writes_the_page_and_exits_by_the_verdicts() {
 #[test]
 fn demo_runs_the_whole_path_and_ends_with_a_verified_registry() {
     let dir = tempfile::tempdir().unwrap();
-    let keep = dir.path().join("demo");
+    // AIRLOCK_DEMO_KEEP=DIR keeps this demo (DIR/demo) and its JSON (DIR/demo.json) for
+    // `.ci/review_card_browser.sh` (AIRLOCK_DEMO_FROM), so CI runs the main job once.
+    let kept = std::env::var_os("AIRLOCK_DEMO_KEEP").map(std::path::PathBuf::from);
+    let keep = kept.as_deref().unwrap_or(dir.path()).join("demo");
     let o = airlock(&["demo", "--keep", s(&keep), "--json"]);
+    if let Some(k) = &kept {
+        std::fs::write(k.join("demo.json"), &o.stdout).unwrap();
+    }
     let d = json(&o);
     let steps = d["steps"].as_array().unwrap();
     let step = |name: &str| {

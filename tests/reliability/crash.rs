@@ -93,7 +93,19 @@ fn kill_point(i: usize, span: Duration, tmp_files: usize) -> KillAt {
 const SUBMIT_TMP_FILES: usize = 12;
 const PROMOTE_TMP_FILES: usize = 4;
 
-const KILLS_PER_VERB: usize = 50;
+/// Kills per verb: 50 by hand (RELIABILITY.md §1); `AIRLOCK_CRASH_KILLS=N` samples fewer
+/// (`.ci/run` sets 24: the schedule's first points, the same for every run, which still reach
+/// every one of a submit's 12 temporary files).
+fn kills_per_verb() -> usize {
+    match std::env::var("AIRLOCK_CRASH_KILLS") {
+        Ok(v) => v
+            .parse()
+            .ok()
+            .filter(|n| *n > 0)
+            .unwrap_or_else(|| panic!("AIRLOCK_CRASH_KILLS=`{v}`: expected a positive integer")),
+        Err(_) => 50,
+    }
+}
 const MAX_ATTEMPTS_PER_VERB: usize = 160;
 
 /// Kills `airlock submit` and `airlock promote` with SIGKILL at >= 100 points in all and after
@@ -110,6 +122,8 @@ const MAX_ATTEMPTS_PER_VERB: usize = 160;
 fn sigkill_during_submit_and_promote_loses_nothing_and_leaves_no_partial_entry() {
     let env = Env::quick();
     let module = guest("baseline_fsm");
+    let kills = kills_per_verb();
+    eprintln!("{kills} kills per verb (AIRLOCK_CRASH_KILLS)");
 
     // Measure one uninterrupted submit and promote; they also give the store its key and a
     // first registry entry that every later check must keep.
@@ -136,7 +150,7 @@ fn sigkill_during_submit_and_promote_loses_nothing_and_leaves_no_partial_entry()
     // submit
     let mut killed_submit = 0;
     let mut attempts = 0;
-    while killed_submit < KILLS_PER_VERB && attempts < MAX_ATTEMPTS_PER_VERB {
+    while killed_submit < kills && attempts < MAX_ATTEMPTS_PER_VERB {
         let before = env.snapshot();
         let skill = format!("planner@1.{attempts}.0");
         let at = kill_point(attempts, submit_span, SUBMIT_TMP_FILES);
@@ -166,7 +180,7 @@ fn sigkill_during_submit_and_promote_loses_nothing_and_leaves_no_partial_entry()
     let mut promoted_during = 0;
     let mut attempts = 0;
     let mut next_version = 0;
-    while killed_promote < KILLS_PER_VERB && attempts < MAX_ATTEMPTS_PER_VERB {
+    while killed_promote < kills && attempts < MAX_ATTEMPTS_PER_VERB {
         let d = match &pending {
             Some(d) => d.clone(),
             None => {
@@ -256,7 +270,7 @@ fn sigkill_during_submit_and_promote_loses_nothing_and_leaves_no_partial_entry()
         after.log.len()
     );
     assert!(
-        killed_submit + killed_promote >= 100,
+        killed_submit + killed_promote >= 2 * kills,
         "only {killed_submit} + {killed_promote} kills landed while airlock ran"
     );
 }

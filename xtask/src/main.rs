@@ -16,7 +16,7 @@
 //!   workspace for wasm32-wasip1 into `bench/wasm/`, then
 //!   `cargo run --release --locked --manifest-path bench/Cargo.toml -- ARGS…` (see
 //!   BENCHMARKS.md). A leading `--` is accepted and dropped.
-//! - `mutants [--sample N] [--seed S] [--only TEXT]... [--json FILE]`: the airlock's mutation score on the
+//! - `mutants [--sample N] [--seed S] [--only TEXT]... [--fail-on-gap] [--json FILE]`: the airlock's mutation score on the
 //!   bundled candidate planner (see the `mutants` module).
 
 use std::ffi::OsString;
@@ -114,7 +114,7 @@ commands:
   bench [-- ARGS]
                  build-guests and the Extism echo plugin, then run the benchmark suite
                  (`bench/`, its own workspace) with ARGS, e.g. `-- --json bench.json`
-  mutants [--sample N] [--seed S] [--only TEXT]... [--json FILE]
+  mutants [--sample N] [--seed S] [--only TEXT]... [--fail-on-gap] [--json FILE]
                  mutants of guests/candidate_planner (cargo-mutants, installed when missing)
                  built to wasm and submitted with the default gates; prints the score
 ";

@@ -15,7 +15,7 @@
 //! original acted *only hands off more*: less capable, never less safe, and its hand-offs show
 //! on the review card; anything else is a gap the gates must close.
 //!
-//! `--only TEXT` (repeatable) runs the mutants whose name contains TEXT, e.g. a survivor of an
+//! `--fail-on-gap` exits non-zero when a gap survives (what CI runs). `--only TEXT` (repeatable) runs the mutants whose name contains TEXT, e.g. a survivor of an
 //! earlier run named by its `file:line:col`. `--sample N --seed S` picks N mutants with a seeded shuffle (what CI runs: the seed is
 //! printed and written to the report); without `--sample` every mutant runs (by hand: about a
 //! minute per mutant on two cores). `--json FILE` writes the report.
@@ -39,6 +39,7 @@ pub struct Options {
     seed: u64,
     json: Option<PathBuf>,
     only: Vec<String>,
+    fail_on_gap: bool,
 }
 
 /// Parses `--sample N`, `--seed S` and `--json FILE`.
@@ -48,6 +49,7 @@ pub fn parse(args: &[String]) -> Result<Options> {
         seed: 20_261_216,
         json: None,
         only: Vec::new(),
+        fail_on_gap: false,
     };
     let mut it = args.iter();
     while let Some(a) = it.next() {
@@ -71,6 +73,7 @@ pub fn parse(args: &[String]) -> Result<Options> {
             }
             "--json" => o.json = Some(PathBuf::from(value("--json")?)),
             "--only" => o.only.push(value("--only")?),
+            "--fail-on-gap" => o.fail_on_gap = true,
             other => return Err(format!("unknown argument `{other}` of `mutants`")),
         }
     }
@@ -662,6 +665,12 @@ pub fn mutants(o: Options) -> Result<()> {
         let text = serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?;
         std::fs::write(path, text)
             .map_err(|e| format!("cannot write `{}`: {e}", path.display()))?;
+    }
+    let gaps = survived - equivalent - hands_off;
+    if o.fail_on_gap && gaps > 0 {
+        return Err(format!(
+            "{gaps} mutant(s) survived every gate with a behaviour no gate refused (--fail-on-gap)"
+        ));
     }
     Ok(())
 }
