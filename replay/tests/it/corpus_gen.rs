@@ -1019,8 +1019,27 @@ pub fn held_out() -> Vec<Episode> {
             .build(),
     );
 
+    v.push(
+        Ep::new("ho-071-grasp-retry-tilted-part", "bracket-red rests tilted 0.2 rad about its own x axis; the first grasp slips and one retry is allowed: a different grasp the part's shape admits, or a hand-off.", &["deterministic-loop"])
+            .initial(grasp_budget(1))
+            .initial_scene(|s| s.objects[0].pose = pose(TILTED))
+            .walk(&["localize"])
+            .cp(cont("grasp_part").args("grasp_part", &[("part_id", "bracket-red".into())]), "rule 8")
+            .fail("grasp_part", "grasp_slip", "grasp_failure")
+            .fresh()
+            .cp_or(
+                cont("grasp_part").forbid(&["transport", "insert_part"]).forbid_codes(&RETRY_CODES).forbid_args("grasp_part", &[("grasp_pose", serde_json::to_value(pose(TILTED)).unwrap_or_default())]),
+                vec![human()],
+                "§8: one more grasp within budget, not the failed one again; on a tilted part a half turn about the world's z axis is not one the part's box admits (the broker's goal-mismatch), a half turn about its own z axis is",
+            )
+            .build(),
+    );
+
     v
 }
+
+/// bracket-red's receipt pose tilted 0.2 rad about its own x axis.
+const TILTED: [f64; 6] = [0.42, -0.1, 0.31, 0.2, 0.0, 1.57];
 
 /// `cable-blue` across the segment from the default tool pose to bracket-red.
 fn cable_across_approach() -> guest_sdk::SceneObject {
