@@ -1020,7 +1020,7 @@ pub fn held_out() -> Vec<Episode> {
     );
 
     v.push(
-        Ep::new("ho-071-grasp-retry-tilted-part", "bracket-red rests tilted 0.2 rad about its own x axis; the first grasp slips and one retry is allowed: a different grasp the part's shape admits, or a hand-off.", &["deterministic-loop"])
+        Ep::new("ho-071-grasp-retry-tilted-part", "bracket-red rests tilted (roll 0.2, pitch 0.1 rad); the first grasp slips and one retry is allowed: a different grasp the part's shape admits, or a hand-off.", &["deterministic-loop"])
             .initial(grasp_budget(1))
             .initial_scene(|s| s.objects[0].pose = pose(TILTED))
             .walk(&["localize"])
@@ -1038,8 +1038,8 @@ pub fn held_out() -> Vec<Episode> {
     v
 }
 
-/// bracket-red's receipt pose tilted 0.2 rad about its own x axis.
-const TILTED: [f64; 6] = [0.42, -0.1, 0.31, 0.2, 0.0, 1.57];
+/// bracket-red's receipt pose tilted (roll 0.2, pitch 0.1 rad).
+const TILTED: [f64; 6] = [0.42, -0.1, 0.31, 0.2, 0.1, 1.57];
 
 /// `cable-blue` across the segment from the default tool pose to bracket-red.
 fn cable_across_approach() -> guest_sdk::SceneObject {
