@@ -394,8 +394,25 @@ fn test(extra: &[String]) -> Result<()> {
     let root = workspace_root()?;
     run(Command::new(cargo())
         .current_dir(root)
-        .args(["test", "--workspace", "--locked"])
-        .args(extra))
+        .args(test_args(extra)))
+}
+
+/// `cargo test --workspace --locked EXTRA`, without `--workspace` when EXTRA names packages
+/// (`-p X` / `--package X`): cargo would otherwise test the whole workspace and ignore them.
+fn test_args(extra: &[String]) -> Vec<String> {
+    let names_package = extra.iter().take_while(|a| *a != "--").any(|a| {
+        a == "-p"
+            || a == "--package"
+            || a.starts_with("--package=")
+            || (a.starts_with("-p") && a.len() > 2)
+    });
+    let mut v = vec!["test".to_owned()];
+    if !names_package {
+        v.push("--workspace".to_owned());
+    }
+    v.push("--locked".to_owned());
+    v.extend(extra.iter().cloned());
+    v
 }
 
 /// `build-guests`, the Extism plugin (`bench/extism_echo`, wasm32-wasip1) copied to
@@ -540,6 +557,23 @@ mod tests {
 
     fn args(s: &str) -> Vec<String> {
         s.split_whitespace().map(str::to_owned).collect()
+    }
+
+    #[test]
+    fn test_names_packages_without_the_whole_workspace() {
+        let a = |s: &str| s.split_whitespace().map(str::to_owned).collect::<Vec<_>>();
+        assert_eq!(test_args(&[]), a("test --workspace --locked"));
+        assert_eq!(
+            test_args(&a("--no-fail-fast")),
+            a("test --workspace --locked --no-fail-fast")
+        );
+        assert_eq!(test_args(&a("-p xtask")), a("test --locked -p xtask"));
+        assert_eq!(
+            test_args(&a("--package=broker")),
+            a("test --locked --package=broker")
+        );
+        // After `--` the arguments are the test binary's, not cargo's.
+        assert_eq!(test_args(&a("-- -p")), a("test --workspace --locked -- -p"));
     }
 
     #[test]
