@@ -372,19 +372,6 @@ fn openssl_reads_airlock_keys_and_verifies_its_dsse_signatures() {
     );
 }
 
-fn copy_tree(from: &Path, to: &Path) {
-    std::fs::create_dir_all(to).unwrap();
-    for e in std::fs::read_dir(from).unwrap() {
-        let e = e.unwrap();
-        let target = to.join(e.file_name());
-        if e.file_type().unwrap().is_dir() {
-            copy_tree(&e.path(), &target);
-        } else {
-            std::fs::copy(e.path(), &target).unwrap();
-        }
-    }
-}
-
 /// An approval signed by securesystemslib (`.ci/sslib_approval.py`, run by `.ci/run`'s dsse
 /// step over the store `review::dsse_fixture_store` keeps) verifies with airlock: attached to
 /// its candidate it passes `check_approval`, though its keyid is securesystemslib's own; the
@@ -403,7 +390,7 @@ fn securesystemslib_approval_verifies() {
     };
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("store");
-    copy_tree(Path::new(&kept), &path);
+    crate::copy_tree(Path::new(&kept), &path);
     let store = Store::open(&path).unwrap();
     let bytes = std::fs::read(&envelope).unwrap();
     let env = Envelope::from_bytes(&bytes).unwrap();

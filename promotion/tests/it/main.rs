@@ -19,6 +19,20 @@ fn repo() -> PathBuf {
 
 /// The built-in policies plus the test-only demo reviewer and test submitters
 /// (`tests/fixtures/submitters`), shared by the tests.
+/// Copies the directory tree `from` to `to` (files and directories only).
+pub fn copy_tree(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap() {
+        let e = e.unwrap();
+        let target = to.join(e.file_name());
+        if e.file_type().unwrap().is_dir() {
+            copy_tree(&e.path(), &target);
+        } else {
+            std::fs::copy(e.path(), &target).unwrap();
+        }
+    }
+}
+
 pub fn policies() -> policy::Policies {
     policies_with_authority("")
 }

@@ -1002,19 +1002,6 @@ fn concurrent_promotes_are_serialized() {
 
 // ---- a store for the independent DSSE check (.ci/verify_dsse.py) ----
 
-fn copy_tree(from: &Path, to: &Path) {
-    std::fs::create_dir_all(to).unwrap();
-    for e in std::fs::read_dir(from).unwrap() {
-        let e = e.unwrap();
-        let target = to.join(e.file_name());
-        if e.file_type().unwrap().is_dir() {
-            copy_tree(&e.path(), &target);
-        } else {
-            std::fs::copy(e.path(), &target).unwrap();
-        }
-    }
-}
-
 /// Builds a store with promoted, rolled-back, rejected and unsigned-free candidates and checks
 /// it verifies. With `AIRLOCK_KEEP_STORE=DIR` the store is copied to DIR so CI can check it with
 /// an independent DSSE implementation (`python3 .ci/verify_dsse.py DIR`).
@@ -1038,6 +1025,6 @@ fn dsse_fixture_store() {
     assert_eq!(r.attestations, 4 * (1 + approval::POST_INTAKE_GATES.len()));
     assert_eq!(r.approvals, 3);
     if let Some(dir) = std::env::var_os("AIRLOCK_KEEP_STORE") {
-        copy_tree(&f.path, Path::new(&dir));
+        crate::copy_tree(&f.path, Path::new(&dir));
     }
 }
