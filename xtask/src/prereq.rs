@@ -227,8 +227,11 @@ fn ensure_cargo_deny() -> Result<()> {
 pub enum TargetPlan {
     /// The standard library is there.
     Present,
-    /// `rustup target add` (for this toolchain, when it has a rustup name).
-    Add { toolchain: Option<String> },
+    /// `rustup target add`, run in the workspace root: rustup resolves the toolchain the way
+    /// it does for the cargo running xtask (`RUSTUP_TOOLCHAIN`, else rust-toolchain.toml), so
+    /// the target lands where the guests are built. (A name read from the sysroot path would
+    /// be wrong when the pinned toolchain is a link to another one, as `1.95.0` → `stable`.)
+    Add,
     /// No rustup: the message naming the one command that fixes it.
     Fail(String),
 }
@@ -240,13 +243,7 @@ pub fn target_plan(sysroot: &Path, has_target: bool, rustup: bool) -> TargetPlan
         return TargetPlan::Present;
     }
     if rustup {
-        // A rustup toolchain lives in `<RUSTUP_HOME>/toolchains/<name>`.
-        let toolchain = sysroot
-            .parent()
-            .filter(|p| p.file_name().is_some_and(|n| n == "toolchains"))
-            .and(sysroot.file_name())
-            .map(|n| n.to_string_lossy().into_owned());
-        return TargetPlan::Add { toolchain };
+        return TargetPlan::Add;
     }
     TargetPlan::Fail(format!(
         "the Rust toolchain at `{}` has no `{TARGET}` standard library, and rustup is not \
@@ -284,13 +281,9 @@ pub fn ensure_wasm_target(root: &Path) -> Result<()> {
     match plan {
         TargetPlan::Present => Ok(()),
         TargetPlan::Fail(message) => Err(message),
-        TargetPlan::Add { toolchain } => {
+        TargetPlan::Add => {
             let mut cmd = Command::new("rustup");
-            cmd.current_dir(root).args(["target", "add"]);
-            if let Some(t) = &toolchain {
-                cmd.args(["--toolchain", t]);
-            }
-            cmd.arg(TARGET);
+            cmd.current_dir(root).args(["target", "add", TARGET]);
             eprintln!(
                 "xtask: the toolchain at `{}` has no `{TARGET}` standard library: running `{}`",
                 sysroot.display(),
@@ -344,16 +337,8 @@ mod tests {
     fn a_missing_wasm_target_is_added_with_rustup_or_named() {
         let rustup_home = Path::new("/home/u/.rustup/toolchains/1.95.0-x86_64-unknown-linux-gnu");
         assert_eq!(target_plan(rustup_home, true, true), TargetPlan::Present);
-        assert_eq!(
-            target_plan(rustup_home, false, true),
-            TargetPlan::Add {
-                toolchain: Some("1.95.0-x86_64-unknown-linux-gnu".to_owned())
-            }
-        );
-        assert_eq!(
-            target_plan(Path::new("/usr"), false, true),
-            TargetPlan::Add { toolchain: None }
-        );
+        assert_eq!(target_plan(rustup_home, false, true), TargetPlan::Add);
+        assert_eq!(target_plan(Path::new("/usr"), false, true), TargetPlan::Add);
         match target_plan(Path::new("/usr"), false, false) {
             TargetPlan::Fail(m) => {
                 assert!(m.contains("sh.rustup.rs"), "{m}");
