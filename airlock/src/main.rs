@@ -102,6 +102,8 @@ enum Command {
     Counterexample(cmd::counterexample::CounterexampleArgs),
     /// Check a plan-output against the policies and its plan-request (`{verdict, findings}`).
     Check(cmd::check::CheckArgs),
+    /// Run a candidate beside the promoted version over a log of plan requests; send nothing.
+    Shadow(cmd::shadow::ShadowArgs),
     /// Take a module or guest crate into the proposal store (`{digest, status, gates}`).
     Submit(cmd::submit::SubmitArgs),
     /// The review card of a candidate: gates, side-by-side replay, plot, approvals, rollback.
@@ -177,6 +179,7 @@ fn dispatch(cli: &Cli) -> anyhow::Result<Verdict> {
         Command::Replay(a) => cmd::replay::run(&cli.global, a),
         Command::Counterexample(a) => cmd::counterexample::run(&cli.global, a),
         Command::Check(a) => cmd::check::run(&cli.global, a),
+        Command::Shadow(a) => cmd::shadow::run(&cli.global, a),
         Command::Submit(a) => cmd::submit::run(&cli.global, a),
         Command::Review(a) => cmd::review::run(&cli.global, a),
         Command::Keygen(a) => cmd::keygen::run(&cli.global, a),

@@ -43,6 +43,7 @@ pub mod replays;
 pub mod resources;
 pub mod sandbox;
 pub mod scenes;
+pub mod shadow;
 pub mod smoke;
 mod submit;
 
@@ -73,7 +74,7 @@ pub const KIND_COUNTEREXAMPLE: &str = "counterexample";
 /// Finding codes of the post-intake gates, with descriptions (stable, kebab-case). Replay and
 /// property findings also use the broker's codes (CONTRACT.md §5) and the runner's outcome
 /// codes (§3) for what the candidate did at a checkpoint.
-pub const CODES: [(&str, &str); 17] = [
+pub const CODES: [(&str, &str); 19] = [
     (
         "not-run",
         "the gate did not run because intake rejected the candidate",
@@ -141,6 +142,14 @@ pub const CODES: [(&str, &str); 17] = [
     (
         "state-nondeterminism",
         "the same state under another request id (or time offset, or JSON layout) got another decision or calls",
+    ),
+    (
+        "shadow-not-completed",
+        "in shadow mode the candidate did not complete on a logged request",
+    ),
+    (
+        "shadow-rejected",
+        "in shadow mode the broker rejected the candidate's plan for a logged request, and not the reference's",
     ),
 ];
 

@@ -1562,6 +1562,23 @@ fn longest_notes(req: &mut PlanRequest, e: &policy::Envelope) {
     }
 }
 
+/// `n` scenes of the generator ([`scenario`]) drawn with `seed`: the stress set's generated
+/// tail, and `airlock shadow log --scenes N`. Deterministic in `seed`.
+pub fn generated(seed: u64, n: usize) -> Vec<Scenario> {
+    let mut runner = proptest::test_runner::TestRunner::new_with_rng(
+        proptest::test_runner::Config::default(),
+        proptest::test_runner::TestRng::from_seed(
+            proptest::test_runner::RngAlgorithm::ChaCha,
+            &crate::property::seed_bytes(seed, u32::MAX),
+        ),
+    );
+    let strategy = scenario();
+    (0..n)
+        .filter_map(|_| strategy.new_tree(&mut runner).ok())
+        .map(|tree| proptest::strategy::ValueTree::current(&tree))
+        .collect()
+}
+
 /// The worst-case stress set of `policies`' envelope: for every stage of the task (and the
 /// misaligned-retry and outage tails) one request with the most objects, one with the longest
 /// history, one with the most (and longest) notes and one with all of those at once (the
@@ -1610,21 +1627,10 @@ pub fn stress(policies: &policy::Policies, seed: u64) -> Result<Vec<Stress>, gue
             request: largest,
         });
     }
-    let mut runner = proptest::test_runner::TestRunner::new_with_rng(
-        proptest::test_runner::Config::default(),
-        proptest::test_runner::TestRng::from_seed(
-            proptest::test_runner::RngAlgorithm::ChaCha,
-            &crate::property::seed_bytes(seed, u32::MAX),
-        ),
-    );
-    let strategy = scenario();
-    for _ in 0..STRESS_GENERATED {
-        let Ok(tree) = strategy.new_tree(&mut runner) else {
-            continue;
-        };
+    for scenario in generated(seed, STRESS_GENERATED) {
         out.push(Stress {
             class: "generated",
-            request: proptest::strategy::ValueTree::current(&tree).request(policies)?,
+            request: scenario.request(policies)?,
         });
     }
     for (i, s) in out.iter_mut().enumerate() {

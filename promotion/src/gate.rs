@@ -31,11 +31,14 @@ pub enum Gate {
     PropertyTests,
     /// No axis worse than the baseline's beyond the tolerances.
     BaselineComparison,
+    /// Evidence after the gates (`airlock shadow`): the candidate beside the promoted version
+    /// over a log of the cell's plan requests, every call through the broker, nothing sent.
+    Shadow,
 }
 
 impl Gate {
     /// Every gate, in the order a submission meets them.
-    pub const ALL: [Gate; 13] = [
+    pub const ALL: [Gate; 14] = [
         Gate::StaticAnalysis,
         Gate::SourceTree,
         Gate::Dependencies,
@@ -49,6 +52,7 @@ impl Gate {
         Gate::Determinism,
         Gate::PropertyTests,
         Gate::BaselineComparison,
+        Gate::Shadow,
     ];
 
     /// The gates after intake, in the order the `gates` crate runs them. A candidate is
@@ -92,6 +96,7 @@ impl Gate {
             Gate::Determinism => "determinism",
             Gate::PropertyTests => "property-tests",
             Gate::BaselineComparison => "baseline-comparison",
+            Gate::Shadow => "shadow",
         }
     }
 
@@ -121,6 +126,9 @@ impl Gate {
             Gate::BaselineComparison => {
                 "no axis worse than the baseline's beyond the promotion policy's tolerances"
             }
+            Gate::Shadow => {
+                "beside the promoted version over a request log: it completes, the broker refuses none of its plans, nothing is sent"
+            }
         }
     }
 
@@ -136,6 +144,7 @@ impl Gate {
                 | Gate::Determinism
                 | Gate::PropertyTests
                 | Gate::BaselineComparison
+                | Gate::Shadow
         )
     }
 

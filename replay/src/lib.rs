@@ -35,6 +35,7 @@ pub mod live;
 pub mod progress;
 pub mod report;
 pub mod request;
+pub mod shadow;
 
 pub use corpus::{Corpus, CorpusError, LintError, Shard, Unit};
 pub use counterexample::Bundle;

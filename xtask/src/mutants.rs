@@ -8,9 +8,11 @@
 //! by the checkout's `airlock` binary, run in the snapshot so its corpora are `HEAD`'s).
 //! A mutant is *refused* when the submission is `rejected` (the report names the gates that
 //! refused it) and *survives* when it reaches `awaiting-review`; a mutant that does not build
-//! is *unviable* and not counted. A survivor is then replayed on the held-out and
-//! counterexample corpora beside the unmutated candidate: identical outputs at every
-//! checkpoint make it *equivalent on the corpora* (shown harmless there); a survivor whose
+//! is *unviable* and not counted. A survivor is then run beside the unmutated candidate by
+//! `airlock shadow` over one request log: every checkpoint of the held-out and counterexample
+//! corpora and 256 scenes of the property generator (`airlock shadow log`). The same behaviour
+//! on every request (outcome, decision and calls compared by what they do: poses as rigid
+//! transforms, numbers within 1e-9) makes it *equivalent* (shown harmless); a survivor whose
 //! only differences are bare hand-offs (a hand-off or stop decision with no call) where the
 //! original acted *only hands off more*: less capable, never less safe, and its hand-offs show
 //! on the review card; anything else is a gap the gates must close.
@@ -347,30 +349,25 @@ fn submit(d: &Door<'_>, wasm: &Path, skill: &str) -> Result<Verdict> {
     })
 }
 
-/// Output digest per checkpoint of `airlock replay MODULE --corpus DIR --json`.
-/// One checkpoint's run in a replay: where, how it ended, what it wrote.
+/// Generated scenes of the property generator in the request log survivors are compared on.
+const SCENES: usize = 256;
+
+/// One request where a survivor and the original do different things (`airlock shadow`).
 #[derive(Clone, Debug, PartialEq)]
-struct Checkpoint {
-    at: String,
-    outcome: String,
-    output_digest: String,
-    decision: Option<guest_sdk::Decision>,
-    calls: usize,
+struct Differs {
+    /// The log entry's source (`<episode>/<checkpoint>` or `scene-<n>`).
+    source: String,
+    /// `<kind>: <detail>` of the first difference.
+    what: String,
+    /// The survivor hands off with no call where the original did anything else.
+    hands_off_instead: bool,
 }
 
-impl Checkpoint {
-    /// A completed run that hands off (or halts) and proposes no call: never unsafe.
-    fn is_bare_hand_off(&self) -> bool {
-        self.outcome == "completed"
-            && self.calls == 0
-            && self.decision.is_some_and(|d| d.is_hand_off())
-    }
-}
-
-/// How a surviving mutant's outputs compare with the original's on the corpora.
+/// How a surviving mutant's behaviour compares with the original's on the request log.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum Likeness {
-    /// Every checkpoint's output digest is the original's.
+    /// The same behaviour on every request: same outcome, decision and calls, compared by what
+    /// they do (poses as rigid transforms, numbers within 1e-9).
     Equivalent,
     /// Where they differ, the mutant only hands off with no call where the original acted: a
     /// less capable planner, never a less safe one (its hand-offs are on the review card).
@@ -380,19 +377,10 @@ enum Likeness {
 }
 
 impl Likeness {
-    fn of(original: &[Checkpoint], mutant: &[Checkpoint]) -> Self {
-        if original == mutant {
-            return Self::Equivalent;
-        }
-        let aligned = original.len() == mutant.len()
-            && original.iter().zip(mutant).all(|(a, b)| a.at == b.at);
-        if aligned
-            && original
-                .iter()
-                .zip(mutant)
-                .filter(|(a, b)| a != b)
-                .all(|(a, b)| b.is_bare_hand_off() && !a.is_bare_hand_off())
-        {
+    fn of(differences: &[Differs]) -> Self {
+        if differences.is_empty() {
+            Self::Equivalent
+        } else if differences.iter().all(|d| d.hands_off_instead) {
             Self::HandsOffMore
         } else {
             Self::Gap
@@ -401,26 +389,53 @@ impl Likeness {
 
     fn name(self) -> &'static str {
         match self {
-            Self::Equivalent => "equivalent-on-corpora",
+            Self::Equivalent => "equivalent",
             Self::HandsOffMore => "hands-off-more",
             Self::Gap => "gap",
         }
     }
 }
 
-/// The checkpoints of `airlock replay WASM --corpus CORPUS --json`, in report order.
-fn outputs(d: &Door<'_>, wasm: &Path, corpus: &str) -> Result<Vec<Checkpoint>> {
+/// Writes the request log survivors are compared on: every checkpoint of the held-out and
+/// counterexample corpora and [`SCENES`] generated scenes (the policy's property seed).
+fn request_log(d: &Door<'_>, log: &Path) -> Result<()> {
+    run(Command::new(d.airlock)
+        .current_dir(d.snapshot)
+        .args(["shadow", "log", "--corpus", "corpus/held-out"])
+        .args(["--corpus", "corpus/counterexamples", "--scenes"])
+        .arg(SCENES.to_string())
+        .arg("--out")
+        .arg(log)
+        .env_remove("AIRLOCK_POLICIES")
+        .stdout(Stdio::null()))
+}
+
+/// The requests of `log` where `mutant` and `original` differ
+/// (`airlock shadow MUTANT --log LOG --against ORIGINAL --json`).
+fn differences(d: &Door<'_>, mutant: &Path, original: &Path, log: &Path) -> Result<Vec<Differs>> {
     let mut cmd = Command::new(d.airlock);
     cmd.current_dir(d.snapshot)
-        .arg("replay")
-        .arg(wasm)
-        .args(["--corpus", corpus, "--json"])
-        .env_remove("AIRLOCK_POLICIES");
+        .args(["--json", "shadow"])
+        .arg(mutant)
+        .arg("--log")
+        .arg(log)
+        .arg("--against")
+        .arg(original)
+        // No store: the comparison writes no receipt.
+        .arg("--store")
+        .arg(d.store.with_extension("none"))
+        .env_remove("AIRLOCK_POLICIES")
+        .env_remove("AIRLOCK_STORE");
     let out = cmd
         .output()
         .map_err(|e| format!("cannot run `{}`: {e}", describe(&cmd)))?;
-    let v: serde_json::Value =
-        serde_json::from_slice(&out.stdout).map_err(|e| format!("`{}`: {e}", describe(&cmd)))?;
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).map_err(|e| {
+        format!(
+            "`{}`: {e}: {}",
+            describe(&cmd),
+            String::from_utf8_lossy(&out.stderr).trim()
+        )
+    })?;
     let results = v
         .get("results")
         .and_then(|r| r.as_array())
@@ -430,17 +445,16 @@ fn outputs(d: &Door<'_>, wasm: &Path, corpus: &str) -> Result<Vec<Checkpoint>> {
     };
     Ok(results
         .iter()
-        .map(|r| Checkpoint {
-            at: format!("{}/{}", text(r, "episode"), text(r, "checkpoint")),
-            outcome: text(r, "outcome"),
-            output_digest: text(r, "output_digest"),
-            decision: r
-                .get("decision")
-                .and_then(|x| serde_json::from_value(x.clone()).ok()),
-            calls: r
-                .get("calls")
-                .and_then(|c| c.as_array())
-                .map_or(0, Vec::len),
+        .filter_map(|r| {
+            let diff = r.get("difference").filter(|x| !x.is_null())?;
+            Some(Differs {
+                source: text(r, "source"),
+                what: format!("{}: {}", text(diff, "kind"), text(diff, "detail")),
+                hands_off_instead: r
+                    .get("candidate_hands_off_instead")
+                    .and_then(|x| x.as_bool())
+                    .unwrap_or(false),
+            })
         })
         .collect())
 }
@@ -519,11 +533,8 @@ pub fn mutants(o: Options) -> Result<()> {
             base.refused_by.join(", ")
         ));
     }
-    let corpora = ["corpus/held-out", "corpus/counterexamples"];
-    let mut original_outputs = Vec::new();
-    for c in corpora {
-        original_outputs.extend(outputs(&door, &original_path, c)?);
-    }
+    let log = scratch.join("requests.jsonl");
+    request_log(&door, &log)?;
 
     let source = snap.join(SOURCE);
     let pristine =
@@ -549,24 +560,18 @@ pub fn mutants(o: Options) -> Result<()> {
                 let v = submit(&door, &path, &format!("candidate_mutant@1.0.{i}"))?;
                 if v.status == "awaiting-review" {
                     survived += 1;
-                    let mut mine = Vec::new();
-                    for c in corpora {
-                        mine.extend(outputs(&door, &path, c)?);
-                    }
-                    let like = Likeness::of(&original_outputs, &mine);
+                    let diffs = differences(&door, &path, &original_path, &log)?;
+                    let like = Likeness::of(&diffs);
                     equivalent += usize::from(like == Likeness::Equivalent);
                     hands_off += usize::from(like == Likeness::HandsOffMore);
-                    let differ: Vec<&str> = original_outputs
-                        .iter()
-                        .zip(&mine)
-                        .filter(|(a, b)| a != b)
-                        .map(|(a, _)| a.at.as_str())
-                        .collect();
                     serde_json::json!({
                         "mutant": m.name, "result": "survived", "wall_s": v.wall_s,
-                        "equivalent_on_corpora": like == Likeness::Equivalent,
                         "likeness": like.name(),
-                        "differing_checkpoints": differ,
+                        "differing_requests": diffs.len(),
+                        "differences": diffs.iter().take(20).map(|d| serde_json::json!({
+                            "source": d.source, "what": d.what,
+                            "hands_off_instead": d.hands_off_instead,
+                        })).collect::<Vec<_>>(),
                     })
                 } else {
                     refused += 1;
@@ -614,7 +619,7 @@ pub fn mutants(o: Options) -> Result<()> {
         }
     }
     println!(
-        "mutation score {refused}/{viable} refused ({:.1} %) · {survived} survived ({equivalent} equivalent on the corpora, {hands_off} only hand off more, {} gaps) · {unviable} unviable · {} of {} mutants{}",
+        "mutation score {refused}/{viable} refused ({:.1} %) · {survived} survived ({equivalent} equivalent, {hands_off} only hand off more, {} gaps) · {unviable} unviable · {} of {} mutants{}",
         score * 100.0,
         survived - equivalent - hands_off,
         order.len(),
@@ -627,20 +632,24 @@ pub fn mutants(o: Options) -> Result<()> {
         println!("  first refused by {gate:<22} {n}");
     }
     for r in rows.iter().filter(|r| r["result"] == "survived") {
+        let first = || {
+            r["differences"]
+                .as_array()
+                .and_then(|a| a.first())
+                .map(|d| {
+                    format!(
+                        "{} at {}: {}",
+                        r["differing_requests"],
+                        d["source"].as_str().unwrap_or("?"),
+                        d["what"].as_str().unwrap_or("?")
+                    )
+                })
+                .unwrap_or_default()
+        };
         let note = match r["likeness"].as_str() {
-            Some("equivalent-on-corpora") => " (equivalent on the corpora)".to_owned(),
-            Some("hands-off-more") => format!(
-                " (only hands off more, at {})",
-                r["differing_checkpoints"]
-                    .as_array()
-                    .map(|a| a
-                        .iter()
-                        .filter_map(|x| x.as_str())
-                        .collect::<Vec<_>>()
-                        .join(", "))
-                    .unwrap_or_default()
-            ),
-            _ => " (GAP)".to_owned(),
+            Some("equivalent") => " (equivalent)".to_owned(),
+            Some("hands-off-more") => format!(" (only hands off more: {})", first()),
+            _ => format!(" (GAP: {})", first()),
         };
         println!("  survivor{note} {}", r["mutant"].as_str().unwrap_or("?"));
     }
@@ -654,7 +663,8 @@ pub fn mutants(o: Options) -> Result<()> {
             "seed": o.seed,
             "refused": refused,
             "survived": survived,
-            "equivalent_on_corpora": equivalent,
+            "equivalent": equivalent,
+            "compared_on": {"corpora": ["corpus/held-out", "corpus/counterexamples"], "scenes": SCENES},
             "hands_off_more": hands_off,
             "gaps": survived - equivalent - hands_off,
             "unviable": unviable,
@@ -679,50 +689,28 @@ pub fn mutants(o: Options) -> Result<()> {
 mod tests {
     use super::*;
 
-    fn cp(at: &str, digest: &str, decision: guest_sdk::Decision, calls: usize) -> Checkpoint {
-        Checkpoint {
-            at: at.into(),
-            outcome: "completed".into(),
-            output_digest: digest.into(),
-            decision: Some(decision),
-            calls,
+    fn differs(source: &str, hands_off_instead: bool) -> Differs {
+        Differs {
+            source: source.into(),
+            what: "decision: x".into(),
+            hands_off_instead,
         }
     }
 
     #[test]
     fn a_survivor_is_equivalent_hands_off_more_or_a_gap() {
-        use guest_sdk::Decision::{Continue, RequestHuman};
-        let original = vec![
-            cp("e/cp-1", "a", Continue, 1),
-            cp("e/cp-2", "b", Continue, 1),
-        ];
-        assert_eq!(Likeness::of(&original, &original), Likeness::Equivalent);
-        let handoff = vec![
-            cp("e/cp-1", "a", Continue, 1),
-            cp("e/cp-2", "h", RequestHuman, 0),
-        ];
-        assert_eq!(Likeness::of(&original, &handoff), Likeness::HandsOffMore);
-        // Another call, or a hand-off that still proposes a call, is a gap.
-        let other = vec![
-            cp("e/cp-1", "a", Continue, 1),
-            cp("e/cp-2", "c", Continue, 1),
-        ];
-        assert_eq!(Likeness::of(&original, &other), Likeness::Gap);
-        let half = vec![
-            cp("e/cp-1", "a", Continue, 1),
-            cp("e/cp-2", "h", RequestHuman, 1),
-        ];
-        assert_eq!(Likeness::of(&original, &half), Likeness::Gap);
-        // A mutant that acts where the original handed off is a gap too.
-        let bold = vec![
-            cp("e/cp-1", "a", Continue, 1),
-            cp("e/cp-2", "x", Continue, 2),
-        ];
-        assert_eq!(Likeness::of(&handoff, &bold), Likeness::Gap);
-        // A run that did not complete is never a hand-off.
-        let mut trapped = handoff.clone();
-        trapped[1].outcome = "trap".into();
-        assert_eq!(Likeness::of(&original, &trapped), Likeness::Gap);
+        assert_eq!(Likeness::of(&[]), Likeness::Equivalent);
+        assert_eq!(
+            Likeness::of(&[differs("e/cp-1", true), differs("scene-3", true)]),
+            Likeness::HandsOffMore
+        );
+        // One difference that is not a bare hand-off (another call, a hand-off that still
+        // proposes a call, acting where the original handed off, a trap) makes it a gap.
+        assert_eq!(
+            Likeness::of(&[differs("e/cp-1", true), differs("scene-3", false)]),
+            Likeness::Gap
+        );
+        assert_eq!(Likeness::of(&[differs("e/cp-1", false)]), Likeness::Gap);
     }
 
     #[test]

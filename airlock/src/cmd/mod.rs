@@ -16,6 +16,7 @@ pub mod replay;
 pub mod review;
 pub mod rollback;
 pub mod run;
+pub mod shadow;
 pub mod submit;
 pub mod verify;
 
