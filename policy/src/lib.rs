@@ -26,6 +26,7 @@ mod cell;
 mod envelope;
 mod error;
 mod promotion;
+mod recovery;
 mod registry;
 mod runner;
 mod vocabulary;
@@ -39,6 +40,10 @@ pub use cell::{
 pub use envelope::{Envelope, EnvelopeViolation, OUTSIDE_ENVELOPE, RequestShape};
 pub use error::PolicyError;
 pub use promotion::{ComparisonTolerances, PromotionPolicy, PropertyPolicy, ResourcePolicy};
+pub use recovery::{
+    BrokerOutcome, CallsClass, Condition, DeriveRule, EventSource, EventSpec, FamilySpec, Guard,
+    REQUIRED_NO_RETRY, RecoveryPolicy, StateSpec, TransitionSpec, safety_kind_name,
+};
 pub use registry::{ArgType, ArgumentSpec, Registry, SideEffect, SkillSpec};
 pub use runner::{Imports, RunLimits, RunnerPolicy};
 pub use vocabulary::{
@@ -47,16 +52,17 @@ pub use vocabulary::{
 };
 
 /// The policy file names, in the order they are read.
-pub const FILES: [&str; 6] = [
+pub const FILES: [&str; 7] = [
     "registry.toml",
     "cell.toml",
     "runner.toml",
     "authority.toml",
     "promotion.toml",
     "envelope.toml",
+    "recovery.toml",
 ];
 
-const BUILTIN: [(&str, &str); 6] = [
+const BUILTIN: [(&str, &str); 7] = [
     (
         "registry.toml",
         include_str!("../../policies/registry.toml"),
@@ -75,6 +81,10 @@ const BUILTIN: [(&str, &str); 6] = [
         "envelope.toml",
         include_str!("../../policies/envelope.toml"),
     ),
+    (
+        "recovery.toml",
+        include_str!("../../policies/recovery.toml"),
+    ),
 ];
 
 /// A validated policy set.
@@ -92,6 +102,9 @@ pub struct Policies {
     pub promotion: PromotionPolicy,
     /// What one plan request to the cell may hold (refused beyond it before any run).
     pub envelope: Envelope,
+    /// The recovery state machine (design text §8): states, events, transitions, guards and
+    /// failure families.
+    pub recovery: RecoveryPolicy,
     /// Where the policies came from (`builtin` or the directory given).
     pub origin: String,
     /// `sha256:` over the file names and contents, in [`FILES`] order.
@@ -153,6 +166,18 @@ impl Policies {
             runner.limits.request_bytes,
             &skill_ids,
         )?;
+        let skill_names: Vec<&str> = registry.skills.iter().map(|s| s.name.as_str()).collect();
+        let branch_families: Vec<&str> = registry
+            .recoveries
+            .iter()
+            .map(|r| r.failure_family.as_str())
+            .collect();
+        let recovery = recovery::parse(
+            &file("recovery.toml"),
+            text("recovery.toml")?,
+            &skill_names,
+            &branch_families,
+        )?;
         let mut h = Sha256::new();
         for name in FILES {
             let t = text(name)?;
@@ -168,6 +193,7 @@ impl Policies {
             authority,
             promotion,
             envelope,
+            recovery,
             origin: origin.to_owned(),
             digest: format!("sha256:{}", hex::encode(h.finalize())),
         })
@@ -388,5 +414,251 @@ mod tests {
             .replace("\"sched_yield\",", "\"sched_yield\",\n  \"sock_accept\",");
         let e = builtin_with("runner.toml", &text).unwrap_err().to_string();
         assert!(e.contains("sock_accept"), "{e}");
+    }
+}
+
+#[cfg(test)]
+mod recovery_tests {
+    use super::*;
+
+    const TEXT: &str = include_str!("../../policies/recovery.toml");
+
+    fn with(text: &str) -> Result<Policies, PolicyError> {
+        let mut sources: Vec<(&str, String)> = BUILTIN.map(|(n, t)| (n, t.to_owned())).to_vec();
+        for s in &mut sources {
+            if s.0 == "recovery.toml" {
+                s.1 = text.to_owned();
+            }
+        }
+        Policies::from_sources("test", &sources)
+    }
+
+    /// The error for `text`, which must name recovery.toml and the 1-based `line`.
+    fn refused_at(text: &str, line: usize) -> String {
+        let e = with(text).unwrap_err();
+        let msg = e.to_string();
+        assert_eq!(e.file(), "test/recovery.toml", "{msg}");
+        assert_eq!(e.line(), Some(line), "{msg}");
+        assert!(!msg.contains('\n'), "{msg}");
+        msg
+    }
+
+    /// 1-based line of the first line of `text` containing `needle` at or after line `from`.
+    fn line_of_text(text: &str, needle: &str, from: usize) -> usize {
+        text.lines()
+            .enumerate()
+            .skip(from.saturating_sub(1))
+            .find(|(_, l)| l.contains(needle))
+            .map(|(i, _)| i + 1)
+            .unwrap()
+    }
+
+    #[test]
+    fn builtin_machine_is_read() {
+        let p = Policies::builtin().unwrap();
+        let r = &p.recovery;
+        assert_eq!(r.version, "1.0.0");
+        assert_eq!(r.initial, "RECEIVED");
+        let names: Vec<&str> = r.states.iter().map(|s| s.name.as_str()).collect();
+        for s in [
+            "RECEIVED",
+            "PLANNED",
+            "PROJECTED",
+            "EXECUTING",
+            "EVALUATING",
+            "NEEDS_CLARIFICATION",
+            "REJECTED",
+            "REOBSERVE",
+            "INFEASIBLE",
+            "AWAITING_APPROVAL",
+            "SAFE_STOP",
+            "RETREATING",
+            "HOLD_SAFE",
+            "HUMAN_REVIEW",
+            "NEXT_SKILL",
+            "COMPLETE",
+        ] {
+            assert!(names.contains(&s), "{s}");
+        }
+        let no_retry: Vec<&str> = r.no_automatic_retry().collect();
+        for f in REQUIRED_NO_RETRY {
+            assert!(no_retry.contains(&f), "{f}");
+            assert!(r.forbids_automatic_retry(f));
+        }
+        assert!(!r.forbids_automatic_retry("recoverable_alignment"));
+        // A task may ask for fewer attempts, never more.
+        assert_eq!(r.budget("recoverable_alignment", 5), 2);
+        assert_eq!(r.budget("recoverable_alignment", 1), 1);
+        assert_eq!(r.budget("undeclared", 3), 3);
+        use guest_sdk::Decision;
+        assert_eq!(
+            r.classify(Decision::Retreat, &["retreat_to_precontact"])
+                .unwrap()
+                .name,
+            "retreat"
+        );
+        // A "retreat" that inserts is an act, whatever it is called.
+        assert_eq!(
+            r.classify(Decision::Retreat, &["retreat_to_precontact", "insert_part"])
+                .unwrap()
+                .name,
+            "act"
+        );
+        assert_eq!(
+            r.classify(Decision::Stop, &["transport"]).unwrap().name,
+            "act"
+        );
+        assert_eq!(r.classify(Decision::Stop, &[]).unwrap().name, "stop");
+        assert_eq!(r.classify(Decision::Continue, &[]).unwrap().name, "observe");
+        // The digest covers recovery.toml.
+        let changed = with(&TEXT.replace("max_attempts = 2", "max_attempts = 3")).unwrap();
+        assert_ne!(changed.digest, p.digest);
+    }
+
+    #[test]
+    fn unknown_state_in_a_transition_is_refused_with_line() {
+        let text = TEXT.replacen(
+            "from = \"EVALUATING\"\nevent = \"retreat\"",
+            "from = \"EVALUATNG\"\nevent = \"retreat\"",
+            1,
+        );
+        let line = line_of_text(&text, "EVALUATNG", 1);
+        let msg = refused_at(&text, line);
+        assert!(msg.contains("from") && msg.contains("`EVALUATNG`"), "{msg}");
+    }
+
+    #[test]
+    fn unknown_event_in_a_transition_is_refused() {
+        let text = TEXT.replacen("event = \"hand_off\"", "event = \"hand_of\"", 1);
+        let line = line_of_text(&text, "hand_of\"", 1);
+        let msg = refused_at(&text, line);
+        assert!(msg.contains("`hand_of` is not a declared event"), "{msg}");
+    }
+
+    #[test]
+    fn a_guard_naming_an_unknown_family_is_refused() {
+        let text = TEXT.replacen(
+            "families = [\"recoverable_alignment\"]",
+            "families = [\"recoverable_alignmnet\"]",
+            1,
+        );
+        let line = line_of_text(&text, "recoverable_alignmnet", 1);
+        let msg = refused_at(&text, line);
+        assert!(
+            msg.contains("`recoverable_alignmnet` is not a declared family"),
+            "{msg}"
+        );
+        // And an unknown guard is a parse error on its line.
+        let text = TEXT.replacen("\"not_repeating\"]", "\"not_looping\"]", 1);
+        let e = with(&text).unwrap_err();
+        assert_eq!(e.line(), Some(line_of_text(&text, "not_looping", 1)), "{e}");
+    }
+
+    #[test]
+    fn an_unreachable_state_is_refused() {
+        // AWAITING_APPROVAL is reached only through the broker's approval event.
+        let text = TEXT.replace(
+            "[[transition]]\nfrom = \"PROJECTED\"\nevent = \"approval_required\"\nto = \"AWAITING_APPROVAL\"\n",
+            "",
+        );
+        assert_ne!(text, TEXT);
+        let line = line_of_text(&text, "name = \"AWAITING_APPROVAL\"", 1);
+        let msg = refused_at(&text, line);
+        assert!(msg.contains("`AWAITING_APPROVAL` is unreachable"), "{msg}");
+    }
+
+    #[test]
+    fn the_planner_cannot_clear_safe_stop() {
+        // A planner transition out of SAFE_STOP into a state that is not hold.
+        let text = format!(
+            "{TEXT}\n[[transition]]\nfrom = \"SAFE_STOP\"\nevent = \"observe\"\nto = \"PLANNED\"\n"
+        );
+        let line = text.lines().count();
+        let msg = refused_at(&text, line);
+        assert!(msg.contains("cannot leave hold state `SAFE_STOP`"), "{msg}");
+        // Nor by making SAFE_STOP a state that is not hold.
+        let text = TEXT.replacen(
+            "only a named human on site clears it\"\nhold = true",
+            "only a named human on site clears it\"",
+            1,
+        );
+        assert_ne!(text, TEXT);
+        assert!(with(&text).unwrap_err().to_string().contains("SAFE_STOP"));
+        // Nor by a cell event that leaves it.
+        let text = format!(
+            "{TEXT}\n[[transition]]\nfrom = \"SAFE_STOP\"\nevent = \"skill_complete\"\nto = \"EVALUATING\"\n"
+        );
+        let msg = with(&text).unwrap_err().to_string();
+        assert!(msg.contains("only a named human's event"), "{msg}");
+    }
+
+    #[test]
+    fn a_physical_transition_without_every_guard_is_refused() {
+        let text = TEXT.replacen(
+            "guards = [\"no_stop\", \"automatic_retry\", \"budget_remains\", \"not_repeating\"]",
+            "guards = [\"no_stop\", \"automatic_retry\", \"budget_remains\"]",
+            1,
+        );
+        let msg = with(&text).unwrap_err().to_string();
+        assert!(msg.contains("guard `not_repeating`"), "{msg}");
+    }
+
+    #[test]
+    fn the_design_text_no_retry_families_stay_no_retry() {
+        let text = TEXT.replacen(
+            "name = \"identity_conflict\"\ndescription = \"the object handled is not the object the task names\"\nautomatic_retry = false",
+            "name = \"identity_conflict\"\ndescription = \"the object handled is not the object the task names\"\nautomatic_retry = true",
+            1,
+        );
+        assert_ne!(text, TEXT);
+        let line = line_of_text(&text, "name = \"identity_conflict\"", 1) + 2;
+        let msg = refused_at(&text, line);
+        assert!(
+            msg.contains("forbids automatic retry after `identity_conflict`"),
+            "{msg}"
+        );
+        // Dropping the stop kind `e_stop` is refused too.
+        let text = TEXT.replace(
+            "kinds = [\"protective_stop\", \"e_stop\"]",
+            "kinds = [\"protective_stop\"]",
+        );
+        let msg = with(&text).unwrap_err().to_string();
+        assert!(
+            msg.contains("stop.kinds") && msg.contains("e_stop"),
+            "{msg}"
+        );
+    }
+
+    #[test]
+    fn an_unclassified_decision_and_a_late_stop_rule_are_refused() {
+        let text = TEXT.replacen(
+            "decisions = [\"continue\", \"replan\", \"retreat\"]",
+            "decisions = [\"continue\", \"retreat\"]",
+            1,
+        );
+        let msg = with(&text).unwrap_err().to_string();
+        assert!(
+            msg.contains("decision `replan` without physical calls"),
+            "{msg}"
+        );
+        let text = TEXT.replacen(
+            "[[derive]]\nstate = \"SAFE_STOP\"\nwhen = \"uncleared_stop\"\n",
+            "",
+            1,
+        );
+        let msg = with(&text).unwrap_err().to_string();
+        assert!(msg.contains("uncleared_stop"), "{msg}");
+    }
+
+    #[test]
+    fn registry_branch_families_must_be_declared() {
+        let text = TEXT.replacen(
+            "name = \"recoverable_alignment\"",
+            "name = \"alignment\"",
+            1,
+        );
+        let msg = with(&text).unwrap_err().to_string();
+        // Either the branch in registry.toml or the transition's family names it.
+        assert!(msg.contains("recoverable_alignment"), "{msg}");
     }
 }
