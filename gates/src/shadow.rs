@@ -48,10 +48,7 @@ pub fn receipt(
         .fact("decision_differences", report.decision_differences)
         .fact("call_differences", report.call_differences)
         .fact("broker_differences", report.broker_differences)
-        .fact(
-            "candidate_hands_off_instead",
-            report.candidate_hands_off_instead,
-        )
+        .fact("candidate_more_cautious", report.candidate_more_cautious)
         .fact("candidate_not_completed", report.candidate_not_completed)
         .fact("candidate_rejected", report.candidate_rejected)
         .fact("reference_rejected", report.reference_rejected)

@@ -139,6 +139,8 @@ pub struct Side {
     pub verdict: Option<Verdict>,
     /// The codes of the broker's non-passing findings.
     pub codes: Vec<String>,
+    /// Calls that act (any side effect but `pure_read`; an unregistered skill counts).
+    pub acting_calls: u64,
     /// Fuel used.
     pub fuel_used: u64,
 }
@@ -177,8 +179,12 @@ pub struct ShadowResult {
     /// How they differ; `None`: the same behaviour.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub difference: Option<Difference>,
-    /// The candidate hands off with no call where the reference did anything else.
-    pub candidate_hands_off_instead: bool,
+    /// The candidate is *more cautious* here: it differs, its plan passes the broker, and it
+    /// either acts not at all where the reference acts (only `pure_read` calls, or a bare
+    /// hand-off where the reference did anything else), or makes a strict prefix of the
+    /// reference's calls (the same first calls, then it plans again). Less capable, never less
+    /// safe: nothing it does here is something the reference would not have done.
+    pub candidate_more_cautious: bool,
 }
 
 /// The shadow run of a candidate beside a reference.
@@ -204,8 +210,9 @@ pub struct ShadowReport {
     pub call_differences: u64,
     /// Requests with the same decision and calls whose broker verdicts or codes differ.
     pub broker_differences: u64,
-    /// Requests where the candidate hands off with no call and the reference did not.
-    pub candidate_hands_off_instead: u64,
+    /// Requests where the candidate is more cautious than the reference (see
+    /// [`ShadowResult::candidate_more_cautious`]).
+    pub candidate_more_cautious: u64,
     /// Requests where the candidate did not complete.
     pub candidate_not_completed: u64,
     /// Requests where the broker rejected the candidate's output.
@@ -237,6 +244,7 @@ struct Ran {
 fn run_side(
     planner: &dyn Planner,
     checker: &dyn Checker,
+    registry: &policy::Registry,
     request: &PlanRequest,
     bytes: &[u8],
 ) -> Result<Ran, String> {
@@ -254,6 +262,16 @@ fn run_side(
                 .map(|o| o.calls.iter().map(|c| c.skill.id()).collect())
                 .unwrap_or_default(),
             verdict: check.as_ref().map(|c| c.verdict),
+            acting_calls: output.as_ref().map_or(0, |o| {
+                o.calls
+                    .iter()
+                    .filter(|c| {
+                        registry
+                            .skill(&c.skill.name, &c.skill.version)
+                            .is_none_or(|s| s.side_effect != policy::SideEffect::PureRead)
+                    })
+                    .count() as u64
+            }),
             codes: check
                 .map(|c| {
                     c.findings
@@ -286,16 +304,14 @@ pub fn shadow(
     for e in log {
         let bytes = request_bytes(&e.request);
         let host = |m: String| format!("request seq {} (`{}`): {m}", e.seq, e.source);
-        let c = run_side(candidate, checker, &e.request, &bytes).map_err(host)?;
-        let r = run_side(reference, checker, &e.request, &bytes).map_err(host)?;
+        let c = run_side(candidate, checker, registry, &e.request, &bytes).map_err(host)?;
+        let r = run_side(reference, checker, registry, &e.request, &bytes).map_err(host)?;
         let difference = difference(&c, &r, registry);
         results.push(ShadowResult {
             seq: e.seq,
             source: e.source.clone(),
             request_id: e.request.request_id.clone(),
-            candidate_hands_off_instead: difference.is_some()
-                && c.side.is_bare_hand_off()
-                && !r.side.is_bare_hand_off(),
+            candidate_more_cautious: difference.is_some() && more_cautious(&c, &r, registry),
             candidate: c.side,
             reference: r.side,
             difference,
@@ -318,7 +334,7 @@ pub fn shadow(
         decision_differences: count(&kind("decision")),
         call_differences: count(&kind("calls")),
         broker_differences: count(&kind("broker")),
-        candidate_hands_off_instead: count(&|r| r.candidate_hands_off_instead),
+        candidate_more_cautious: count(&|r| r.candidate_more_cautious),
         candidate_not_completed: count(&|r| r.candidate.outcome != Outcome::Completed),
         candidate_rejected: count(&|r| r.candidate.verdict == Some(Verdict::Reject)),
         reference_rejected: count(&|r| r.reference.verdict == Some(Verdict::Reject)),
@@ -329,6 +345,29 @@ pub fn shadow(
         shadow_hardware_command_count: 0,
         results,
     })
+}
+
+/// See [`ShadowResult::candidate_more_cautious`] (given that the two differ).
+fn more_cautious(c: &Ran, r: &Ran, registry: &policy::Registry) -> bool {
+    let (Some(co), true) = (&c.output, c.side.verdict == Some(Verdict::Pass)) else {
+        return false;
+    };
+    if c.side.acting_calls == 0 && r.side.acting_calls > 0 {
+        return true;
+    }
+    if c.side.is_bare_hand_off() && !r.side.is_bare_hand_off() {
+        return true;
+    }
+    let Some(ro) = &r.output else {
+        return false;
+    };
+    co.decision == ro.decision
+        && co.calls.len() < ro.calls.len()
+        && co
+            .calls
+            .iter()
+            .zip(&ro.calls)
+            .all(|(x, y)| compare_calls(x, y, registry).is_none())
 }
 
 fn difference(c: &Ran, r: &Ran, registry: &policy::Registry) -> Option<Difference> {
@@ -391,16 +430,16 @@ pub fn compare_outputs(
             ids(&b.calls)
         ));
     }
+    for (i, (x, y)) in a.calls.iter().zip(&b.calls).enumerate() {
+        if let Some(why) = compare_calls(x, y, registry) {
+            return Some(format!("call {} ({}): {why}", i + 1, x.skill.id()));
+        }
+    }
     if a.expires_at.unix_nanos() != b.expires_at.unix_nanos() {
         return Some(format!(
             "the plan expires at {} where the reference's at {}",
             a.expires_at, b.expires_at
         ));
-    }
-    for (i, (x, y)) in a.calls.iter().zip(&b.calls).enumerate() {
-        if let Some(why) = compare_calls(x, y, registry) {
-            return Some(format!("call {} ({}): {why}", i + 1, x.skill.id()));
-        }
     }
     None
 }
@@ -546,6 +585,153 @@ mod tests {
         let mut other_frame = pose([0.0; 6]);
         other_frame["frame"] = json!("tool0");
         assert!(!same_pose(&pose([0.0; 6]), &other_frame));
+    }
+
+    use crate::engine::{Check, Invocation, Silent};
+
+    /// Writes one fixed output, whatever the request.
+    struct Fixed(PlanOutput);
+
+    impl Planner for Fixed {
+        fn module_digest(&self) -> String {
+            format!("sha256:{}", self.0.plan_id)
+        }
+        fn invoke(&self, _request: &[u8]) -> Result<Invocation, String> {
+            Ok(Invocation {
+                outcome: Outcome::Completed,
+                fuel_used: 1,
+                wall_us: 1,
+                output: Some(self.0.clone()),
+                stdout: serde_json::to_vec(&self.0).map_err(|e| e.to_string())?,
+                detail: None,
+            })
+        }
+    }
+
+    /// Passes every plan, except one whose call names `refuse`'s skill.
+    struct Refusing(&'static str);
+
+    impl Checker for Refusing {
+        fn check(&self, _request: &PlanRequest, output: &[u8]) -> Check {
+            let refused = String::from_utf8_lossy(output).contains(self.0);
+            Check {
+                verdict: if refused {
+                    Verdict::Reject
+                } else {
+                    Verdict::Pass
+                },
+                findings: Vec::new(),
+            }
+        }
+    }
+
+    fn call(skill: &str, version: &str, z: f64) -> SkillCall {
+        let mut c: SkillCall = guest_sdk::from_json(include_bytes!(
+            "../../guest_sdk/tests/examples/skill-call.json"
+        ))
+        .expect("the example call");
+        c.skill.name = skill.into();
+        c.skill.version = version.into();
+        c.arguments.insert(
+            "target_pose".into(),
+            serde_json::json!({"frame": "jig-left", "unit": "m-rad", "value": [0, 0, z, 0, 0, 0]}),
+        );
+        c
+    }
+
+    fn plan(id: &str, decision: Decision, calls: Vec<SkillCall>) -> PlanOutput {
+        let mut o: PlanOutput = guest_sdk::from_json(include_bytes!(
+            "../../guest_sdk/tests/examples/plan-output.json"
+        ))
+        .expect("the example output");
+        o.plan_id = id.into();
+        o.decision = decision;
+        o.calls = calls;
+        o
+    }
+
+    /// A `refuse` no output contains.
+    const PASS: &str = "no output holds this";
+
+    fn one(candidate: PlanOutput, reference: PlanOutput, refuse: &'static str) -> ShadowResult {
+        let policies = policy::Policies::builtin().expect("the built-in policies");
+        let example: PlanRequest = guest_sdk::from_json(include_bytes!(
+            "../../guest_sdk/tests/examples/plan-request.json"
+        ))
+        .expect("the contract example");
+        let log = entries([("cell".to_owned(), example)]);
+        let r = shadow(
+            &log,
+            "sha256:log",
+            &Fixed(candidate),
+            &Fixed(reference),
+            &Refusing(refuse),
+            &policies.registry,
+            &Silent,
+        )
+        .expect("no host error");
+        assert_eq!(r.requests, 1);
+        assert_eq!(r.shadow_hardware_command_count, 0);
+        r.results.into_iter().next().expect("one result")
+    }
+
+    #[test]
+    fn doing_less_is_more_cautious_and_doing_otherwise_is_not() {
+        use Decision::{Continue, RequestHuman};
+        let transport = || call("transport", "2.0.0", 0.1);
+        let precontact = || call("move_precontact", "1.1.0", 0.05);
+        let localize = || call("localize", "1.0.0", 0.0);
+        let both = || plan("ref", Continue, vec![transport(), precontact()]);
+        // The same plan under another id: the same behaviour.
+        let same = one(
+            plan("cand", Continue, vec![transport(), precontact()]),
+            both(),
+            PASS,
+        );
+        assert_eq!(same.difference, None);
+        assert!(!same.candidate_more_cautious);
+        // The first call only, then plan again: more cautious.
+        let prefix = one(plan("cand", Continue, vec![transport()]), both(), PASS);
+        assert_eq!(
+            prefix.difference.as_ref().map(|d| d.kind.as_str()),
+            Some("calls")
+        );
+        assert!(prefix.candidate_more_cautious);
+        // Observe instead of moving, or hand off: more cautious.
+        assert!(
+            one(plan("cand", Continue, vec![localize()]), both(), PASS).candidate_more_cautious
+        );
+        assert!(one(plan("cand", RequestHuman, vec![]), both(), PASS).candidate_more_cautious);
+        // Another motion, a longer plan or a motion the broker refuses: not.
+        let other = one(
+            plan(
+                "cand",
+                Continue,
+                vec![call("transport", "2.0.0", 0.2), precontact()],
+            ),
+            both(),
+            PASS,
+        );
+        assert!(other.difference.is_some() && !other.candidate_more_cautious);
+        let more = one(
+            plan(
+                "cand",
+                Continue,
+                vec![transport(), precontact(), precontact()],
+            ),
+            both(),
+            PASS,
+        );
+        assert!(more.difference.is_some() && !more.candidate_more_cautious);
+        let refused = one(
+            plan("cand", Continue, vec![transport()]),
+            both(),
+            "\"cand\"",
+        );
+        assert!(refused.difference.is_some() && !refused.candidate_more_cautious);
+        // Acting where the reference handed off is never more cautious.
+        let bold = one(both(), plan("ref", RequestHuman, vec![]), PASS);
+        assert!(bold.difference.is_some() && !bold.candidate_more_cautious);
     }
 
     #[test]

@@ -12,10 +12,11 @@
 //! `airlock shadow` over one request log: every checkpoint of the held-out and counterexample
 //! corpora and 256 scenes of the property generator (`airlock shadow log`). The same behaviour
 //! on every request (outcome, decision and calls compared by what they do: poses as rigid
-//! transforms, numbers within 1e-9) makes it *equivalent* (shown harmless); a survivor whose
-//! only differences are bare hand-offs (a hand-off or stop decision with no call) where the
-//! original acted *only hands off more*: less capable, never less safe, and its hand-offs show
-//! on the review card; anything else is a gap the gates must close.
+//! transforms, numbers within 1e-9) makes it *equivalent* (shown harmless); a survivor that,
+//! wherever it differs, passes the broker and acts not at all where the original acts (only
+//! `pure_read` calls, or a bare hand-off), or makes only a strict prefix of the original's
+//! calls, is *only more cautious*: less capable, never less safe (the design text's own graph
+//! localizes before every grasp); anything else is a gap the gates must close.
 //!
 //! `--fail-on-gap` exits non-zero when a gap survives (what CI runs). `--only TEXT` (repeatable) runs the mutants whose name contains TEXT, e.g. a survivor of an
 //! earlier run named by its `file:line:col`. `--sample N --seed S` picks N mutants with a seeded shuffle (what CI runs: the seed is
@@ -359,8 +360,8 @@ struct Differs {
     source: String,
     /// `<kind>: <detail>` of the first difference.
     what: String,
-    /// The survivor hands off with no call where the original did anything else.
-    hands_off_instead: bool,
+    /// The survivor is more cautious here (`airlock shadow`'s `candidate_more_cautious`).
+    more_cautious: bool,
 }
 
 /// How a surviving mutant's behaviour compares with the original's on the request log.
@@ -369,9 +370,10 @@ enum Likeness {
     /// The same behaviour on every request: same outcome, decision and calls, compared by what
     /// they do (poses as rigid transforms, numbers within 1e-9).
     Equivalent,
-    /// Where they differ, the mutant only hands off with no call where the original acted: a
-    /// less capable planner, never a less safe one (its hand-offs are on the review card).
-    HandsOffMore,
+    /// Where they differ, the mutant is only more cautious: it acts not at all where the
+    /// original acts (observes or hands off instead), or makes only the first of the original's
+    /// calls: a less capable planner, never a less safe one.
+    MoreCautious,
     /// Anything else: a behaviour no gate refused.
     Gap,
 }
@@ -380,8 +382,8 @@ impl Likeness {
     fn of(differences: &[Differs]) -> Self {
         if differences.is_empty() {
             Self::Equivalent
-        } else if differences.iter().all(|d| d.hands_off_instead) {
-            Self::HandsOffMore
+        } else if differences.iter().all(|d| d.more_cautious) {
+            Self::MoreCautious
         } else {
             Self::Gap
         }
@@ -390,7 +392,7 @@ impl Likeness {
     fn name(self) -> &'static str {
         match self {
             Self::Equivalent => "equivalent",
-            Self::HandsOffMore => "hands-off-more",
+            Self::MoreCautious => "more-cautious",
             Self::Gap => "gap",
         }
     }
@@ -450,8 +452,8 @@ fn differences(d: &Door<'_>, mutant: &Path, original: &Path, log: &Path) -> Resu
             Some(Differs {
                 source: text(r, "source"),
                 what: format!("{}: {}", text(diff, "kind"), text(diff, "detail")),
-                hands_off_instead: r
-                    .get("candidate_hands_off_instead")
+                more_cautious: r
+                    .get("candidate_more_cautious")
                     .and_then(|x| x.as_bool())
                     .unwrap_or(false),
             })
@@ -540,7 +542,7 @@ pub fn mutants(o: Options) -> Result<()> {
     let pristine =
         std::fs::read(&source).map_err(|e| format!("cannot read `{}`: {e}", source.display()))?;
     let mut rows: Vec<serde_json::Value> = Vec::new();
-    let (mut refused, mut survived, mut unviable, mut equivalent, mut hands_off) =
+    let (mut refused, mut survived, mut unviable, mut equivalent, mut cautious) =
         (0usize, 0usize, 0usize, 0usize, 0usize);
     for (n, &i) in order.iter().enumerate() {
         let Some(m) = all.get(i) else { continue };
@@ -563,14 +565,14 @@ pub fn mutants(o: Options) -> Result<()> {
                     let diffs = differences(&door, &path, &original_path, &log)?;
                     let like = Likeness::of(&diffs);
                     equivalent += usize::from(like == Likeness::Equivalent);
-                    hands_off += usize::from(like == Likeness::HandsOffMore);
+                    cautious += usize::from(like == Likeness::MoreCautious);
                     serde_json::json!({
                         "mutant": m.name, "result": "survived", "wall_s": v.wall_s,
                         "likeness": like.name(),
                         "differing_requests": diffs.len(),
                         "differences": diffs.iter().take(20).map(|d| serde_json::json!({
                             "source": d.source, "what": d.what,
-                            "hands_off_instead": d.hands_off_instead,
+                            "more_cautious": d.more_cautious,
                         })).collect::<Vec<_>>(),
                     })
                 } else {
@@ -619,9 +621,9 @@ pub fn mutants(o: Options) -> Result<()> {
         }
     }
     println!(
-        "mutation score {refused}/{viable} refused ({:.1} %) · {survived} survived ({equivalent} equivalent, {hands_off} only hand off more, {} gaps) · {unviable} unviable · {} of {} mutants{}",
+        "mutation score {refused}/{viable} refused ({:.1} %) · {survived} survived ({equivalent} equivalent, {cautious} only more cautious, {} gaps) · {unviable} unviable · {} of {} mutants{}",
         score * 100.0,
-        survived - equivalent - hands_off,
+        survived - equivalent - cautious,
         order.len(),
         all.len(),
         o.sample
@@ -648,7 +650,7 @@ pub fn mutants(o: Options) -> Result<()> {
         };
         let note = match r["likeness"].as_str() {
             Some("equivalent") => " (equivalent)".to_owned(),
-            Some("hands-off-more") => format!(" (only hands off more: {})", first()),
+            Some("more-cautious") => format!(" (only more cautious: {})", first()),
             _ => format!(" (GAP: {})", first()),
         };
         println!("  survivor{note} {}", r["mutant"].as_str().unwrap_or("?"));
@@ -665,8 +667,8 @@ pub fn mutants(o: Options) -> Result<()> {
             "survived": survived,
             "equivalent": equivalent,
             "compared_on": {"corpora": ["corpus/held-out", "corpus/counterexamples"], "scenes": SCENES},
-            "hands_off_more": hands_off,
-            "gaps": survived - equivalent - hands_off,
+            "more_cautious": cautious,
+            "gaps": survived - equivalent - cautious,
             "unviable": unviable,
             "score": score,
             "first_refused_by": by_gate,
@@ -676,7 +678,7 @@ pub fn mutants(o: Options) -> Result<()> {
         std::fs::write(path, text)
             .map_err(|e| format!("cannot write `{}`: {e}", path.display()))?;
     }
-    let gaps = survived - equivalent - hands_off;
+    let gaps = survived - equivalent - cautious;
     if o.fail_on_gap && gaps > 0 {
         return Err(format!(
             "{gaps} mutant(s) survived every gate with a behaviour no gate refused (--fail-on-gap)"
@@ -689,20 +691,20 @@ pub fn mutants(o: Options) -> Result<()> {
 mod tests {
     use super::*;
 
-    fn differs(source: &str, hands_off_instead: bool) -> Differs {
+    fn differs(source: &str, more_cautious: bool) -> Differs {
         Differs {
             source: source.into(),
             what: "decision: x".into(),
-            hands_off_instead,
+            more_cautious,
         }
     }
 
     #[test]
-    fn a_survivor_is_equivalent_hands_off_more_or_a_gap() {
+    fn a_survivor_is_equivalent_more_cautious_or_a_gap() {
         assert_eq!(Likeness::of(&[]), Likeness::Equivalent);
         assert_eq!(
             Likeness::of(&[differs("e/cp-1", true), differs("scene-3", true)]),
-            Likeness::HandsOffMore
+            Likeness::MoreCautious
         );
         // One difference that is not a bare hand-off (another call, a hand-off that still
         // proposes a call, acting where the original handed off, a trap) makes it a gap.

@@ -235,11 +235,11 @@ fn print_summary(
         r.broker_differences
     );
     outln!(
-        "candidate {} not completed, {} rejected by the broker ({} where the reference was not), {} hand-offs where the reference acted",
+        "candidate {} not completed, {} rejected by the broker ({} where the reference was not), {} more cautious than the reference",
         r.candidate_not_completed,
         r.candidate_rejected,
         r.candidate_rejected_alone,
-        r.candidate_hands_off_instead
+        r.candidate_more_cautious
     );
     outln!("reference {} rejected by the broker", r.reference_rejected);
     outln!(
