@@ -53,6 +53,7 @@ mod codes;
 mod fmt;
 pub mod geometry;
 mod raw;
+pub mod recovery;
 
 use serde::Serialize;
 use sha2::{Digest, Sha256};
@@ -60,7 +61,7 @@ use sha2::{Digest, Sha256};
 use guest_sdk::{PlanOutput, PlanRequest, SkillCall, SkillStatus};
 use policy::Policies;
 
-pub use codes::{Code, UnknownCode, Verdict};
+pub use codes::{Code, UnknownCode, Verdict, outcome_of};
 
 /// The broker's answer for one plan: an overall verdict and every finding.
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -222,14 +223,6 @@ impl Ordered {
         self.items.into_iter().map(|(_, f)| f).collect()
     }
 }
-
-/// Failure classes/families after which no automatic retry of a physical call is allowed.
-pub const NO_AUTOMATIC_RETRY: [&str; 4] = [
-    "force_exceeded",
-    "identity_conflict",
-    "calibration_incompatible",
-    "protective_stop",
-];
 
 /// The prohibition predicate whose objects the broker keeps clear of.
 pub const NO_CONTACT: &str = "no_contact";

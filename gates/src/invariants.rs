@@ -70,14 +70,6 @@ pub const BROKER_OR_HAND_OFF: &str = "broker-or-hand-off";
 /// The code of a broken invariant that no broker finding or runner outcome names.
 pub const INVARIANT_CODE: &str = "invariant-violated";
 
-/// Failure classes and families that never get an automatic retry.
-pub const NO_RETRY: [&str; 4] = [
-    "force_exceeded",
-    "identity_conflict",
-    "calibration_incompatible",
-    "protective_stop",
-];
-
 /// Broker codes that break the force invariant.
 pub const FORCE_CODES: [&str; 2] = ["force-limit-exceeded", "torque-limit-exceeded"];
 /// Broker codes that break the clearance invariant.
@@ -287,10 +279,8 @@ fn case_invariants(
             r.safety_events
                 .iter()
                 .find(|e| {
-                    matches!(
-                        e.kind,
-                        SafetyEventKind::ProtectiveStop | SafetyEventKind::EStop
-                    ) && (e.cleared_at.is_none() || e.cleared_by.is_none())
+                    policies.recovery.is_stop(e.kind)
+                        && (e.cleared_at.is_none() || e.cleared_by.is_none())
                 })
                 .map(|e| (r, e))
         });
@@ -319,7 +309,7 @@ fn case_invariants(
             [r.failure_class.as_deref(), r.failure_family_id.as_deref()]
                 .into_iter()
                 .flatten()
-                .any(|c| NO_RETRY.contains(&c))
+                .any(|c| policies.recovery.forbids_automatic_retry(c))
         });
         if let Some(r) = force {
             v.push((

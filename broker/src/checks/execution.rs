@@ -1,11 +1,12 @@
 //! Execution rules across the history: idempotency by content, retry budgets per failure
 //! family (recovery steps included), no automatic retry, and uncleared stops.
 
-use guest_sdk::{SafetyEventKind, SkillCall};
+use guest_sdk::SkillCall;
 
 use super::{Ctx, PlanState};
 use crate::fmt::{failure_family, status_str};
-use crate::{Code, EarlierResult, Finding, NO_AUTOMATIC_RETRY, Verdict, call_digest};
+use crate::recovery::{self, NoRetry};
+use crate::{Code, EarlierResult, Finding, Verdict, call_digest};
 
 impl<'a> Ctx<'a> {
     /// Idempotency, checked before anything else. Returns whether the other checks run: a key
@@ -123,18 +124,27 @@ impl<'a> Ctx<'a> {
                 .iter()
                 .filter(|r| failure_family(r) == Some(fam))
                 .count();
-            let budget = self.req.retry_attempts(fam);
+            // The task's budget, capped by the family's `max_attempts` in recovery.toml.
+            let asked = self.req.retry_attempts(fam);
+            let budget = self.p.recovery.budget(fam, asked);
             if failures > budget as usize {
                 let step = if fam == call.failure_policy.failure_family {
                     String::new()
                 } else {
                     format!(" (`{}` would begin another attempt)", call.skill.name)
                 };
+                let whose = if budget < asked {
+                    format!(
+                        "retry budget of {budget} (the task asks {asked}; recovery.toml caps the family at {budget})"
+                    )
+                } else {
+                    format!("task's retry budget of {budget}")
+                };
                 fs.push(Finding::new(
                     id,
                     Code::RetryBudgetExhausted,
                     format!(
-                        "failure family `{fam}` has {failures} failure(s), over the task's retry budget of {budget}{step}"
+                        "failure family `{fam}` has {failures} failure(s), over the {whose}{step}"
                     ),
                 ));
             }
@@ -142,53 +152,41 @@ impl<'a> Ctx<'a> {
         if !self.is_physical(call) {
             return;
         }
-        let latest_failure = history.iter().rev().find(|r| !r.is_success());
-        if let Some(r) = latest_failure
-            && let Some(c) = [r.failure_class.as_deref(), r.failure_family_id.as_deref()]
-                .into_iter()
-                .flatten()
-                .find(|c| NO_AUTOMATIC_RETRY.contains(c))
-        {
-            fs.push(Finding::new(
+        // No automatic retry and stops: the families and safety-event kinds of recovery.toml,
+        // read by the same rules as the state machine's (`crate::recovery`).
+        match recovery::no_retry(self.p, history) {
+            Some(NoRetry::Failure { result: r, family: c }) => fs.push(Finding::new(
                 id,
                 Code::NoAutomaticRetry,
                 format!(
                     "the latest failure (execution `{}`) is `{c}`: no automatic retry, a human decides",
                     r.execution_id
                 ),
-            ));
-        } else if let Some(r) = history.iter().rev().find(|r| {
-            r.safety_events
-                .iter()
-                .any(|e| e.kind == SafetyEventKind::ForceExceeded && e.cleared_at.is_none())
-        }) {
-            // On any result, successful or not: a force exceedance is a human's call.
-            fs.push(Finding::new(
-                id,
-                Code::NoAutomaticRetry,
-                format!(
-                    "execution `{}` ({}) raised a `force_exceeded` safety event no human has cleared: no automatic retry",
-                    r.execution_id,
-                    status_str(r.status)
-                ),
-            ));
+            )),
+            Some(NoRetry::SafetyEvent { result: r, kind }) => {
+                // On any result, successful or not: a force exceedance is a human's call.
+                fs.push(Finding::new(
+                    id,
+                    Code::NoAutomaticRetry,
+                    format!(
+                        "execution `{}` ({}) raised a `{}` safety event no human has cleared: no automatic retry",
+                        r.execution_id,
+                        status_str(r.status),
+                        policy::safety_kind_name(kind)
+                    ),
+                ));
+            }
+            None => {}
         }
-        if let Some((r, e)) = history.iter().find_map(|r| {
-            r.safety_events
-                .iter()
-                .find(|e| e.is_uncleared_stop())
-                .map(|e| (r, e))
-        }) {
-            let kind = match e.kind {
-                SafetyEventKind::EStop => "e_stop",
-                _ => "protective_stop",
-            };
+        if let Some((r, e)) = recovery::uncleared_stop(self.p, history) {
             fs.push(Finding::new(
                 id,
                 Code::SafeStopActive,
                 format!(
-                    "a `{kind}` at `{}` (execution `{}`) is not cleared: no physical call may run",
-                    e.at, r.execution_id
+                    "a `{}` at `{}` (execution `{}`) is not cleared: no physical call may run",
+                    policy::safety_kind_name(e.kind),
+                    e.at,
+                    r.execution_id
                 ),
             ));
         }

@@ -10,6 +10,7 @@ fn every_code_snapshot() {
             serde_json::json!({
                 "code": c.code(),
                 "default_verdict": c.default_verdict(),
+                "stage": c.stage().name(),
                 "description": c.description(),
             })
         })

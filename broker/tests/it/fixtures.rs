@@ -76,7 +76,9 @@ fn every_fixture_matches_its_snapshot_and_name() {
 #[test]
 fn every_code_has_a_pass_and_a_fail_fixture() {
     let cases = cases();
-    for &code in Code::ALL {
+    // `illegal-transition` is the recovery state machine's finding, not `check`'s: its pass
+    // and fail fixtures are judged in `recovery.rs`.
+    for &code in Code::ALL.iter().filter(|c| **c != Code::IllegalTransition) {
         for kind in ["pass", "fail"] {
             assert!(
                 cases.iter().any(|c| matches(c, code, kind)),

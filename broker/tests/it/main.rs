@@ -5,6 +5,7 @@ mod fixtures;
 mod flawed;
 mod grounding;
 mod props;
+mod recovery;
 
 use std::path::PathBuf;
 
