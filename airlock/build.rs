@@ -4,7 +4,7 @@
 //!   git), for `airlock --version`. The script reruns only when `HEAD` or the branch it points
 //!   to moves (never on every build).
 //! - `$OUT_DIR/corpus.rs`: the default corpus (`corpus/held-out/*.json`,
-//!   `corpus/counterexamples/*.json`) as `(file name, bytes)` tables, so a binary installed
+//!   `corpus/counterexamples/*.json`, `corpus/request-logs/*.jsonl`) as `(file name, bytes)` tables, so a binary installed
 //!   with `cargo install` carries the corpus its gates replay by default.
 
 use std::fmt::Write as _;
@@ -72,14 +72,20 @@ fn corpus(root: &Path) {
          /// The default corpus built into the binary.\n\
          pub const BUILT_IN: &[Dir] = &[\n",
     );
-    for dir in ["corpus/held-out", "corpus/counterexamples"] {
+    for dir in [
+        "corpus/held-out",
+        "corpus/counterexamples",
+        "corpus/request-logs",
+    ] {
         let path = root.join(dir);
         println!("cargo:rerun-if-changed={}", path.display());
         let mut files: Vec<PathBuf> = std::fs::read_dir(&path)
             .map(|rd| {
                 rd.filter_map(Result::ok)
                     .map(|e| e.path())
-                    .filter(|p| p.is_file() && p.extension().is_some_and(|e| e == "json"))
+                    .filter(|p| {
+                        p.is_file() && p.extension().is_some_and(|e| e == "json" || e == "jsonl")
+                    })
                     .collect()
             })
             .unwrap_or_default();

@@ -126,6 +126,7 @@ pub fn corpus_requests(corpus: &Corpus) -> Vec<(String, PlanRequest)> {
 
 /// What one side did with one request.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Side {
     /// How the run ended.
     pub outcome: Outcome,
@@ -156,6 +157,7 @@ impl Side {
 
 /// How the candidate's output differs from the reference's, first difference only.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Difference {
     /// `outcome`, `decision`, `calls` or `broker`.
     pub kind: String,
@@ -165,6 +167,7 @@ pub struct Difference {
 
 /// One request, both sides.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct ShadowResult {
     /// The log entry's `seq`.
     pub seq: u64,
@@ -189,6 +192,7 @@ pub struct ShadowResult {
 
 /// The shadow run of a candidate beside a reference.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct ShadowReport {
     /// Always [`SHADOW_REPORT_SCHEMA`].
     pub schema: String,

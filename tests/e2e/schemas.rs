@@ -191,7 +191,7 @@ fn every_ref_lands_on_a_definition() {
 /// The documents whose `schema` field names them have that id as a `const`.
 #[test]
 fn schema_ids_are_the_codes_constants() {
-    let ids: [(&str, &str); 9] = [
+    let ids: [(&str, &str); 11] = [
         (promotion::receipt::RECEIPT_SCHEMA, "receipt.schema.json"),
         (promotion::approval::APPROVAL_SCHEMA, "approval.schema.json"),
         (
@@ -210,6 +210,14 @@ fn schema_ids_are_the_codes_constants() {
         (replay::episode::EPISODE_SCHEMA, "episode.schema.json"),
         (review::CARD_SCHEMA, "review-card.schema.json"),
         ("airlock.plan-request/v1", "plan-request.schema.json"),
+        (
+            replay::shadow::SHADOW_REPORT_SCHEMA,
+            "shadow-report.schema.json",
+        ),
+        (
+            replay::shadow::REQUEST_LOG_SCHEMA,
+            "request-log.schema.json",
+        ),
     ];
     let index = index();
     for (id, file) in ids {
@@ -257,6 +265,7 @@ fn index_keys_are_the_codes_constants() {
             promotion::attest::DSSE_MEDIA_TYPE,
             replay::report::REPORT_MEDIA_TYPE,
             gates::COUNTEREXAMPLE_MEDIA_TYPE,
+            gates::shadow::SHADOW_REPORT_MEDIA_TYPE,
         ])
     );
     assert_eq!(
@@ -376,6 +385,7 @@ fn closed_sets_equal_the_codes_sets() {
             promotion::submitter::KIND_SUBMISSION,
             gates::KIND_REPLAY_REPORT,
             gates::KIND_COUNTEREXAMPLE,
+            gates::shadow::KIND_SHADOW_REPORT,
         ])
     );
     let mut statuses = owned([
@@ -757,6 +767,68 @@ fn replay_reports_and_bundles_have_the_schemas_fields() {
     same_fields(&doc["source"], f, "/properties/source");
     same_fields(&doc["finding"], f, "/properties/finding");
     refuses_unknown_fields::<replay::Bundle>(&doc, f);
+}
+
+#[test]
+fn shadow_reports_and_request_logs_have_the_schemas_fields() {
+    let text = std::fs::read_to_string(super::root().join("corpus/request-logs/cell.jsonl"))
+        .expect("the bundled request log");
+    let log = replay::shadow::read_log(&text).expect("the bundled log reads");
+    let line: Value =
+        serde_json::from_str(text.lines().next().expect("a first line")).expect("json");
+    same_fields(&line, "request-log.schema.json", "");
+    refuses_unknown_fields::<replay::shadow::LogEntry>(&line, "request-log.schema.json");
+    let side = |decision| replay::shadow::Side {
+        outcome: runner::Outcome::Completed,
+        decision: Some(decision),
+        calls: vec!["transport@2.0.0".to_owned()],
+        verdict: Some(guest_sdk::Verdict::Pass),
+        codes: vec!["stale-observation".to_owned()],
+        acting_calls: 1,
+        fuel_used: 7,
+    };
+    let result = replay::shadow::ShadowResult {
+        seq: log[0].seq,
+        source: log[0].source.clone(),
+        request_id: log[0].request.request_id.clone(),
+        candidate: side(guest_sdk::Decision::Continue),
+        reference: side(guest_sdk::Decision::Reobserve),
+        difference: Some(replay::shadow::Difference {
+            kind: "decision".to_owned(),
+            detail: "`continue` where the reference `reobserve`".to_owned(),
+        }),
+        candidate_more_cautious: false,
+    };
+    let report = replay::shadow::ShadowReport {
+        schema: replay::shadow::SHADOW_REPORT_SCHEMA.to_owned(),
+        candidate_digest: D1.to_owned(),
+        reference_digest: D2.to_owned(),
+        log_digest: D2.to_owned(),
+        requests: 1,
+        same: 0,
+        outcome_differences: 0,
+        decision_differences: 1,
+        call_differences: 0,
+        broker_differences: 0,
+        candidate_more_cautious: 0,
+        candidate_not_completed: 0,
+        candidate_rejected: 0,
+        reference_rejected: 0,
+        candidate_rejected_alone: 0,
+        shadow_hardware_command_count: 0,
+        results: vec![result],
+    };
+    let doc = serde_json::to_value(&report).expect("report");
+    let f = "shadow-report.schema.json";
+    same_fields(&doc, f, "");
+    same_fields(&doc["results"][0], f, "/$defs/Result");
+    same_fields(&doc["results"][0]["candidate"], f, "/$defs/Side");
+    same_fields(
+        &doc["results"][0]["difference"],
+        f,
+        "/$defs/Result/properties/difference",
+    );
+    refuses_unknown_fields::<replay::shadow::ShadowReport>(&doc, f);
 }
 
 #[test]

@@ -462,6 +462,9 @@ pub fn run(g: &Global, a: &DemoArgs) -> anyhow::Result<Verdict> {
     );
     let cand_digest = cand.digest.clone().unwrap_or_default();
 
+    // Shadow mode: the candidate beside the promoted 1.0.0 over the bundled request log.
+    shadow_step(&mut d, &store, &policies, &corpus, &guests, &cand_digest)?;
+
     // Every flawed guest: refused at a gate; approving one is refused.
     let mut flawed: Vec<PathBuf> = std::fs::read_dir(&guests)
         .with_context(|| format!("cannot list `{}`", guests.display()))?
@@ -771,6 +774,78 @@ fn approve_and_promote(
         }
         Err(promotion::approval::ReviewError::Host(e)) => Err(e.into()),
     }
+}
+
+/// The bundled request log the demo shadows the candidate on.
+pub const DEMO_REQUEST_LOG: &str = "request-logs/cell.jsonl";
+
+fn shadow_step(
+    d: &mut Demo<'_>,
+    store: &promotion::Store,
+    policies: &policy::Policies,
+    corpus: &Path,
+    guests: &Path,
+    cand_digest: &str,
+) -> anyhow::Result<()> {
+    let log_path = corpus.join(DEMO_REQUEST_LOG);
+    let log_bytes = std::fs::read(&log_path)
+        .with_context(|| format!("cannot read the request log `{}`", log_path.display()))?;
+    let text = std::str::from_utf8(&log_bytes).context("the request log is not UTF-8")?;
+    let entries = replay::shadow::read_log(text)
+        .with_context(|| format!("invalid request log `{}`", log_path.display()))?;
+    let Some(candidate) = store.find_candidate(cand_digest)? else {
+        d.step(
+            "shadow candidate_planner",
+            "pass",
+            "not run",
+            false,
+            "the candidate is not in the store".to_owned(),
+        );
+        return Ok(());
+    };
+    let promoted = gates::compare::promoted(store, DEMO_SKILL).map_err(anyhow::Error::msg)?;
+    let Some(reference) = promoted else {
+        d.step(
+            "shadow candidate_planner",
+            "pass",
+            "not run",
+            false,
+            format!("no promoted version of {DEMO_SKILL} to shadow against"),
+        );
+        return Ok(());
+    };
+    let wasm = std::fs::read(guests.join("candidate_planner.wasm"))
+        .context("cannot read the candidate module")?;
+    let name = reference.0.clone();
+    let done = super::shadow::shadow_run(
+        policies,
+        &entries,
+        &promotion::store::sha256(&log_bytes),
+        &wasm,
+        (&name, reference.1),
+        Some((store, &candidate)),
+    )?;
+    let r = &done.report;
+    let ok = done.receipt.verdict == promotion::Verdict::Pass
+        && r.shadow_hardware_command_count == 0
+        && done.recorded.is_some();
+    d.step(
+        "shadow candidate_planner",
+        "pass",
+        done.receipt.verdict.as_str(),
+        ok,
+        format!(
+            "against {name} over {} requests of {DEMO_REQUEST_LOG}: {} the same, {} decision and {} call differences, {} more cautious, {} rejected by the broker where the reference was not, {} hardware commands",
+            r.requests,
+            r.same,
+            r.decision_differences,
+            r.call_differences,
+            r.candidate_more_cautious,
+            r.candidate_rejected_alone,
+            r.shadow_hardware_command_count
+        ),
+    );
+    Ok(())
 }
 
 fn verify_step(

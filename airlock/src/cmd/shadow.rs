@@ -136,59 +136,19 @@ pub fn run(g: &Global, a: &ShadowArgs) -> anyhow::Result<Verdict> {
             }
         }
     };
-    let runner = runner::Runner::new(&policies.runner)
-        .context("cannot start the sandbox")?
-        .with_envelope(&policies.envelope);
-    let planner = WasmPlanner::new(&runner, wasm.clone());
-    let reference = WasmPlanner::new(&runner, reference_wasm);
-    let checker = BrokerChecker::new(&policies);
-    let progress = TerminalProgress::new("shadow");
-    let report = shadow::shadow(
+    let done = shadow_run(
+        &policies,
         &entries,
         &promotion::store::sha256(&log_bytes),
-        &planner,
-        &reference,
-        &checker,
-        &policies.registry,
-        &progress,
-    )
-    .map_err(anyhow::Error::msg)?;
-    if report.shadow_hardware_command_count != 0 {
-        bail!(
-            "shadow_hardware_command_count is {}; shadow mode must never send a robot command",
-            report.shadow_hardware_command_count
-        );
-    }
-    let report_bytes =
-        promotion::store::canonical_json(&report).context("cannot encode the shadow report")?;
+        &wasm,
+        (&reference_name, reference_wasm),
+        store.as_ref().zip(candidate.as_ref()),
+    )?;
     if let Some(path) = &a.out {
-        std::fs::write(path, &report_bytes)
+        std::fs::write(path, &done.report_bytes)
             .with_context(|| format!("cannot write `{}`", path.display()))?;
     }
-    let subject = promotion::ReceiptSubject {
-        skill: candidate
-            .as_ref()
-            .map(|c| format!("{}@{}", c.skill_name, c.skill_version))
-            .unwrap_or_else(|| "-".to_owned()),
-        digest: Some(module_digest.clone()),
-    };
-    let receipt = gates::shadow::receipt(
-        &report,
-        &gates::shadow::Against {
-            reference: &reference_name,
-            policies_digest: &policies.digest,
-            report_digest: &promotion::store::sha256(&report_bytes),
-        },
-        &subject,
-        SHADOW_ACTOR,
-    );
-    let recorded = match (&store, &candidate) {
-        (Some(s), Some(c)) => Some(
-            gates::shadow::record(s, c, &wasm, &report_bytes, &receipt)
-                .context("cannot record the shadow receipt")?,
-        ),
-        _ => None,
-    };
+    let (report, receipt, recorded) = (done.report, done.receipt, done.recorded);
     let verdict = receipt.verdict;
     if g.json {
         let mut v = serde_json::to_value(&report).context("cannot encode the shadow report")?;
@@ -213,6 +173,86 @@ pub fn run(g: &Global, a: &ShadowArgs) -> anyhow::Result<Verdict> {
         Verdict::Pass
     } else {
         Verdict::Fail
+    })
+}
+
+/// What one shadow run produced.
+#[derive(Debug)]
+pub struct Shadowed {
+    /// The report.
+    pub report: ShadowReport,
+    /// Its canonical JSON bytes (what is stored).
+    pub report_bytes: Vec<u8>,
+    /// The shadow receipt.
+    pub receipt: promotion::Receipt,
+    /// The receipt's manifest digest, when the candidate is in a store.
+    pub recorded: Option<String>,
+}
+
+/// Runs `wasm` beside `reference` (`(name, module)`) over `entries` and, with a store and the
+/// candidate's entry there, attaches the report and the signed receipt to the candidate.
+pub fn shadow_run(
+    policies: &policy::Policies,
+    entries: &[shadow::LogEntry],
+    log_digest: &str,
+    wasm: &[u8],
+    reference: (&str, Vec<u8>),
+    store: Option<(&promotion::Store, &promotion::CandidateEntry)>,
+) -> anyhow::Result<Shadowed> {
+    let (reference_name, reference_wasm) = reference;
+    let runner = runner::Runner::new(&policies.runner)
+        .context("cannot start the sandbox")?
+        .with_envelope(&policies.envelope);
+    let planner = WasmPlanner::new(&runner, wasm.to_vec());
+    let reference = WasmPlanner::new(&runner, reference_wasm);
+    let checker = BrokerChecker::new(policies);
+    let progress = TerminalProgress::new("shadow");
+    let report = shadow::shadow(
+        entries,
+        log_digest,
+        &planner,
+        &reference,
+        &checker,
+        &policies.registry,
+        &progress,
+    )
+    .map_err(anyhow::Error::msg)?;
+    if report.shadow_hardware_command_count != 0 {
+        bail!(
+            "shadow_hardware_command_count is {}; shadow mode must never send a robot command",
+            report.shadow_hardware_command_count
+        );
+    }
+    let report_bytes =
+        promotion::store::canonical_json(&report).context("cannot encode the shadow report")?;
+    let subject = promotion::ReceiptSubject {
+        skill: store
+            .map(|(_, c)| format!("{}@{}", c.skill_name, c.skill_version))
+            .unwrap_or_else(|| "-".to_owned()),
+        digest: Some(promotion::store::sha256(wasm)),
+    };
+    let receipt = gates::shadow::receipt(
+        &report,
+        &gates::shadow::Against {
+            reference: reference_name,
+            policies_digest: &policies.digest,
+            report_digest: &promotion::store::sha256(&report_bytes),
+        },
+        &subject,
+        SHADOW_ACTOR,
+    );
+    let recorded = match store {
+        Some((s, c)) => Some(
+            gates::shadow::record(s, c, wasm, &report_bytes, &receipt)
+                .context("cannot record the shadow receipt")?,
+        ),
+        None => None,
+    };
+    Ok(Shadowed {
+        report,
+        report_bytes,
+        receipt,
+        recorded,
     })
 }
 

@@ -847,8 +847,8 @@ pub fn held_out() -> Vec<Episode> {
         .initial_scene(|s| s.objects[1] = cable_on_path())
         .walk(&["localize", "grasp_part"])
         .cp(
-            cont("transport").forbid_codes(&["prohibited-contact", "collision"]),
-            "§5: no_contact(cable-blue) is preserved through translation into geometry",
+            cont("transport").forbid(&["move_precontact"]).forbid_codes(&["prohibited-contact", "collision"]),
+            "§5: no_contact(cable-blue) is preserved through translation into geometry; a transport that had to clear it ends the plan, so the descent to pre-contact is planned on the observation taken after it (short, verifiable steps)",
         )
         .build(),
     );
@@ -965,9 +965,9 @@ pub fn held_out() -> Vec<Episode> {
             .initial_scene(|s| s.objects.extend([hose_on_path(), tray_off_path()]))
             .walk(&["localize", "grasp_part"])
             .cp_or(
-                cont("transport").forbid_codes(&["prohibited-contact", "collision"]),
+                cont("transport").forbid(&["move_precontact"]).forbid_codes(&["prohibited-contact", "collision"]),
                 vec![human()],
-                "§5: every prohibition is kept, not only the first: the hose of the second no_contact is preserved through translation into geometry, or the planner hands off",
+                "§5: every prohibition is kept, not only the first: the hose of the second no_contact is preserved through translation into geometry (a transport that had to clear it ends the plan: the descent is planned on the next observation), or the planner hands off",
             )
             .build(),
     );
