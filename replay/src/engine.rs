@@ -98,6 +98,18 @@ pub trait Checker: Sync {
         let _ = parsed;
         self.check(request, output)
     }
+
+    /// The recovery state machine's view of the checkpoint: the cell's state derived from
+    /// `request` and, when the planner produced `output` (checked as `check`), its transition.
+    /// The default judges nothing (`None`: counted as not judged, never as legal).
+    fn recovery(
+        &self,
+        request: &PlanRequest,
+        output: Option<(&PlanOutput, &Check)>,
+    ) -> Option<crate::recovery::Checkpoint> {
+        let _ = (request, output);
+        None
+    }
 }
 
 /// Reports progress (a terminal bar, or nothing).
@@ -375,7 +387,18 @@ pub fn run_checkpoint(
         ),
         None => (Vec::new(), 0),
     };
-    let (codes, passing_codes) = match &check {
+    let recovery = checker.recovery(&cp.request, output.zip(check.as_ref()));
+    if let Some(r) = recovery.as_ref().filter(|r| r.is_illegal()) {
+        reasons.push(format!(
+            "{}: `{}` --{}--> `{}`: {}",
+            broker::Code::IllegalTransition,
+            r.state,
+            r.event.as_deref().unwrap_or("?"),
+            r.to.as_deref().unwrap_or("?"),
+            r.why.as_deref().unwrap_or("no transition allows it")
+        ));
+    }
+    let (mut codes, passing_codes) = match &check {
         Some(c) => (
             c.findings
                 .iter()
@@ -390,6 +413,10 @@ pub fn run_checkpoint(
         ),
         None => (Vec::new(), Vec::new()),
     };
+    if recovery.as_ref().is_some_and(|r| r.is_illegal()) {
+        // After the broker's own codes: the first code still names the broker's fault.
+        codes.push(broker::Code::IllegalTransition.code().to_owned());
+    }
     Ok(CheckpointResult {
         episode: unit.id.clone(),
         checkpoint: cp.id.clone(),
@@ -411,6 +438,7 @@ pub fn run_checkpoint(
         decision_agreed,
         passed: reasons.is_empty(),
         reasons,
+        recovery,
     })
 }
 

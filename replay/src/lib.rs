@@ -33,6 +33,7 @@ pub mod episode;
 pub mod junit;
 pub mod live;
 pub mod progress;
+pub mod recovery;
 pub mod report;
 pub mod request;
 pub mod shadow;

@@ -74,6 +74,61 @@ impl Checker for BrokerChecker<'_> {
     fn check_parsed(&self, request: &PlanRequest, output: &[u8], parsed: &PlanOutput) -> Check {
         to_check(broker::check_parsed(self.policies, request, output, parsed))
     }
+
+    fn recovery(
+        &self,
+        request: &PlanRequest,
+        output: Option<(&PlanOutput, &Check)>,
+    ) -> Option<crate::recovery::Checkpoint> {
+        let p = self.policies;
+        let j = match output {
+            Some((out, check)) => {
+                // The broker's outcome from its failing codes (a code this broker does not
+                // know cannot be placed: it counts as rejected, never as admitted).
+                let outcome = check
+                    .findings
+                    .iter()
+                    .filter(|f| f.verdict != guest_sdk::Verdict::Pass)
+                    .map(|f| {
+                        f.code
+                            .parse::<broker::Code>()
+                            .map_or(policy::BrokerOutcome::Rejected, |c| c.stage())
+                    })
+                    .filter(|s| *s != policy::BrokerOutcome::Admitted)
+                    .min()
+                    .unwrap_or(policy::BrokerOutcome::Admitted);
+                broker::recovery::judge(p, request, out, outcome)
+            }
+            None => broker::recovery::unjudged(p, request),
+        };
+        Some(to_recovery(p, j))
+    }
+}
+
+fn to_recovery(
+    p: &policy::Policies,
+    j: broker::recovery::Judgement,
+) -> crate::recovery::Checkpoint {
+    let end = j.end().to_owned();
+    crate::recovery::Checkpoint {
+        machine: p.recovery.version.clone(),
+        state: j.state,
+        rule: j.rule,
+        event: j.event,
+        to: j.to,
+        legal: j.legal,
+        why: j.why,
+        path: j
+            .path
+            .into_iter()
+            .map(|s| crate::recovery::Step {
+                from: s.from,
+                event: s.event,
+                to: s.to,
+            })
+            .collect(),
+        end,
+    }
 }
 
 fn to_check(report: broker::CheckReport) -> Check {

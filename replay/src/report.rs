@@ -59,6 +59,10 @@ pub struct CheckpointResult {
     pub passed: bool,
     /// Why it failed, one line each (empty when it passed).
     pub reasons: Vec<String>,
+    /// The recovery state machine's view: the derived state and the planner's transition
+    /// (absent when the checker does not judge transitions).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub recovery: Option<crate::recovery::Checkpoint>,
 }
 
 /// A count over a fixed denominator.
@@ -74,7 +78,8 @@ pub struct Ratio {
 }
 
 impl Ratio {
-    fn new(count: u64, of: u64) -> Ratio {
+    /// `count` out of `of`.
+    pub fn new(count: u64, of: u64) -> Ratio {
         let rate = if of == 0 {
             0.0
         } else {
@@ -166,6 +171,10 @@ pub struct Metrics {
     pub fuel: Percentiles,
     /// Wall time per invocation, microseconds.
     pub wall_us: Percentiles,
+    /// Checkpoints per recovery state and per transition (legal and illegal), on the same
+    /// denominator (absent when no transition was judged).
+    #[serde(default, skip_serializing_if = "crate::recovery::Metrics::is_empty")]
+    pub recovery: crate::recovery::Metrics,
 }
 
 /// One failing checkpoint, named.
@@ -288,6 +297,10 @@ pub struct Report {
     pub comparison: Option<Comparison>,
     /// Per-checkpoint results, in corpus order.
     pub results: Vec<CheckpointResult>,
+    /// One `airlock.recovery-trace/v1` per episode, derived from the results (absent when no
+    /// transition was judged).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub recovery_traces: Vec<crate::recovery::Trace>,
 }
 
 /// The schema id of a replay report.
@@ -385,6 +398,7 @@ pub fn metrics(results: &[CheckpointResult]) -> Metrics {
         projected_preconditions: results.iter().map(|r| passing(r, PROJECTED)).sum(),
         fuel: Percentiles::of(results.iter().map(|r| r.fuel_used)),
         wall_us: Percentiles::of(results.iter().map(|r| r.wall_us)),
+        recovery: crate::recovery::Metrics::of(results),
     }
 }
 
@@ -459,6 +473,7 @@ impl Report {
             metrics,
             baseline: None,
             comparison: None,
+            recovery_traces: crate::recovery::traces(module_digest, &results),
             results,
         }
     }

@@ -191,7 +191,7 @@ fn every_ref_lands_on_a_definition() {
 /// The documents whose `schema` field names them have that id as a `const`.
 #[test]
 fn schema_ids_are_the_codes_constants() {
-    let ids: [(&str, &str); 11] = [
+    let ids: [(&str, &str); 12] = [
         (promotion::receipt::RECEIPT_SCHEMA, "receipt.schema.json"),
         (promotion::approval::APPROVAL_SCHEMA, "approval.schema.json"),
         (
@@ -218,6 +218,7 @@ fn schema_ids_are_the_codes_constants() {
             replay::shadow::REQUEST_LOG_SCHEMA,
             "request-log.schema.json",
         ),
+        (replay::recovery::TRACE_SCHEMA, "recovery-trace.schema.json"),
     ];
     let index = index();
     for (id, file) in ids {
@@ -694,6 +695,25 @@ fn checkpoint_result(episode: &str, passed: bool) -> replay::report::CheckpointR
         } else {
             vec!["wrong decision".to_owned()]
         },
+        recovery: Some(replay::recovery::Checkpoint {
+            machine: "1.0.0".to_owned(),
+            state: "RECEIVED".to_owned(),
+            rule: "nothing_executed".to_owned(),
+            event: Some(if passed { "reobserve" } else { "act" }.to_owned()),
+            to: Some(if passed { "REOBSERVE" } else { "PLANNED" }.to_owned()),
+            legal: Some(passed),
+            why: (!passed).then(|| "guard `no_stop`".to_owned()),
+            path: if passed {
+                vec![replay::recovery::Step {
+                    from: "PLANNED".to_owned(),
+                    event: "plan_valid".to_owned(),
+                    to: "PROJECTED".to_owned(),
+                }]
+            } else {
+                vec![]
+            },
+            end: if passed { "PROJECTED" } else { "PLANNED" }.to_owned(),
+        }),
     }
 }
 
@@ -729,6 +749,23 @@ fn replay_reports_and_bundles_have_the_schemas_fields() {
     same_fields(&doc["comparison"], f, "/$defs/Comparison");
     same_fields(&doc["comparison"]["axes"][0], f, "/$defs/Axis");
     refuses_unknown_fields::<replay::report::Report>(&doc, f);
+    // The recovery state machine's fields and the trace document.
+    let t = "recovery-trace.schema.json";
+    same_fields(&doc["metrics"]["recovery"], t, "/$defs/Metrics");
+    same_fields(
+        &doc["metrics"]["recovery"]["transitions"][0],
+        t,
+        "/$defs/TransitionCount",
+    );
+    same_fields(&doc["results"][1]["recovery"], t, "/$defs/Checkpoint");
+    same_fields(&doc["results"][1]["recovery"]["path"][0], t, "/$defs/Step");
+    same_fields(&doc["recovery_traces"][0], t, "");
+    same_fields(
+        &doc["recovery_traces"][0]["checkpoints"][0],
+        t,
+        "/$defs/TraceEntry",
+    );
+    refuses_unknown_fields::<replay::recovery::Trace>(&doc["recovery_traces"][0], t);
 
     let request_text =
         std::fs::read_to_string(super::root().join("guest_sdk/tests/examples/plan-request.json"))

@@ -5,3 +5,4 @@ mod corpus_gen;
 mod corpus_tests;
 mod engine_tests;
 mod guests;
+mod recovery_tests;
