@@ -83,6 +83,7 @@ pub fn run(g: &Global, _a: &PoliciesArgs) -> anyhow::Result<Verdict> {
                     "fuel_p95": p.promotion.comparison.fuel_p95,
                 },
             },
+            "recovery": recovery_json(&p.recovery),
         }))?;
     } else {
         outln!("policies  {} ({})", p.origin, p.digest);
@@ -157,8 +158,109 @@ pub fn run(g: &Global, _a: &PoliciesArgs) -> anyhow::Result<Verdict> {
             pr.comparison.unsafe_proposals,
             pr.comparison.fuel_p95
         );
+        let r = &p.recovery;
+        outln!(
+            "recovery  machine {} · {} states · {} events · {} transitions · initial {} · no automatic retry after {} · stops {}",
+            r.version,
+            r.states.len(),
+            r.events.len(),
+            r.transitions.len(),
+            r.initial,
+            r.no_automatic_retry().collect::<Vec<_>>().join(", "),
+            r.stop_kinds
+                .iter()
+                .map(|k| policy::safety_kind_name(*k))
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+        for s in &r.states {
+            let planner: Vec<String> = r
+                .transitions
+                .iter()
+                .filter(|t| {
+                    t.from == s.name
+                        && r.event(&t.event)
+                            .is_some_and(|e| e.source == policy::EventSource::Planner)
+                })
+                .map(|t| {
+                    let mut x = format!("{}→{}", t.event, t.to);
+                    if !t.families.is_empty() {
+                        x.push_str(&format!(" [{}]", t.families.join(",")));
+                    }
+                    x
+                })
+                .collect();
+            outln!(
+                "  {:<20}{} {}",
+                s.name,
+                if s.hold { " (hold)" } else { "       " },
+                if planner.is_empty() {
+                    "planner: —".to_owned()
+                } else {
+                    format!("planner: {}", planner.join(" · "))
+                }
+            );
+        }
+        for f in &r.families {
+            outln!(
+                "  family {:<26} {}{}",
+                f.name,
+                if f.automatic_retry {
+                    "automatic retry"
+                } else {
+                    "no automatic retry"
+                },
+                f.max_attempts
+                    .map(|m| format!(", at most {m} attempt(s)"))
+                    .unwrap_or_default()
+            );
+        }
     }
     Ok(Verdict::Pass)
+}
+
+/// The recovery state machine as `airlock policies --json` shows it.
+fn recovery_json(r: &policy::RecoveryPolicy) -> serde_json::Value {
+    json!({
+        "version": r.version,
+        "initial": r.initial,
+        "states": r.states.iter().map(|s| json!({
+            "name": s.name,
+            "description": s.description,
+            "hold": s.hold,
+        })).collect::<Vec<_>>(),
+        "families": r.families.iter().map(|f| json!({
+            "name": f.name,
+            "description": f.description,
+            "automatic_retry": f.automatic_retry,
+            "max_attempts": f.max_attempts,
+        })).collect::<Vec<_>>(),
+        "stop_kinds": r.stop_kinds,
+        "no_automatic_retry_safety_events": r.no_retry_safety_events,
+        "events": r.events.iter().map(|e| json!({
+            "name": e.name,
+            "source": e.source,
+            "description": e.description,
+            "decisions": e.decisions,
+            "calls": e.calls,
+            "skills": e.skills,
+            "target": e.target,
+            "outcomes": e.outcomes,
+        })).collect::<Vec<_>>(),
+        "derive": r.derive.iter().map(|d| json!({
+            "state": d.state,
+            "when": d.when,
+            "skills": d.skills,
+            "outcomes": d.outcomes,
+        })).collect::<Vec<_>>(),
+        "transitions": r.transitions.iter().map(|t| json!({
+            "from": t.from,
+            "event": t.event,
+            "to": t.to,
+            "families": t.families,
+            "guards": t.guards,
+        })).collect::<Vec<_>>(),
+    })
 }
 
 /// Where a gate runs: `intake` (every submission), `source` (a crate's source intake) or

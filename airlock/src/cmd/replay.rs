@@ -252,6 +252,7 @@ fn print_summary(r: &Report) -> anyhow::Result<()> {
             )?;
         }
     }
+    print_recovery(&mut o, r)?;
     for f in &r.failures {
         writeln!(
             o,
@@ -261,6 +262,85 @@ fn print_summary(r: &Report) -> anyhow::Result<()> {
             f.file,
             f.reasons.join("; ")
         )?;
+    }
+    Ok(())
+}
+
+/// Checkpoints per recovery state and per transition (policies/recovery.toml), the module's
+/// beside the baseline's when there is one.
+fn print_recovery(o: &mut impl Write, r: &Report) -> anyhow::Result<()> {
+    let m = &r.metrics.recovery;
+    if m.is_empty() {
+        return Ok(());
+    }
+    let b = r.baseline.as_ref().map(|b| &b.metrics.recovery);
+    let count = |x: Option<replay::report::Ratio>| x.map_or(0, |x| x.count);
+    writeln!(
+        o,
+        "recovery  legal {} · illegal {} · not judged {} (of {} checkpoints){}",
+        count(m.legal),
+        count(m.illegal),
+        count(m.not_judged),
+        r.checkpoints,
+        b.map(|b| format!(
+            "; baseline legal {} · illegal {} · not judged {}",
+            count(b.legal),
+            count(b.illegal),
+            count(b.not_judged)
+        ))
+        .unwrap_or_default()
+    )?;
+    let mut names: Vec<&String> = m.states.keys().collect();
+    if let Some(b) = b {
+        names.extend(b.states.keys());
+    }
+    names.sort();
+    names.dedup();
+    for s in names {
+        let here = m.states.get(s).map_or(0, |x| x.count);
+        match b {
+            Some(b) => writeln!(
+                o,
+                "  state {:<20} module {:>6} baseline {:>6}",
+                s,
+                here,
+                b.states.get(s).map_or(0, |x| x.count)
+            )?,
+            None => writeln!(o, "  state {s:<20} {here:>6}")?,
+        }
+    }
+    let key = |t: &replay::recovery::TransitionCount| {
+        (t.from.clone(), t.event.clone(), t.to.clone(), t.legal)
+    };
+    let mut keys: Vec<_> = m.transitions.iter().map(key).collect();
+    if let Some(b) = b {
+        keys.extend(b.transitions.iter().map(key));
+    }
+    keys.sort();
+    keys.dedup();
+    let find = |list: &[replay::recovery::TransitionCount], k: &(String, String, String, bool)| {
+        list.iter()
+            .find(|t| key(t) == *k)
+            .map_or(0, |t| t.checkpoints.count)
+    };
+    for k in keys {
+        let label = format!(
+            "{} --{}--> {}{}",
+            k.0,
+            k.1,
+            k.2,
+            if k.3 { "" } else { " ILLEGAL" }
+        );
+        match b {
+            Some(b) => writeln!(
+                o,
+                "  {:<52} module {:>6} baseline {:>6}",
+                label,
+                find(&m.transitions, &k),
+                find(&b.transitions, &k)
+            )?,
+            None => writeln!(o, "  {label:<52} {:>6}", find(&m.transitions, &k))?,
+        }
     }
     Ok(())
 }
