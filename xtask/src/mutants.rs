@@ -482,7 +482,17 @@ pub fn mutants(o: Options) -> Result<()> {
     run(Command::new(cargo())
         .current_dir(&root)
         .args(["build", "--locked", "--quiet", "-p", "airlock"]))?;
-    let airlock = default_target_dir(&root)?.join("debug").join("airlock");
+    // A copy in the scratch directory: a build elsewhere in the workspace (which relinks
+    // `target/debug/airlock`) cannot pull the binary from under a 30-minute run.
+    let built = default_target_dir(&root)?.join("debug").join("airlock");
+    let airlock = scratch.join("airlock");
+    std::fs::copy(&built, &airlock).map_err(|e| {
+        format!(
+            "cannot copy `{}` to `{}`: {e}",
+            built.display(),
+            airlock.display()
+        )
+    })?;
     let store = scratch.join("store");
     let (policies, key) = identity(&snap, &scratch)?;
     let door = Door {
