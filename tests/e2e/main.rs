@@ -9,6 +9,7 @@ mod new;
 mod recovery;
 mod review_demo;
 mod schemas;
+mod shadow;
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
