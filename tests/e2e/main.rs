@@ -5,6 +5,7 @@
 //! The bundled guests must be built first (`cargo xtask build-guests`, which `cargo xtask test`
 //! does); a missing module fails the test with that instruction.
 
+mod docs;
 mod new;
 mod recovery;
 mod review_demo;
