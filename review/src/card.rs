@@ -14,7 +14,8 @@ use time::OffsetDateTime;
 
 use crate::{
     ApprovalView, AxisRow, CARD_SCHEMA, CardError, Column, Comparison, Counterexamples,
-    Distribution, EXPECTED_GATES, EpisodeDiff, Fact, GateView, Identity, ReviewCard, Rollback,
+    Distribution, EXPECTED_GATES, EpisodeDiff, Fact, GateView, Identity, RecoveryRow, ReviewCard,
+    Rollback,
 };
 
 /// Gates whose receipt names a replay report (`facts.report_digest`).
@@ -546,6 +547,7 @@ fn comparison(
     };
     let sides: Vec<Option<&Side>> = cols.iter().map(|c| c.side.as_ref()).collect();
     let axes = axes(&sides);
+    let recovery = recovery_rows(&sides);
     let differences = differences(&sides);
     let distributions = cols
         .iter()
@@ -574,7 +576,79 @@ fn comparison(
         differences,
         checkpoints,
         distributions,
+        recovery,
     })
+}
+
+/// The recovery table: legal, illegal and unjudged checkpoints, then checkpoints per state and
+/// per transition, each per column. A column without the machine's counts (not measured, or a
+/// report made before recovery.toml) is `not measured`, never zero.
+fn recovery_rows(sides: &[Option<&Side>]) -> Vec<RecoveryRow> {
+    use replay::recovery::Metrics as M;
+    let machine: Vec<Option<&M>> = sides
+        .iter()
+        .map(|s| s.map(|s| &s.metrics.recovery).filter(|m| !m.is_empty()))
+        .collect();
+    let row = |kind: &str,
+               label: String,
+               legal: Option<bool>,
+               f: &dyn Fn(&M) -> Option<replay::report::Ratio>| {
+        let cells: Vec<Option<replay::report::Ratio>> = machine
+            .iter()
+            .map(|m| m.map(|m| f(m).unwrap_or(replay::report::Ratio::new(0, n_of(m)))))
+            .collect();
+        RecoveryRow {
+            kind: kind.to_owned(),
+            label,
+            legal,
+            values: cells.iter().map(|c| c.map(|c| c.count)).collect(),
+            text: cells
+                .iter()
+                .map(|c| {
+                    c.map_or("not measured".to_owned(), |c| {
+                        format!("{}/{}", c.count, c.of)
+                    })
+                })
+                .collect(),
+        }
+    };
+    let mut rows = vec![
+        row("total", "legal".to_owned(), Some(true), &|m| m.legal),
+        row("total", "illegal".to_owned(), Some(false), &|m| m.illegal),
+        row("total", "not_judged".to_owned(), None, &|m| m.not_judged),
+    ];
+    let mut states: BTreeSet<&String> = BTreeSet::new();
+    let mut transitions: BTreeSet<(&str, &str, &str, bool)> = BTreeSet::new();
+    for m in machine.iter().flatten() {
+        states.extend(m.states.keys());
+        transitions.extend(
+            m.transitions
+                .iter()
+                .map(|t| (t.from.as_str(), t.event.as_str(), t.to.as_str(), t.legal)),
+        );
+    }
+    for s in states {
+        rows.push(row("state", s.clone(), None, &|m| m.states.get(s).copied()));
+    }
+    for (from, event, to, legal) in transitions {
+        rows.push(row(
+            "transition",
+            format!("{from} --{event}--> {to}"),
+            Some(legal),
+            &|m| {
+                m.transitions
+                    .iter()
+                    .find(|t| t.from == from && t.event == event && t.to == to && t.legal == legal)
+                    .map(|t| t.checkpoints)
+            },
+        ));
+    }
+    rows
+}
+
+/// The denominator of a machine's counts (every checkpoint).
+fn n_of(m: &replay::recovery::Metrics) -> u64 {
+    m.legal.map_or(0, |r| r.of)
 }
 
 /// The registry's current version of the skill (when it is not this candidate), from its own
@@ -966,4 +1040,76 @@ fn rollback(store: &Store, c: &CandidateEntry) -> Result<Rollback, CardError> {
         None if is_current => none("none: no earlier good version".to_owned()),
         None => none("none: first version".to_owned()),
     })
+}
+
+#[cfg(test)]
+mod recovery_tests {
+    use super::*;
+    use replay::recovery::{Checkpoint, Step};
+
+    fn result(state: &str, event: &str, legal: bool) -> CheckpointResult {
+        let mut r: CheckpointResult = serde_json::from_value(serde_json::json!({
+            "episode": "ho-001", "checkpoint": format!("cp-{state}-{event}"), "index": 0,
+            "file": "ho-001.json", "cases": [], "request_digest": "sha256:00",
+            "outcome": "completed", "fuel_used": 1, "wall_us": 1, "decision": "stop",
+            "calls": [], "verdict": "pass", "codes": [], "passing_codes": [],
+            "missing_preconditions": 0, "output_digest": "sha256:00", "deterministic": true,
+            "decision_agreed": true, "passed": legal, "reasons": [],
+        }))
+        .unwrap();
+        r.recovery = Some(Checkpoint {
+            machine: "1.0.0".into(),
+            state: state.into(),
+            rule: "always".into(),
+            event: Some(event.into()),
+            to: Some("PLANNED".into()),
+            legal: Some(legal),
+            why: None,
+            path: if legal {
+                vec![Step {
+                    from: "PLANNED".into(),
+                    event: "plan_valid".into(),
+                    to: "PROJECTED".into(),
+                }]
+            } else {
+                vec![]
+            },
+            end: "PLANNED".into(),
+        });
+        r
+    }
+
+    fn side(results: Vec<CheckpointResult>) -> Side {
+        let r = Report::from_results("sha256:aa", "sha256:bb", None, results);
+        Side::of(&r)
+    }
+
+    #[test]
+    fn the_card_counts_states_and_transitions_per_column_and_never_shows_zero_for_unmeasured() {
+        let cand = side(vec![
+            result("SAFE_STOP", "act", false),
+            result("NEXT_SKILL", "act", true),
+        ]);
+        let base = side(vec![
+            result("SAFE_STOP", "stop", true),
+            result("NEXT_SKILL", "act", true),
+        ]);
+        let mut old = side(vec![result("NEXT_SKILL", "act", true)]);
+        old.metrics.recovery = replay::recovery::Metrics::default();
+        let rows = recovery_rows(&[Some(&cand), Some(&base), Some(&old), None]);
+        let get = |label: &str, legal: Option<bool>| {
+            rows.iter()
+                .find(|r| r.label == label && (r.kind != "transition" || r.legal == legal))
+                .unwrap_or_else(|| panic!("{label}: {rows:?}"))
+        };
+        let illegal = get("illegal", Some(false));
+        assert_eq!(illegal.values, vec![Some(1), Some(0), None, None]);
+        assert_eq!(illegal.text[0], "1/2");
+        assert_eq!(illegal.text[2], "not measured");
+        assert_eq!(get("SAFE_STOP", None).values[..2], [Some(1), Some(1)]);
+        let resume = get("SAFE_STOP --act--> PLANNED", Some(false));
+        assert_eq!(resume.values[..2], [Some(1), Some(0)]);
+        let stop = get("SAFE_STOP --stop--> PLANNED", Some(true));
+        assert_eq!(stop.values[..2], [Some(0), Some(1)]);
+    }
 }

@@ -200,6 +200,34 @@ impl ReviewCard {
             let _ = writeln!(h, "<td class=\"{0}\">{0}</td></tr>", escape(&r.change));
         }
         h.push_str("</table>\n");
+        if !cmp.recovery.is_empty() {
+            h.push_str("<h3>Recovery state machine</h3><p>Checkpoints per state the cell was in and per transition the planner's answer made (policies/recovery.toml), on every checkpoint.</p>\n<table id=\"recovery\"><tr><th>kind</th><th>state or transition</th>");
+            for c in &cmp.columns {
+                let _ = write!(h, "<th>{}</th>", escape(&c.role));
+            }
+            h.push_str("</tr>\n");
+            for r in &cmp.recovery {
+                let illegal = r.legal == Some(false);
+                let _ = write!(
+                    h,
+                    "<tr data-kind=\"{}\"{}><td>{}</td><td>{}</td>",
+                    escape(&r.kind),
+                    if illegal { " class=\"illegal\"" } else { "" },
+                    escape(&r.kind),
+                    escape(&r.label)
+                );
+                for (t, v) in r.text.iter().zip(&r.values) {
+                    let _ = write!(
+                        h,
+                        "<td class=\"num{}\">{}</td>",
+                        if v.is_none() { " not_measured" } else { "" },
+                        escape(t)
+                    );
+                }
+                h.push_str("</tr>\n");
+            }
+            h.push_str("</table>\n");
+        }
         let _ = writeln!(
             h,
             "<h3>Per-episode decision differences</h3><p>{} of {} checkpoints differ in decision or result.</p>",

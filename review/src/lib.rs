@@ -257,6 +257,24 @@ pub struct Comparison {
     pub checkpoints: u64,
     /// Fuel and wall-time distributions per measured column.
     pub distributions: Vec<Distribution>,
+    /// Checkpoints per recovery state and transition (policies/recovery.toml) per column, on
+    /// the same denominator.
+    pub recovery: Vec<RecoveryRow>,
+}
+
+/// One row of the recovery table: a total, a state or a transition, counted per column.
+#[derive(Clone, Debug, Serialize)]
+pub struct RecoveryRow {
+    /// `total`, `state` or `transition`.
+    pub kind: String,
+    /// `legal`, `illegal`, `not_judged`; the state; or `FROM --event--> TO`.
+    pub label: String,
+    /// For a transition: whether it is legal.
+    pub legal: Option<bool>,
+    /// Checkpoints per column (`null`: not measured, e.g. a report without the machine).
+    pub values: Vec<Option<u64>>,
+    /// The same values as text (`count/of`, or `not measured`).
+    pub text: Vec<String>,
 }
 
 /// Counterexamples found.

@@ -78,6 +78,29 @@ impl ReviewCard {
             }
             let _ = writeln!(s, "  {}", row.change);
         }
+        if !cmp.recovery.is_empty() {
+            let _ = write!(
+                s,
+                "recovery  {:<44}",
+                "checkpoints (policies/recovery.toml)"
+            );
+            for c in &cmp.columns {
+                let _ = write!(s, " {:>14}", c.role);
+            }
+            let _ = writeln!(s);
+            for row in &cmp.recovery {
+                let label = match (row.kind.as_str(), row.legal) {
+                    ("transition", Some(false)) => format!("{} ILLEGAL", row.label),
+                    ("state", _) => format!("state {}", row.label),
+                    _ => row.label.clone(),
+                };
+                let _ = write!(s, "          {label:<44}");
+                for t in &row.text {
+                    let _ = write!(s, " {t:>14}");
+                }
+                let _ = writeln!(s);
+            }
+        }
         for c in &cmp.columns {
             let _ = writeln!(
                 s,
