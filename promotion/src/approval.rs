@@ -32,7 +32,7 @@ pub const APPROVAL_SCHEMA: &str = "airlock.approval/v1";
 pub const KIND_APPROVAL: &str = "approval";
 
 /// Refusal codes of the approval and promotion path, with descriptions (stable, kebab-case).
-pub const REFUSAL_CODES: [(&str, &str); 22] = [
+pub const REFUSAL_CODES: [(&str, &str); 25] = [
     (
         "unknown-candidate",
         "no candidate in the store has this digest",
@@ -112,6 +112,18 @@ pub const REFUSAL_CODES: [(&str, &str); 22] = [
         "registry-tampered",
         "the registry log does not verify, so nothing is appended to it",
     ),
+    (
+        "stage-not-measured",
+        "the evidence stage is one this airlock never measures (simulation, bounded trial)",
+    ),
+    (
+        "stage-evidence-missing",
+        "the stage, or an earlier stage this airlock measures, has not passed for the candidate",
+    ),
+    (
+        "approval-stage",
+        "the approval names another evidence stage than the promotion is to",
+    ),
 ];
 
 /// A refusal: the thing checked failed (exit 1), with a stable code and one line.
@@ -171,6 +183,9 @@ pub struct Approval {
     pub issued_at: String,
     /// RFC 3339 UTC.
     pub expires_at: String,
+    /// The evidence stage approved (absent in approvals written before stages: `replay`).
+    #[serde(default)]
+    pub stage: crate::stage::Stage,
 }
 
 /// What [`approve`] wrote.
@@ -199,6 +214,9 @@ pub struct ApproveRequest<'a> {
     pub risk_classes: Vec<String>,
     /// Now (injected so tests need no clock).
     pub now: OffsetDateTime,
+    /// The evidence stage approved: the candidate must have passed it (and every earlier
+    /// stage this airlock measures).
+    pub stage: crate::stage::Stage,
 }
 
 /// Now (UTC), for callers that do not inject a time.
@@ -464,15 +482,17 @@ pub fn approve(
     }
     check_lifetime(policies, req.now, req.expires_at)?;
     check_gates(store, &c)?;
+    crate::stage::evidence_for(store, &c, req.stage)??;
     let issued_at = rfc3339(req.now);
     let skill = format!("{}@{}", c.skill_name, c.skill_version);
     let id_src = format!(
-        "{}\n{}\n{}\n{}\n{}",
+        "{}\n{}\n{}\n{}\n{}\n{}",
         c.manifest_digest,
         req.reviewer,
         issued_at,
         rfc3339(req.expires_at),
-        risk_classes.join(",")
+        risk_classes.join(","),
+        req.stage
     );
     let approval_id = format!(
         "approval-{}",
@@ -494,6 +514,7 @@ pub fn approve(
         submitter: subs.first().map(|s| s.name.clone()).unwrap_or_default(),
         issued_at,
         expires_at: rfc3339(req.expires_at),
+        stage: req.stage,
     };
     let predicate = serde_json::to_value(&approval)
         .map_err(|e| attest::store_err(format!("cannot encode approval: {e}")))?;

@@ -50,6 +50,7 @@ pub mod receipt;
 pub mod registry;
 pub mod sanitize;
 pub mod source;
+pub mod stage;
 pub mod store;
 pub mod submitter;
 pub mod verify;

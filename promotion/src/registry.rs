@@ -106,6 +106,70 @@ pub struct Entry {
     pub actor: String,
     /// sha256 of the previous line ([`GENESIS`] for the first).
     pub prev: String,
+    /// The evidence the version made current rests on: the stage its approval names and what
+    /// every stage of the ladder showed (absent on lines written before stages).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub evidence: Option<crate::stage::Evidence>,
+    /// What a rollback to this version restores (absent on lines written before it existed).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rollback_tuple: Option<RollbackTuple>,
+}
+
+/// Everything a rollback to a version restores and the conditions its evidence was gathered
+/// under (the design text's rollback tuple).
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RollbackTuple {
+    /// `name@version`.
+    pub skill: String,
+    /// `sha256:` of the module.
+    pub implementation_digest: String,
+    /// The planner interface schema.
+    pub schema_version: String,
+    /// `sha256:` of the policy set the gates ran under (their receipts' `policies` input).
+    pub policies_digest: Option<String>,
+    /// `sha256:` of the held-out corpus the replay gates ran on.
+    pub corpus_digest: Option<String>,
+    /// `sha256:` of the counterexample corpus.
+    pub counterexamples_digest: Option<String>,
+    /// `sha256:` of the request log the shadow receipt ran on, when there is one.
+    pub shadow_log_digest: Option<String>,
+    /// The cell's frame-tree generation at promotion (`cell.toml` `frame_tree`).
+    pub frame_tree: String,
+    /// The cell's calibration generation at promotion (`cell.toml` `calibration`).
+    pub calibration: String,
+    /// Whether the policies at promotion are the ones the gates ran under (when `false`, the
+    /// generations above are the promotion's, not the evidence's).
+    pub policies_unchanged: bool,
+}
+
+/// The rollback tuple of candidate `c` from its receipts and the promotion's `policies`.
+fn rollback_tuple(
+    c: &crate::CandidateEntry,
+    receipts: &[attest::StoredReceipt],
+    policies: &policy::Policies,
+) -> RollbackTuple {
+    let input = |gate: crate::Gate, key: &str| {
+        receipts
+            .iter()
+            .rev()
+            .find(|r| r.receipt.gate.name == gate.name())
+            .and_then(|r| r.receipt.inputs.get(key).cloned())
+    };
+    let policies_digest = input(crate::Gate::PropertyTests, "policies")
+        .or_else(|| input(crate::Gate::StaticAnalysis, "policies"));
+    RollbackTuple {
+        skill: format!("{}@{}", c.skill_name, c.skill_version),
+        implementation_digest: c.module_digest.clone(),
+        schema_version: PLANNER_SCHEMA_VERSION.to_owned(),
+        policies_unchanged: policies_digest.as_deref() == Some(policies.digest.as_str()),
+        policies_digest,
+        corpus_digest: input(crate::Gate::HeldOutReplay, "corpus"),
+        counterexamples_digest: input(crate::Gate::CounterexampleReplay, "corpus"),
+        shadow_log_digest: input(crate::Gate::Shadow, "log"),
+        frame_tree: policies.cell.frame_tree.clone(),
+        calibration: policies.cell.calibration.clone(),
+    }
 }
 
 impl Entry {
@@ -361,9 +425,38 @@ pub fn promote(
     actor: &str,
     now: OffsetDateTime,
 ) -> Result<Appended, ReviewError> {
+    promote_to(store, policies, digest, actor, now, None)
+}
+
+/// [`promote`] to evidence stage `stage` (`None`: the stage the approval names). Refused when
+/// the approval names another stage (`approval-stage`), when the stage is one this airlock
+/// never measures (`stage-not-measured`), or when it or an earlier measured stage has not
+/// passed (`stage-evidence-missing`). The entry records the evidence of every stage and the
+/// rollback tuple.
+pub fn promote_to(
+    store: &Store,
+    policies: &policy::Policies,
+    digest: &str,
+    actor: &str,
+    now: OffsetDateTime,
+    stage: Option<crate::stage::Stage>,
+) -> Result<Appended, ReviewError> {
     let c = approval::candidate(store, digest)?;
     approval::check_gates(store, &c)?;
     let (env, a) = approval::valid_approval(store, policies, &c, now)?;
+    if let Some(s) = stage
+        && s != a.stage
+    {
+        return Err(Refusal::new(
+            "approval-stage",
+            format!(
+                "the promotion is to stage `{s}`; approval `{}` is for stage `{}`",
+                a.approval_id, a.stage
+            ),
+        )
+        .into());
+    }
+    let evidence = crate::stage::evidence_for(store, &c, a.stage)??;
     let pipeline = attest::pipeline_public_key(store)?;
     let receipts = attest::stored_receipts(store, &c.manifest_digest)?;
     let mut attestations = Vec::new();
@@ -377,6 +470,7 @@ pub fn promote(
             }
         }
     }
+    let tuple = rollback_tuple(&c, &receipts, policies);
     let approval_ref = ApprovalRef {
         approval_id: a.approval_id.clone(),
         manifest: env.manifest.clone(),
@@ -437,6 +531,8 @@ pub fn promote(
             at: rfc3339(now),
             actor: actor.to_owned(),
             prev: String::new(),
+            evidence: Some(evidence.clone()),
+            rollback_tuple: Some(tuple.clone()),
         })
     })?;
     // Bookkeeping only: the registry, not the index annotation, is the record.
@@ -527,6 +623,8 @@ pub fn rollback(
             at: rfc3339(now),
             actor: actor.to_owned(),
             prev: String::new(),
+            evidence: promoted.evidence.clone(),
+            rollback_tuple: promoted.rollback_tuple.clone(),
         })
     })?;
     if let Some(m) = left_manifest {

@@ -373,6 +373,10 @@ fn closed_sets_equal_the_codes_sets() {
         owned(promotion::Gate::ALL.map(promotion::Gate::name))
     );
     assert_eq!(
+        common("Stage"),
+        owned(promotion::stage::Stage::ALL.map(promotion::stage::Stage::name))
+    );
+    assert_eq!(
         common("RefusalCode"),
         owned(promotion::approval::REFUSAL_CODES.map(|(c, _)| c))
     );
@@ -604,6 +608,7 @@ fn approvals_submissions_and_registry_lines_have_the_schemas_fields() {
         submitter: "agent-7".to_owned(),
         issued_at: "2026-07-16T10:00:00Z".to_owned(),
         expires_at: "2026-07-16T12:00:00Z".to_owned(),
+        stage: promotion::stage::Stage::Shadow,
     };
     let doc = serde_json::to_value(&approval).expect("approval");
     same_fields(&doc, "approval.schema.json", "");
@@ -650,9 +655,46 @@ fn approvals_submissions_and_registry_lines_have_the_schemas_fields() {
         at: "2026-07-16T10:00:00Z".to_owned(),
         actor: "promoter".to_owned(),
         prev: promotion::registry::GENESIS.to_owned(),
+        evidence: Some(promotion::stage::Evidence {
+            stage: promotion::stage::Stage::Shadow,
+            stages: vec![promotion::stage::StageRecord {
+                stage: promotion::stage::Stage::Simulation,
+                status: "not_measured".to_owned(),
+                denominators: [("requests".to_owned(), 64)].into_iter().collect(),
+                receipts: vec![D1.to_owned()],
+                reason: Some("this airlock does not measure this stage".to_owned()),
+            }],
+        }),
+        rollback_tuple: Some(promotion::registry::RollbackTuple {
+            skill: "tabletop-planner@1.1.0".to_owned(),
+            implementation_digest: D1.to_owned(),
+            schema_version: promotion::registry::PLANNER_SCHEMA_VERSION.to_owned(),
+            policies_digest: Some(D2.to_owned()),
+            corpus_digest: Some(D2.to_owned()),
+            counterexamples_digest: Some(D2.to_owned()),
+            shadow_log_digest: Some(D1.to_owned()),
+            frame_tree: "cell-tf@11".to_owned(),
+            calibration: "wrist-cam@8".to_owned(),
+            policies_unchanged: true,
+        }),
     };
     let doc = serde_json::to_value(&entry).expect("entry");
     same_fields(&doc, "registry-entry.schema.json", "");
+    same_fields(
+        &doc["evidence"],
+        "registry-entry.schema.json",
+        "/$defs/Evidence",
+    );
+    same_fields(
+        &doc["evidence"]["stages"][0],
+        "registry-entry.schema.json",
+        "/$defs/StageRecord",
+    );
+    same_fields(
+        &doc["rollback_tuple"],
+        "registry-entry.schema.json",
+        "/$defs/RollbackTuple",
+    );
     same_fields(
         &doc["approval"],
         "registry-entry.schema.json",

@@ -1,5 +1,6 @@
-//! `airlock approve DIGEST --reviewer NAME --key FILE --expires TIME [--risk-class C]...`: a
-//! signed approval bound to the digest, `skill@version`, the risk classes and the expiry.
+//! `airlock approve DIGEST --reviewer NAME --key FILE --expires TIME [--risk-class C]...
+//! [--stage STAGE]`: a signed approval bound to the digest, `skill@version`, the risk classes,
+//! the evidence stage and the expiry.
 
 use std::path::PathBuf;
 
@@ -26,8 +27,23 @@ pub struct ApproveArgs {
     /// A risk class approved (repeat for several; default: every class of the cell registry).
     #[arg(long = "risk-class", value_name = "C")]
     pub risk_class: Vec<String>,
+    /// The evidence stage approved (`replay`, `simulation`, `shadow`, `bounded-trial`): the
+    /// candidate must have passed it and every earlier stage this airlock measures (`shadow`
+    /// needs a passing `airlock shadow` receipt); `promote` records it in the registry.
+    #[arg(long, value_name = "STAGE", default_value = "replay", value_parser = parse_stage)]
+    pub stage: promotion::stage::Stage,
     #[command(flatten)]
     pub store: super::StoreArg,
+}
+
+/// Parses `--stage STAGE`.
+pub fn parse_stage(s: &str) -> Result<promotion::stage::Stage, String> {
+    promotion::stage::Stage::parse(s).ok_or_else(|| {
+        format!(
+            "`{s}` is not an evidence stage ({})",
+            promotion::stage::Stage::names()
+        )
+    })
 }
 
 /// Exit 0 approved, 1 refused (one-line reason), 2 bad input or host error.
@@ -45,6 +61,7 @@ pub fn run(g: &Global, a: &ApproveArgs) -> anyhow::Result<Verdict> {
         expires_at,
         risk_classes: a.risk_class.clone(),
         now,
+        stage: a.stage,
     };
     match promotion::approval::approve(&store, &policies, &req) {
         Ok(done) => {
@@ -59,10 +76,11 @@ pub fn run(g: &Global, a: &ApproveArgs) -> anyhow::Result<Verdict> {
                 let ap = &done.approval;
                 outln!("approved  {} {}", ap.skill, ap.implementation_digest);
                 outln!(
-                    "          {} by {} for [{}] until {}",
+                    "          {} by {} for [{}] at stage {} until {}",
                     ap.approval_id,
                     ap.reviewer,
                     ap.risk_classes.join(", "),
+                    ap.stage,
                     ap.expires_at
                 );
                 outln!("          artifact {}", done.manifest);

@@ -386,7 +386,7 @@ pub fn run(g: &Global, a: &DemoArgs) -> anyhow::Result<Verdict> {
     let ctx = promotion::SubmitContext::new(&policies, &source_policy, &submitter);
     let now = promotion::approval::now_utc();
     let expires_at = promotion::approval::parse_expiry("2h", now)?;
-    let approve = |digest: &str, store: &promotion::Store| {
+    let approve = |digest: &str, store: &promotion::Store, stage: promotion::stage::Stage| {
         let req = promotion::approval::ApproveRequest {
             digest,
             reviewer: DEMO_REVIEWER,
@@ -394,6 +394,7 @@ pub fn run(g: &Global, a: &DemoArgs) -> anyhow::Result<Verdict> {
             expires_at,
             risk_classes: Vec::new(),
             now: promotion::approval::now_utc(),
+            stage,
         };
         promotion::approval::approve(store, &policies, &req)
     };
@@ -432,6 +433,7 @@ pub fn run(g: &Global, a: &DemoArgs) -> anyhow::Result<Verdict> {
         &policies,
         "baseline",
         &base_digest,
+        promotion::stage::Stage::Replay,
         &approve,
     )?;
 
@@ -511,7 +513,7 @@ pub fn run(g: &Global, a: &DemoArgs) -> anyhow::Result<Verdict> {
         }
     }
     match &first_flawed {
-        Some(digest) => match approve(digest, &store) {
+        Some(digest) => match approve(digest, &store, promotion::stage::Stage::Replay) {
             Err(promotion::approval::ReviewError::Refused(r)) => d.step(
                 "approve a flawed guest",
                 "refused gate-not-passed",
@@ -567,6 +569,7 @@ pub fn run(g: &Global, a: &DemoArgs) -> anyhow::Result<Verdict> {
         &policies,
         "candidate",
         &cand_digest,
+        promotion::stage::Stage::Shadow,
         &approve,
     )?;
     verify_step(&mut d, &store, &policies, "verify")?;
@@ -699,23 +702,26 @@ fn approve_and_promote(
     policies: &policy::Policies,
     what: &str,
     digest: &str,
+    stage: promotion::stage::Stage,
     approve: &dyn Fn(
         &str,
         &promotion::Store,
+        promotion::stage::Stage,
     )
         -> Result<promotion::approval::Approved, promotion::approval::ReviewError>,
 ) -> anyhow::Result<bool> {
-    match approve(digest, store) {
+    match approve(digest, store, stage) {
         Ok(done) => d.step(
             &format!("approve {what}"),
             "approved",
             "approved",
             true,
             format!(
-                "{} by {} for [{}] until {}",
+                "{} by {} for [{}] at stage {} until {}",
                 done.approval.approval_id,
                 done.approval.reviewer,
                 done.approval.risk_classes.join(", "),
+                done.approval.stage,
                 done.approval.expires_at
             ),
         ),

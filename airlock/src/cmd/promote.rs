@@ -1,4 +1,5 @@
-//! `airlock promote DIGEST`: append a hash-chained registry entry for an approved candidate.
+//! `airlock promote DIGEST [--stage STAGE]`: append a hash-chained registry entry for an
+//! approved candidate, with the evidence of every stage and the rollback tuple.
 
 use clap::Args;
 use serde_json::json;
@@ -11,6 +12,10 @@ pub struct PromoteArgs {
     /// The candidate: its module digest or manifest digest (`sha256:…`).
     #[arg(value_name = "DIGEST")]
     pub digest: String,
+    /// The evidence stage promoted to [default: the one the approval names]; refused when the
+    /// approval names another.
+    #[arg(long, value_name = "STAGE", value_parser = super::approve::parse_stage)]
+    pub stage: Option<promotion::stage::Stage>,
     #[command(flatten)]
     pub store: super::StoreArg,
 }
@@ -21,7 +26,7 @@ pub fn run(g: &Global, a: &PromoteArgs) -> anyhow::Result<Verdict> {
     let store = promotion::Store::open(&a.store.dir)?;
     let now = promotion::approval::now_utc();
     let actor = promotion::default_actor();
-    match promotion::registry::promote(&store, &policies, &a.digest, &actor, now) {
+    match promotion::registry::promote_to(&store, &policies, &a.digest, &actor, now, a.stage) {
         Ok(done) => {
             report(g, "promoted", &done)?;
             Ok(Verdict::Pass)
@@ -52,6 +57,14 @@ pub fn report(g: &Global, what: &str, done: &promotion::registry::Appended) -> a
         );
         if let Some(b) = &e.marked_bad {
             outln!("          marked bad {}@{b}", e.skill);
+        }
+        if let Some(ev) = &e.evidence {
+            let ladder: Vec<String> = ev
+                .stages
+                .iter()
+                .map(|s| format!("{} {}", s.stage, s.status))
+                .collect();
+            outln!("          stage {} ({})", ev.stage, ladder.join(", "));
         }
     }
     Ok(())

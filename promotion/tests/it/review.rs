@@ -148,6 +148,7 @@ fn approve_as(
             expires_at: expires,
             risk_classes: classes.iter().map(|s| (*s).to_owned()).collect(),
             now,
+            stage: Stage::Replay,
         },
     )
 }
@@ -1027,4 +1028,167 @@ fn dsse_fixture_store() {
     if let Some(dir) = std::env::var_os("AIRLOCK_KEEP_STORE") {
         crate::copy_tree(&f.path, Path::new(&dir));
     }
+}
+
+// ---- evidence stages ----------------------------------------------------------------------
+
+use promotion::stage::Stage;
+
+fn approve_at(f: &Fixture, digest: &str, stage: Stage) -> Result<approval::Approved, ReviewError> {
+    approval::approve(
+        &f.store,
+        &policies(),
+        &ApproveRequest {
+            digest,
+            reviewer: "demo-reviewer",
+            key: &demo_key(),
+            expires_at: t0() + hours(8),
+            risk_classes: Vec::new(),
+            now: t0(),
+            stage,
+        },
+    )
+}
+
+/// Attaches a `shadow` receipt (passing, or with `finding`) to the candidate and signs it with
+/// the pipeline key, as `airlock shadow` does.
+fn shadowed(f: &Fixture, module: &[u8], id: &str, finding: Option<GateFinding>) {
+    let (name, version) = id.split_once('@').unwrap();
+    let subject = ReceiptSubject {
+        skill: id.to_owned(),
+        digest: Some(sha256(module)),
+    };
+    let mut g = GateRun::start("shadow", "1");
+    g.input("log", &sha256(b"log"))
+        .input("policies", &sha256(b"p"));
+    g.fact("requests", 64u64).fact("same", 60u64);
+    if let Some(x) = finding {
+        g.finding(x);
+    }
+    let r = g.finish(&subject, "airlock-shadow");
+    let rec = f
+        .store
+        .record_candidate(
+            module,
+            name,
+            version,
+            "awaiting-review",
+            "airlock-shadow",
+            &[r],
+        )
+        .unwrap();
+    attest::attest_candidate(&f.store, &rec.candidate.manifest_digest).unwrap();
+}
+
+#[test]
+fn a_stage_is_approved_only_on_its_evidence_and_recorded_on_promotion() {
+    let f = fixture();
+    let module = b"\0asm\x01\0\0\0stage".to_vec();
+    let id = "tabletop-planner@2.0.0";
+    let digest = candidate(&f, &module, id);
+    // Stages this airlock never measures cannot be approved, whatever the gates say.
+    for s in [Stage::Simulation, Stage::BoundedTrial] {
+        assert_eq!(
+            refusal(approve_at(&f, &digest, s)).code,
+            "stage-not-measured"
+        );
+    }
+    // Shadow needs a shadow receipt: the automated gates alone are the replay stage.
+    let r = refusal(approve_at(&f, &digest, Stage::Shadow));
+    assert_eq!(r.code, "stage-evidence-missing");
+    assert!(r.message.contains("no `shadow` receipt"), "{}", r.message);
+    // A replay approval does not promote to shadow, and is what a bare promote records.
+    approve_at(&f, &digest, Stage::Replay).unwrap();
+    let r = refusal(registry::promote_to(
+        &f.store,
+        &policies(),
+        &digest,
+        "promoter",
+        t0() + hours(1),
+        Some(Stage::Shadow),
+    ));
+    assert_eq!(r.code, "approval-stage");
+    shadowed(&f, &module, id, None);
+    let a = approve_at(&f, &digest, Stage::Shadow).unwrap();
+    assert_eq!(a.approval.stage, Stage::Shadow);
+    let done = promote(&f, &digest, t0() + hours(1)).unwrap();
+    let ev = done
+        .entry
+        .evidence
+        .clone()
+        .expect("the entry records its evidence");
+    assert_eq!(ev.stage, Stage::Shadow);
+    let status: Vec<(Stage, &str)> = ev
+        .stages
+        .iter()
+        .map(|s| (s.stage, s.status.as_str()))
+        .collect();
+    assert_eq!(
+        status,
+        [
+            (Stage::Replay, "passed"),
+            (Stage::Simulation, "not_measured"),
+            (Stage::Shadow, "passed"),
+            (Stage::BoundedTrial, "not_measured"),
+        ]
+    );
+    let shadow = &ev.stages[2];
+    assert_eq!(shadow.denominators.get("requests"), Some(&64));
+    assert_eq!(shadow.receipts.len(), 1);
+    let t = done
+        .entry
+        .rollback_tuple
+        .clone()
+        .expect("the rollback tuple");
+    assert_eq!(t.skill, id);
+    assert_eq!(t.implementation_digest, digest);
+    assert_eq!(
+        t.shadow_log_digest.as_deref(),
+        Some(sha256(b"log").as_str())
+    );
+    assert_eq!(t.frame_tree, policies().cell.frame_tree);
+    assert!(verified(&f).ok, "the registry with evidence verifies");
+}
+
+#[test]
+fn a_failed_shadow_blocks_every_stage_and_an_unsigned_one_counts_for_nothing() {
+    let f = fixture();
+    let module = b"\0asm\x01\0\0\0shadow-bad".to_vec();
+    let id = "tabletop-planner@2.1.0";
+    let digest = candidate(&f, &module, id);
+    shadowed(
+        &f,
+        &module,
+        id,
+        Some(GateFinding::reject(
+            "shadow-rejected",
+            "the broker rejected it",
+        )),
+    );
+    // A failed receipt of any gate blocks approval, of every stage.
+    for s in [Stage::Replay, Stage::Shadow] {
+        assert_eq!(refusal(approve_at(&f, &digest, s)).code, "gate-not-passed");
+    }
+    // A passing shadow receipt nobody signed (attached by hand, no pipeline attestation).
+    let g = fixture();
+    let digest = candidate(&g, &module, id);
+    let subject = ReceiptSubject {
+        skill: id.to_owned(),
+        digest: Some(sha256(&module)),
+    };
+    let r = GateRun::start("shadow", "1").finish(&subject, "airlock-shadow");
+    g.store
+        .record_candidate(
+            &module,
+            "tabletop-planner",
+            "2.1.0",
+            "awaiting-review",
+            "x",
+            &[r],
+        )
+        .unwrap();
+    assert_eq!(
+        refusal(approve_at(&g, &digest, Stage::Shadow)).code,
+        "unsigned-receipt"
+    );
 }

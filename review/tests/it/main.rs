@@ -310,6 +310,7 @@ fn full_card_compares_candidate_baseline_and_promoted_on_the_same_episodes() {
         expires_at: now() + time::Duration::hours(1),
         risk_classes: Vec::new(),
         now: now(),
+        stage: promotion::stage::Stage::Replay,
     };
     approval::approve(&f.store, &f.policies, &req).unwrap();
     registry::promote(&f.store, &f.policies, &base_digest, "promoter", now()).unwrap();

@@ -1,0 +1,297 @@
+//! The ladder of evidence a promotion climbs (the design text's "replay → offline
+//! counterexamples → simulation → shadow mode → human-reviewed bounded trial"), one closed set.
+//!
+//! Here `replay` holds the held-out and counterexample replays and the other automated gates
+//! (the receipts of [`crate::Gate::POST_INTAKE`]); `shadow` is a passing `shadow` receipt
+//! (`airlock shadow`: the candidate beside the promoted version over the cell's request log).
+//! `simulation` and `bounded-trial` are named but never measured by this airlock: they are
+//! always `not_measured` and a promotion to them is refused. A promotion to a stage needs a
+//! passing record of that stage and of every earlier stage this airlock measures, and an
+//! approval that names the stage; the registry entry records what each stage showed, with its
+//! denominators, and a stage that was not measured is recorded as such, never as passed.
+
+use std::collections::BTreeMap;
+
+use serde::{Deserialize, Serialize};
+
+use crate::approval::Refusal;
+use crate::attest::{self, StoredReceipt};
+use crate::receipt::Verdict;
+use crate::store::{CandidateEntry, Store};
+use crate::{Gate, PromotionError};
+
+/// One stage of evidence.
+#[derive(
+    Clone, Copy, Debug, Default, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize,
+)]
+#[serde(rename_all = "kebab-case")]
+pub enum Stage {
+    /// Held-out and counterexample replay and the other automated gates. The default: an
+    /// approval written before stages existed is an approval of `replay`.
+    #[default]
+    Replay,
+    /// A simulator run (not measured by this airlock).
+    Simulation,
+    /// Shadow mode over the cell's request log.
+    Shadow,
+    /// A human-reviewed bounded trial on the cell (not measured by this airlock).
+    BoundedTrial,
+}
+
+impl Stage {
+    /// The ladder, in order.
+    pub const ALL: [Stage; 4] = [
+        Stage::Replay,
+        Stage::Simulation,
+        Stage::Shadow,
+        Stage::BoundedTrial,
+    ];
+
+    /// The stable name.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Stage::Replay => "replay",
+            Stage::Simulation => "simulation",
+            Stage::Shadow => "shadow",
+            Stage::BoundedTrial => "bounded-trial",
+        }
+    }
+
+    /// What evidence the stage is.
+    pub const fn description(self) -> &'static str {
+        match self {
+            Stage::Replay => {
+                "held-out and counterexample replay, property tests, resources, determinism and the baseline comparison all pass"
+            }
+            Stage::Simulation => "a simulator run of the candidate (not measured by this airlock)",
+            Stage::Shadow => {
+                "a passing `shadow` receipt: beside the promoted version over the cell's request log, nothing sent"
+            }
+            Stage::BoundedTrial => {
+                "a human-reviewed bounded trial on the cell (not measured by this airlock)"
+            }
+        }
+    }
+
+    /// Whether this airlock can measure the stage at all.
+    pub const fn measured_here(self) -> bool {
+        matches!(self, Stage::Replay | Stage::Shadow)
+    }
+
+    /// The stage named `name`.
+    pub fn parse(name: &str) -> Option<Stage> {
+        Stage::ALL.into_iter().find(|s| s.name() == name)
+    }
+
+    /// `replay, simulation, shadow, bounded-trial`.
+    pub fn names() -> String {
+        Stage::ALL.map(Stage::name).join(", ")
+    }
+}
+
+impl std::fmt::Display for Stage {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// What one stage showed for a candidate.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StageRecord {
+    /// The stage.
+    pub stage: Stage,
+    /// `passed`, `failed` or `not_measured`.
+    pub status: String,
+    /// Its denominators and counts (checkpoints, episodes, requests, …).
+    pub denominators: BTreeMap<String, u64>,
+    /// Digests of the receipt blobs it rests on.
+    pub receipts: Vec<String>,
+    /// Why it is not `passed`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reason: Option<String>,
+}
+
+/// The evidence a promotion rests on: the stage reached and what every stage showed.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Evidence {
+    /// The stage the promotion is to (the approval's).
+    pub stage: Stage,
+    /// Every stage of the ladder, in order.
+    pub stages: Vec<StageRecord>,
+}
+
+const PASSED: &str = "passed";
+const FAILED: &str = "failed";
+const NOT_MEASURED: &str = "not_measured";
+
+fn count(r: &StoredReceipt, key: &str) -> Option<u64> {
+    r.receipt.facts.get(key).and_then(serde_json::Value::as_u64)
+}
+
+fn record(stage: Stage, status: &str, reason: Option<String>) -> StageRecord {
+    StageRecord {
+        stage,
+        status: status.to_owned(),
+        denominators: BTreeMap::new(),
+        receipts: Vec::new(),
+        reason,
+    }
+}
+
+/// What every stage shows for candidate `c` now.
+pub fn ladder(store: &Store, c: &CandidateEntry) -> Result<Vec<StageRecord>, PromotionError> {
+    let receipts = attest::stored_receipts(store, &c.manifest_digest)?;
+    let latest = |g: Gate| {
+        receipts
+            .iter()
+            .rev()
+            .find(|r| r.receipt.gate.name == g.name())
+    };
+    Ok(Stage::ALL
+        .into_iter()
+        .map(|stage| match stage {
+            Stage::Replay => {
+                let mut rec = record(stage, PASSED, None);
+                for g in Gate::POST_INTAKE {
+                    match latest(g) {
+                        None => {
+                            rec.status = NOT_MEASURED.to_owned();
+                            rec.reason.get_or_insert(format!("no `{g}` receipt"));
+                        }
+                        Some(r) => {
+                            rec.receipts.push(r.blob.clone());
+                            if r.receipt.verdict != Verdict::Pass && rec.status == PASSED {
+                                rec.status = FAILED.to_owned();
+                                rec.reason =
+                                    Some(format!("`{g}` is `{}`", r.receipt.verdict.as_str()));
+                            }
+                        }
+                    }
+                }
+                for (g, prefix) in [
+                    (Gate::HeldOutReplay, "held_out"),
+                    (Gate::CounterexampleReplay, "counterexample"),
+                ] {
+                    for key in ["episodes", "checkpoints", "passed"] {
+                        if let Some(n) = latest(g).and_then(|r| count(r, key)) {
+                            rec.denominators.insert(format!("{prefix}_{key}"), n);
+                        }
+                    }
+                }
+                if let Some(n) = latest(Gate::PropertyTests).and_then(|r| count(r, "runs")) {
+                    rec.denominators.insert("property_runs".to_owned(), n);
+                }
+                rec
+            }
+            Stage::Shadow => match latest(Gate::Shadow) {
+                None => record(
+                    stage,
+                    NOT_MEASURED,
+                    Some("no `shadow` receipt: run `airlock shadow` on the candidate".to_owned()),
+                ),
+                Some(r) => {
+                    let mut rec = if r.receipt.verdict == Verdict::Pass {
+                        record(stage, PASSED, None)
+                    } else {
+                        record(
+                            stage,
+                            FAILED,
+                            Some(format!(
+                                "the `shadow` receipt is `{}`{}",
+                                r.receipt.verdict.as_str(),
+                                r.receipt
+                                    .findings
+                                    .first()
+                                    .map(|f| format!(" ({}: {})", f.code, f.message))
+                                    .unwrap_or_default()
+                            )),
+                        )
+                    };
+                    rec.receipts.push(r.blob.clone());
+                    for key in [
+                        "requests",
+                        "same",
+                        "decision_differences",
+                        "call_differences",
+                        "candidate_more_cautious",
+                        "candidate_rejected_alone",
+                        "shadow_hardware_command_count",
+                    ] {
+                        if let Some(n) = count(r, key) {
+                            rec.denominators.insert(key.to_owned(), n);
+                        }
+                    }
+                    rec
+                }
+            },
+            Stage::Simulation | Stage::BoundedTrial => record(
+                stage,
+                NOT_MEASURED,
+                Some("this airlock does not measure this stage".to_owned()),
+            ),
+        })
+        .collect())
+}
+
+/// The evidence for promoting `c` to `stage`, or the refusal: the stage must be one this
+/// airlock measures, and it and every earlier measured stage must have passed.
+pub fn evidence_for(
+    store: &Store,
+    c: &CandidateEntry,
+    stage: Stage,
+) -> Result<Result<Evidence, Refusal>, PromotionError> {
+    if !stage.measured_here() {
+        return Ok(Err(Refusal::new(
+            "stage-not-measured",
+            format!(
+                "stage `{stage}` is never measured by this airlock: a promotion to it cannot rest on evidence"
+            ),
+        )));
+    }
+    let stages = ladder(store, c)?;
+    if let Some(missing) = stages
+        .iter()
+        .filter(|r| r.stage <= stage && r.stage.measured_here())
+        .find(|r| r.status != PASSED)
+    {
+        return Ok(Err(Refusal::new(
+            "stage-evidence-missing",
+            format!(
+                "stage `{stage}` needs stage `{}` passed; it is `{}`{}",
+                missing.stage,
+                missing.status,
+                missing
+                    .reason
+                    .as_deref()
+                    .map(|r| format!(": {r}"))
+                    .unwrap_or_default()
+            ),
+        )));
+    }
+    Ok(Ok(Evidence { stage, stages }))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_ladder_is_the_design_texts_order_and_two_stages_are_measured() {
+        assert_eq!(Stage::names(), "replay, simulation, shadow, bounded-trial");
+        for s in Stage::ALL {
+            assert_eq!(Stage::parse(s.name()), Some(s));
+            let json = serde_json::to_value(s).unwrap();
+            assert_eq!(json, s.name());
+        }
+        assert!(Stage::Replay < Stage::Simulation && Stage::Simulation < Stage::Shadow);
+        let measured: Vec<Stage> = Stage::ALL
+            .into_iter()
+            .filter(|s| s.measured_here())
+            .collect();
+        assert_eq!(measured, [Stage::Replay, Stage::Shadow]);
+        assert_eq!(Stage::default(), Stage::Replay);
+        assert_eq!(Stage::parse("trial"), None);
+    }
+}
