@@ -335,5 +335,38 @@ pub fn run_gates(
             facts.insert("wall_ms".to_owned(), wall_ms.into());
         }
     }
+    // The generations the held-out evidence was gathered under (the rollback tuple reads them).
+    if let (Ok(corpus), Some(facts)) = (
+        &held,
+        receipts
+            .iter_mut()
+            .find(|r| r.gate.name == promotion::Gate::HeldOutReplay.name())
+            .and_then(|r| r.facts.as_object_mut()),
+    ) {
+        let g = generations(corpus);
+        facts.insert("frame_trees".to_owned(), g.0.into());
+        facts.insert("calibrations".to_owned(), g.1.into());
+        facts.insert("evaluators".to_owned(), g.2.into());
+    }
     (receipts, seed, saved)
+}
+
+/// The frame-tree and calibration generations of every checkpoint's scene, and the evaluator
+/// ids of every result in its history, each sorted and without repeats.
+fn generations(corpus: &replay::Corpus) -> (Vec<String>, Vec<String>, Vec<String>) {
+    let mut frames = std::collections::BTreeSet::new();
+    let mut calibrations = std::collections::BTreeSet::new();
+    let mut evaluators = std::collections::BTreeSet::new();
+    for cp in corpus.units.iter().flat_map(|u| &u.checkpoints) {
+        frames.insert(cp.request.scene.frame_tree.clone());
+        calibrations.insert(cp.request.scene.calibration.clone());
+        for r in &cp.request.history {
+            evaluators.insert(r.evaluator.id.clone());
+        }
+    }
+    (
+        frames.into_iter().collect(),
+        calibrations.into_iter().collect(),
+        evaluators.into_iter().collect(),
+    )
 }

@@ -141,6 +141,23 @@ pub struct RollbackTuple {
     /// Whether the policies at promotion are the ones the gates ran under (when `false`, the
     /// generations above are the promotion's, not the evidence's).
     pub policies_unchanged: bool,
+    /// The generations the held-out evidence was gathered under: every frame tree, calibration
+    /// and evaluator id in the corpus's requests (the `held-out-replay` receipt's facts; empty
+    /// when the receipt predates them).
+    #[serde(default)]
+    pub evidence_generations: Generations,
+}
+
+/// Frame-tree, calibration and evaluator generations.
+#[derive(Clone, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Generations {
+    /// Frame-tree generations (`cell-tf@11`).
+    pub frame_trees: Vec<String>,
+    /// Calibration generations (`wrist-cam@8`).
+    pub calibrations: Vec<String>,
+    /// Evaluator ids with their generation (`insertion-eval@4`).
+    pub evaluators: Vec<String>,
 }
 
 /// The rollback tuple of candidate `c` from its receipts and the promotion's `policies`.
@@ -156,6 +173,15 @@ fn rollback_tuple(
             .find(|r| r.receipt.gate.name == gate.name())
             .and_then(|r| r.receipt.inputs.get(key).cloned())
     };
+    let facts = |key: &str| -> Vec<String> {
+        receipts
+            .iter()
+            .rev()
+            .find(|r| r.receipt.gate.name == crate::Gate::HeldOutReplay.name())
+            .and_then(|r| r.receipt.facts.get(key))
+            .and_then(|v| serde_json::from_value(v.clone()).ok())
+            .unwrap_or_default()
+    };
     let policies_digest = input(crate::Gate::PropertyTests, "policies")
         .or_else(|| input(crate::Gate::StaticAnalysis, "policies"));
     RollbackTuple {
@@ -169,6 +195,11 @@ fn rollback_tuple(
         shadow_log_digest: input(crate::Gate::Shadow, "log"),
         frame_tree: policies.cell.frame_tree.clone(),
         calibration: policies.cell.calibration.clone(),
+        evidence_generations: Generations {
+            frame_trees: facts("frame_trees"),
+            calibrations: facts("calibrations"),
+            evaluators: facts("evaluators"),
+        },
     }
 }
 

@@ -676,6 +676,11 @@ fn approvals_submissions_and_registry_lines_have_the_schemas_fields() {
             frame_tree: "cell-tf@11".to_owned(),
             calibration: "wrist-cam@8".to_owned(),
             policies_unchanged: true,
+            evidence_generations: promotion::registry::Generations {
+                frame_trees: vec!["cell-tf@11".to_owned()],
+                calibrations: vec!["wrist-cam@8".to_owned()],
+                evaluators: vec!["insertion-eval@4".to_owned()],
+            },
         }),
     };
     let doc = serde_json::to_value(&entry).expect("entry");
@@ -694,6 +699,11 @@ fn approvals_submissions_and_registry_lines_have_the_schemas_fields() {
         &doc["rollback_tuple"],
         "registry-entry.schema.json",
         "/$defs/RollbackTuple",
+    );
+    same_fields(
+        &doc["rollback_tuple"]["evidence_generations"],
+        "registry-entry.schema.json",
+        "/$defs/Generations",
     );
     same_fields(
         &doc["approval"],
