@@ -116,6 +116,7 @@ pub fn build(
         .unwrap_or_default();
     let approvals = approvals(store, policies, &c, at)?;
     let rollback = rollback(store, &c)?;
+    let evidence = promotion::stage::ladder(store, &c)?;
     Ok(ReviewCard {
         schema: CARD_SCHEMA.to_owned(),
         generated_at: approval::rfc3339(at),
@@ -129,6 +130,7 @@ pub fn build(
         worst_case,
         approvals,
         rollback,
+        evidence,
     })
 }
 
@@ -988,6 +990,24 @@ fn approvals(
     Ok(out)
 }
 
+/// The rollback tuple the promote entry of `skill@version` records (`None` for entries written
+/// before it existed, or an unreadable log, which `verify` reports).
+fn promoted_tuple(
+    store: &Store,
+    skill: &str,
+    version: &str,
+) -> Result<Option<registry::RollbackTuple>, CardError> {
+    let log = registry::read_log(store)?;
+    let Ok((entries, _)) = registry::check_chain(&log) else {
+        return Ok(None);
+    };
+    Ok(entries
+        .into_iter()
+        .rev()
+        .find(|e| e.action == registry::Action::Promote && e.skill == skill && e.version == version)
+        .and_then(|e| e.rollback_tuple))
+}
+
 /// What `airlock rollback SKILL` would restore: when this candidate is current, the registry's
 /// rollback target; otherwise (it would be promoted over the current version) the current one.
 fn rollback(store: &Store, c: &CandidateEntry) -> Result<Rollback, CardError> {
@@ -996,6 +1016,7 @@ fn rollback(store: &Store, c: &CandidateEntry) -> Result<Rollback, CardError> {
         implementation_digest: None,
         schema_version: None,
         explanation,
+        restores: None,
     };
     let skills = match registry::list(store) {
         Ok(s) => s,
@@ -1036,6 +1057,7 @@ fn rollback(store: &Store, c: &CandidateEntry) -> Result<Rollback, CardError> {
                 "{why} {}@{} ({})",
                 view.skill, v.version, v.implementation_digest
             ),
+            restores: promoted_tuple(store, &view.skill, &v.version)?,
         },
         None if is_current => none("none: no earlier good version".to_owned()),
         None => none("none: first version".to_owned()),

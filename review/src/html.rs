@@ -389,6 +389,27 @@ impl ReviewCard {
             h.push_str("</table>\n");
         }
 
+        // Evidence stages.
+        h.push_str("<h2>Evidence stages</h2>\n<table id=\"stages\"><tr><th>stage</th><th>status</th><th>denominators</th><th>why</th></tr>\n");
+        for st in &self.evidence {
+            let counts: Vec<String> = st
+                .denominators
+                .iter()
+                .map(|(k, v)| format!("{k} {v}"))
+                .collect();
+            let _ = writeln!(
+                h,
+                "<tr data-stage=\"{}\" data-status=\"{}\"><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
+                escape(st.stage.name()),
+                escape(&st.status),
+                escape(st.stage.name()),
+                escape(&st.status),
+                escape(&counts.join(", ")),
+                escape(st.reason.as_deref().unwrap_or(""))
+            );
+        }
+        h.push_str("</table>\n");
+
         // Rollback.
         let rb = &self.rollback;
         let _ = writeln!(
@@ -397,6 +418,26 @@ impl ReviewCard {
             escape(&rb.tuple()),
             escape(&rb.explanation)
         );
+        if let Some(t) = &rb.restores {
+            let opt = |d: &Option<String>| d.clone().unwrap_or_else(|| "not recorded".to_owned());
+            let g = &t.evidence_generations;
+            let _ = writeln!(
+                h,
+                "<table id=\"rollback-tuple\"><tr><td>skill</td><td class=\"mono\">{}</td></tr><tr><td>implementation</td><td class=\"mono\">{}</td></tr><tr><td>schema</td><td class=\"mono\">{}</td></tr><tr><td>policies</td><td class=\"mono\">{}</td></tr><tr><td>held-out corpus</td><td class=\"mono\">{}</td></tr><tr><td>counterexamples</td><td class=\"mono\">{}</td></tr><tr><td>shadow log</td><td class=\"mono\">{}</td></tr><tr><td>frame tree · calibration at promotion</td><td class=\"mono\">{} · {}</td></tr><tr><td>evidence generations</td><td class=\"mono\">{} · {} · {}</td></tr></table>",
+                escape(&t.skill),
+                escape(&t.implementation_digest),
+                escape(&t.schema_version),
+                escape(&opt(&t.policies_digest)),
+                escape(&opt(&t.corpus_digest)),
+                escape(&opt(&t.counterexamples_digest)),
+                escape(&opt(&t.shadow_log_digest)),
+                escape(&t.frame_tree),
+                escape(&t.calibration),
+                escape(&g.frame_trees.join(", ")),
+                escape(&g.calibrations.join(", ")),
+                escape(&g.evaluators.join(", "))
+            );
+        }
         h.push_str("</body></html>\n");
         h
     }

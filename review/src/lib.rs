@@ -104,6 +104,10 @@ pub struct ReviewCard {
     pub approvals: Vec<ApprovalView>,
     /// What `airlock rollback SKILL` would restore.
     pub rollback: Rollback,
+    /// The ladder of evidence stages for this candidate (replay, simulation, shadow,
+    /// bounded-trial): what each shows now, with its denominators; a stage this airlock does not
+    /// measure is `not_measured`, never passed.
+    pub evidence: Vec<promotion::stage::StageRecord>,
 }
 
 /// The worst case of one stress class of `resource-profile` (requests at the envelope's
@@ -328,6 +332,9 @@ pub struct Rollback {
     pub schema_version: Option<String>,
     /// The sentence shown (`none: first version` when there is nothing to roll back to).
     pub explanation: String,
+    /// The target's full rollback tuple from its registry entry (policies, corpora, shadow log,
+    /// generations), when the entry records one.
+    pub restores: Option<promotion::registry::RollbackTuple>,
 }
 
 impl Rollback {
