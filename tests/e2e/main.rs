@@ -579,6 +579,28 @@ fn policies_show_the_promotion_gates() {
             ("determinism", "post-intake"),
             ("property-tests", "post-intake"),
             ("baseline-comparison", "post-intake"),
+            ("shadow", "evidence"),
+        ]
+    );
+    // The evidence ladder, in the design text's order; only replay and shadow are measured.
+    let stages: Vec<(&str, bool)> = r["stages"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| {
+            (
+                s["name"].as_str().unwrap(),
+                s["measured"].as_bool().unwrap(),
+            )
+        })
+        .collect();
+    assert_eq!(
+        stages,
+        [
+            ("replay", true),
+            ("simulation", false),
+            ("shadow", true),
+            ("bounded-trial", false)
         ]
     );
     let o = airlock(&["policies"]);

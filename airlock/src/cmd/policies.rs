@@ -62,6 +62,14 @@ pub fn run(g: &Global, _a: &PoliciesArgs) -> anyhow::Result<Verdict> {
                     "stage": gate_stage(*g),
                 }))
                 .collect::<Vec<_>>(),
+            "stages": promotion::stage::Stage::ALL
+                .iter()
+                .map(|s| json!({
+                    "name": s.name(),
+                    "description": s.description(),
+                    "measured": s.measured_here(),
+                }))
+                .collect::<Vec<_>>(),
             "promotion": {
                 "replay_workers": p.promotion.replay_workers,
                 "smoke_episodes": p.promotion.smoke_episodes,
@@ -133,7 +141,7 @@ pub fn run(g: &Global, _a: &PoliciesArgs) -> anyhow::Result<Verdict> {
             }
         );
         outln!(
-            "gates     {} (intake, then source intake for a crate, then after intake; every one must pass)",
+            "gates     {} (intake, then source intake for a crate, then after intake; every one must pass; `shadow` is later evidence)",
             promotion::Gate::ALL.len()
         );
         for g in promotion::Gate::ALL {
@@ -142,6 +150,22 @@ pub fn run(g: &Global, _a: &PoliciesArgs) -> anyhow::Result<Verdict> {
                 g.name(),
                 gate_stage(g),
                 g.description()
+            );
+        }
+        outln!(
+            "stages    {} (an approval names one; a promotion needs it and every earlier measured stage passed)",
+            promotion::stage::Stage::names()
+        );
+        for s in promotion::stage::Stage::ALL {
+            outln!(
+                "  {:<22} {:<12} {}",
+                s.name(),
+                if s.measured_here() {
+                    "measured"
+                } else {
+                    "not measured"
+                },
+                s.description()
             );
         }
         let pr = &p.promotion;
@@ -270,6 +294,9 @@ fn gate_stage(g: promotion::Gate) -> &'static str {
         "source"
     } else if promotion::Gate::POST_INTAKE.contains(&g) {
         "post-intake"
+    } else if g == promotion::Gate::Shadow {
+        // Evidence gathered after the gates (`airlock shadow`), for the `shadow` stage.
+        "evidence"
     } else {
         "intake"
     }
