@@ -63,7 +63,7 @@ pub fn read_module_with(path: &Path, limits: &Limits) -> io::Result<ModuleFile> 
         len += n as u64;
     }
     Ok(ModuleFile::TooLarge(Box::new(too_large(
-        format!("sha256:{}", hex::encode(hasher.finalize())),
+        policy::Digest::finish(hasher).to_string(),
         len,
         limits,
     ))))
@@ -119,7 +119,7 @@ mod tests {
                 assert_eq!(a.facts.module_bytes, 200_000);
                 assert_eq!(
                     a.facts.module_digest,
-                    format!("sha256:{}", hex::encode(Sha256::digest(&content)))
+                    policy::Digest::of(&content).to_string()
                 );
                 assert_eq!(a.findings.len(), 1);
                 assert_eq!(a.findings[0].code, Code::ModuleTooLarge);

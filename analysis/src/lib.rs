@@ -37,7 +37,6 @@ pub use file::{ModuleFile, read_module, read_module_with};
 
 use policy::{Imports, RunnerPolicy};
 use serde::Serialize;
-use sha2::{Digest, Sha256};
 use wasmparser::{
     Encoding, ExternalKind, KnownCustom, Parser, Payload, TypeRef, Validator, WasmFeatures,
 };
@@ -361,7 +360,7 @@ pub fn analyze_with(wasm: &[u8], policy: &RunnerPolicy, limits: &Limits) -> Anal
     let mut a = Analysis {
         findings: Vec::new(),
         facts: Facts {
-            module_digest: format!("sha256:{}", hex::encode(Sha256::digest(wasm))),
+            module_digest: policy::Digest::of(wasm).to_string(),
             module_bytes: wasm.len() as u64,
             ..Facts::default()
         },

@@ -23,6 +23,7 @@
 
 mod authority;
 mod cell;
+pub mod digest;
 mod envelope;
 mod error;
 mod promotion;
@@ -31,13 +32,14 @@ mod registry;
 mod runner;
 mod vocabulary;
 
-use sha2::{Digest, Sha256};
+use sha2::{Digest as _, Sha256};
 
 pub use authority::{Actor, Authority, Reviewer, public_key_hex};
 pub use cell::{
     BindingLimits, Cell, ContactLimits, Obstacle, OrientationLimits, PlanLimits, Workspace,
 };
 pub use envelope::{Envelope, EnvelopeViolation, OUTSIDE_ENVELOPE, RequestShape};
+pub use digest::{Digest, DigestError};
 pub use error::PolicyError;
 pub use promotion::{ComparisonTolerances, PromotionPolicy, PropertyPolicy, ResourcePolicy};
 pub use recovery::{
@@ -195,7 +197,7 @@ impl Policies {
             envelope,
             recovery,
             origin: origin.to_owned(),
-            digest: format!("sha256:{}", hex::encode(h.finalize())),
+            digest: Digest::finish(h).to_string(),
         })
     }
 }

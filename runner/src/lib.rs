@@ -89,7 +89,7 @@ pub use snapshot::Snapshot;
 
 /// `sha256:<hex>` of `bytes`.
 pub fn digest(bytes: &[u8]) -> String {
-    format!("sha256:{}", hex::encode(Sha256::digest(bytes)))
+    policy::Digest::of(bytes).to_string()
 }
 
 /// How many prepared modules a runner keeps in memory (by digest).
@@ -592,7 +592,7 @@ impl Runner {
         }
         let request_sha: [u8; 32] = Sha256::digest(request).into();
         let now = self.request_now(request, &request_sha)?;
-        let request_digest = format!("sha256:{}", hex::encode(request_sha));
+        let request_digest = policy::Digest::from(request_sha).to_string();
         let seed = {
             let mut h = Sha256::new();
             h.update(b"airlock-random/v1\n");

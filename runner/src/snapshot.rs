@@ -33,7 +33,7 @@ impl Snapshot {
         walk(&dir, "", &mut h).map_err(err)?;
         Ok(Snapshot {
             path: path.to_owned(),
-            digest: format!("sha256:{}", hex::encode(h.finalize())),
+            digest: policy::Digest::finish(h).to_string(),
         })
     }
 
