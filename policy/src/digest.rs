@@ -184,7 +184,9 @@ mod tests {
         h.update(b"a");
         h.update(b"bc");
         assert_eq!(Digest::finish(h), d);
-        assert!(d == d.to_string() && d == d.to_string().as_str());
-        assert!(d != "sha256:00" && d != Digest::of(b"abd").to_string());
+        let text: String = d.to_string();
+        let other: String = Digest::of(b"abd").to_string();
+        assert!(d == text && d == text.as_str());
+        assert!(d != "sha256:00" && d != other);
     }
 }
