@@ -30,6 +30,7 @@ mod promotion;
 mod recovery;
 mod registry;
 mod runner;
+pub mod skill_id;
 mod vocabulary;
 
 use sha2::{Digest as _, Sha256};
@@ -48,6 +49,7 @@ pub use recovery::{
 };
 pub use registry::{ArgType, ArgumentSpec, Registry, SideEffect, SkillSpec};
 pub use runner::{Imports, RunLimits, RunnerPolicy};
+pub use skill_id::{SkillId, SkillIdError, SkillIdProblem, VersionError};
 pub use vocabulary::{
     Binding, BrokerCheck, Evidence, GoalRole, GoalSpec, PreconditionDef, Recovery, ResultClause,
     SceneFact, Since,

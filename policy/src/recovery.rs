@@ -472,14 +472,6 @@ fn upper_snake(name: &str) -> bool {
             .all(|b| b.is_ascii_uppercase() || b.is_ascii_digit() || b == b'_')
 }
 
-fn is_version(v: &str) -> bool {
-    let parts: Vec<&str> = v.split('.').collect();
-    parts.len() == 3
-        && parts
-            .iter()
-            .all(|p| !p.is_empty() && p.bytes().all(|b| b.is_ascii_digit()))
-}
-
 /// Parses and validates `recovery.toml`. `skill_names` are the registry's skill names,
 /// `registry_families` the failure families of its `[[recovery]]` branches (each must be
 /// declared here).
@@ -493,11 +485,11 @@ pub(crate) fn parse(
     let at = |span: std::ops::Range<usize>| line_of(text, span.start);
     let err = |line: usize, field: &str, why: String| PolicyError::field(file, line, field, why);
 
-    if !is_version(raw.version.get_ref()) {
+    if let Err(why) = crate::skill_id::check_version(raw.version.get_ref()) {
         return Err(err(
             at(raw.version.span()),
             "version",
-            "must be `MAJOR.MINOR.PATCH`".into(),
+            format!("must be `MAJOR.MINOR.PATCH` (a semantic version): {why}"),
         ));
     }
 
@@ -1044,4 +1036,49 @@ pub(crate) fn parse(
         derive,
         transitions,
     })
+}
+
+#[cfg(test)]
+mod version_tests {
+    use crate::Policies;
+
+    fn with_version(v: &str) -> Result<Policies, crate::PolicyError> {
+        let sources: Vec<(&str, String)> = Policies::builtin_sources()
+            .iter()
+            .map(|(n, t)| {
+                let t = if *n == "recovery.toml" {
+                    t.replacen("version = \"1.0.0\"", &format!("version = \"{v}\""), 1)
+                } else {
+                    (*t).to_owned()
+                };
+                (*n, t)
+            })
+            .collect();
+        Policies::from_sources("test", &sources)
+    }
+
+    #[test]
+    fn the_machines_version_is_a_semantic_version() {
+        for ok in ["1.0.0", "2.1.0-draft.1"] {
+            assert_eq!(with_version(ok).unwrap().recovery.version, ok);
+        }
+        for (bad, why) in [
+            (
+                "1.0",
+                "unexpected end of input while parsing minor version number",
+            ),
+            ("01.2.3", "invalid leading zero in major version number"),
+            ("", "empty string, expected a semver version"),
+        ] {
+            let e = with_version(bad).unwrap_err().to_string();
+            assert!(e.starts_with("test/recovery.toml:25:"), "{e}");
+            assert!(
+                e.ends_with(&format!(
+                    "`version`: must be `MAJOR.MINOR.PATCH` (a semantic version): {why}"
+                )),
+                "{bad}: {e}"
+            );
+            assert!(!e.contains('\n'), "{e}");
+        }
+    }
 }

@@ -211,22 +211,6 @@ fn yes() -> bool {
     true
 }
 
-fn is_digest(s: &str) -> bool {
-    s.strip_prefix("sha256:").is_some_and(|h| {
-        h.len() == 64
-            && h.bytes()
-                .all(|b| b.is_ascii_digit() || (b'a'..=b'f').contains(&b))
-    })
-}
-
-fn is_version(s: &str) -> bool {
-    let parts: Vec<&str> = s.split('.').collect();
-    parts.len() == 3
-        && parts
-            .iter()
-            .all(|p| !p.is_empty() && p.bytes().all(|b| b.is_ascii_digit()))
-}
-
 pub(crate) fn parse(file: &str, text: &str) -> Result<Registry, PolicyError> {
     let raw: RawRegistry = read_toml(file, text)?;
     let names: Vec<&str> = raw
@@ -256,12 +240,12 @@ pub(crate) fn parse(file: &str, text: &str) -> Result<Registry, PolicyError> {
                 "must be lowercase letters, digits and `_`",
             ));
         }
-        if !is_version(&s.version) {
+        if let Err(why) = crate::skill_id::check_version(&s.version) {
             return Err(PolicyError::field(
                 file,
                 line,
                 &field("version"),
-                "must be `MAJOR.MINOR.PATCH`",
+                format!("must be `MAJOR.MINOR.PATCH` (a semantic version): {why}"),
             ));
         }
         let id = format!("{}@{}", s.name, s.version);
@@ -277,7 +261,7 @@ pub(crate) fn parse(file: &str, text: &str) -> Result<Registry, PolicyError> {
             ));
         }
         let digest = s.implementation_digest.get_ref();
-        if !is_digest(digest) {
+        if crate::Digest::hex_of(digest).is_none() {
             return Err(PolicyError::field(
                 file,
                 line_of(text, s.implementation_digest.span().start),
@@ -425,4 +409,85 @@ pub(crate) fn parse(file: &str, text: &str) -> Result<Registry, PolicyError> {
         recoveries,
         skills,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::Policies;
+
+    /// The built-in policies with `file`'s text edited by `edit`.
+    fn with(file: &str, edit: impl Fn(&str) -> String) -> Result<Policies, crate::PolicyError> {
+        let sources: Vec<(&str, String)> = Policies::builtin_sources()
+            .iter()
+            .map(|(n, t)| (*n, if *n == file { edit(t) } else { (*t).to_owned() }))
+            .collect();
+        Policies::from_sources("test", &sources)
+    }
+
+    #[test]
+    fn a_skill_version_is_a_semantic_version() {
+        let at = |v: &str| {
+            with("registry.toml", |t| {
+                t.replace("version = \"3.0.1\"", &format!("version = \"{v}\""))
+            })
+        };
+        for ok in ["3.0.1", "3.0.2-rc.1", "3.0.1+build.5"] {
+            let p = at(ok).unwrap();
+            assert!(p.registry.skill("grasp_part", ok).is_some(), "{ok}");
+        }
+        for (bad, why) in [
+            (
+                "3.0",
+                "unexpected end of input while parsing minor version number",
+            ),
+            ("03.0.1", "invalid leading zero in major version number"),
+            (
+                "3.0.1.0",
+                "unexpected character '.' after patch version number",
+            ),
+            (
+                "v3.0.1",
+                "unexpected character 'v' while parsing major version number",
+            ),
+        ] {
+            let e = at(bad).unwrap_err().to_string();
+            assert!(e.starts_with("test/registry.toml:"), "{e}");
+            assert!(
+                e.ends_with(&format!(
+                    "`skill[2].version`: must be `MAJOR.MINOR.PATCH` (a semantic version): {why}"
+                )),
+                "{bad}: {e}"
+            );
+            assert!(!e.contains('\n'), "{e}");
+        }
+    }
+
+    #[test]
+    fn an_implementation_digest_is_the_one_digest_form() {
+        let builtin = Policies::builtin().unwrap();
+        let digest = builtin
+            .registry
+            .skill("grasp_part", "3.0.1")
+            .unwrap()
+            .implementation_digest
+            .clone();
+        let at = |d: &str| with("registry.toml", |t| t.replace(&digest, d));
+        assert!(at(&digest).is_ok());
+        let hex = digest.trim_start_matches("sha256:");
+        for bad in [
+            hex.to_owned(),
+            format!("sha512:{hex}"),
+            format!("sha256:{}", hex.to_uppercase()),
+            format!("sha256:{}", &hex[1..]),
+            format!("sha256:{hex}0"),
+            "sha256:".to_owned(),
+        ] {
+            let e = at(&bad).unwrap_err().to_string();
+            assert!(
+                e.ends_with("must be `sha256:` and 64 lowercase hex digits"),
+                "{bad}: {e}"
+            );
+            assert!(e.contains("implementation_digest"), "{e}");
+        }
+    }
 }
