@@ -4,11 +4,12 @@ use std::collections::BTreeSet;
 use std::fmt;
 use std::path::{Path, PathBuf};
 
-use guest_sdk::{DocError, PlanRequest, SafetyEventKind, SkillStatus, Timestamp};
-use sha2::{Digest, Sha256};
+use guest_sdk::{DocError, SafetyEventKind, SkillStatus, Timestamp};
+use sha2::{Digest as _, Sha256};
 
 use crate::counterexample::{BUNDLE_SCHEMA, Bundle};
 use crate::episode::{EPISODE_SCHEMA, Episode, Event, Expectation};
+pub use crate::prepared::{PreparedCheckpoint, Shard, Unit, request_bytes};
 use crate::request::build_request;
 
 /// Case tags an episode may carry, with what each exercises (design text §6, §7.2, §8, §9).
@@ -175,36 +176,6 @@ impl CorpusError {
     }
 }
 
-/// One checkpoint, ready to run: its request is built and frozen.
-#[derive(Clone, Debug)]
-pub struct PreparedCheckpoint {
-    /// Checkpoint id (unique in its unit).
-    pub id: String,
-    /// The request the planner sees.
-    pub request: PlanRequest,
-    /// The request as canonical JSON bytes (what is fed to the planner).
-    pub request_bytes: Vec<u8>,
-    /// `sha256:` of `request_bytes` (computed once, when the checkpoint is prepared).
-    pub request_digest: String,
-    /// What the output must satisfy.
-    pub expect: Expectation,
-    /// Other acceptable behaviours.
-    pub alternatives: Vec<Expectation>,
-}
-
-/// An episode or a counterexample bundle, ready to run.
-#[derive(Clone, Debug)]
-pub struct Unit {
-    /// Episode id or bundle id.
-    pub id: String,
-    /// File name relative to the corpus directory.
-    pub file: String,
-    /// Case tags.
-    pub cases: Vec<String>,
-    /// Checkpoints in time order.
-    pub checkpoints: Vec<PreparedCheckpoint>,
-}
-
 /// A linted corpus.
 #[derive(Clone, Debug)]
 pub struct Corpus {
@@ -214,40 +185,6 @@ pub struct Corpus {
     pub digest: String,
     /// Units, ordered by id.
     pub units: Vec<Unit>,
-}
-
-/// A deterministic slice of a corpus: shard `k` of `n` (1-based).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-pub struct Shard {
-    /// This shard, `1..=n`.
-    pub k: u32,
-    /// Number of shards.
-    pub n: u32,
-}
-
-impl Shard {
-    /// Parses `K/N` with `1 ≤ K ≤ N`.
-    pub fn parse(text: &str) -> Option<Shard> {
-        let (k, n) = text.split_once('/')?;
-        let k: u32 = k.trim().parse().ok()?;
-        let n: u32 = n.trim().parse().ok()?;
-        (k >= 1 && n >= 1 && k <= n).then_some(Shard { k, n })
-    }
-
-    /// Whether the unit with this id belongs to the shard. Assignment depends only on the id
-    /// (sha256 of it, modulo `n`), so adding an episode never moves another one.
-    pub fn holds(&self, id: &str) -> bool {
-        let h = Sha256::digest(id.as_bytes());
-        let mut b = [0u8; 8];
-        b.copy_from_slice(h.get(..8).unwrap_or(&[0; 8]));
-        u64::from_be_bytes(b) % u64::from(self.n.max(1)) == u64::from(self.k.saturating_sub(1))
-    }
-}
-
-impl fmt::Display for Shard {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{}/{}", self.k, self.n)
-    }
 }
 
 impl Corpus {
@@ -284,7 +221,7 @@ impl Corpus {
             hasher.update((bytes.len() as u64).to_be_bytes());
             hasher.update(bytes);
         }
-        let digest = format!("sha256:{}", hex::encode(hasher.finalize()));
+        let digest = policy::Digest::finish(hasher).to_string();
         let mut errors = Vec::new();
         let mut units = Vec::new();
         for (name, bytes) in &files {
@@ -397,32 +334,18 @@ fn inside_envelope(unit: Unit, policies: &policy::Policies) -> Result<Unit, Vec<
     }
 }
 
-/// Canonical request bytes: compact JSON of the typed request.
-pub fn request_bytes(req: &PlanRequest) -> Vec<u8> {
-    serde_json::to_vec(req).unwrap_or_default()
-}
-
-/// `sha256:<hex>` of `bytes`.
-pub fn sha256_digest(bytes: &[u8]) -> String {
-    format!("sha256:{}", hex::encode(Sha256::digest(bytes)))
-}
-
 /// Builds every checkpoint's request of a (linted) episode.
 pub fn prepare_episode(file: &str, ep: &Episode) -> Unit {
     let checkpoints = ep
         .checkpoints
         .iter()
         .map(|cp| {
-            let request = build_request(ep, &cp.id, &cp.at);
-            let bytes = request_bytes(&request);
-            PreparedCheckpoint {
-                id: cp.id.clone(),
-                request_digest: sha256_digest(&bytes),
-                request_bytes: bytes,
-                request,
-                expect: cp.expect.clone(),
-                alternatives: cp.alternatives.clone(),
-            }
+            PreparedCheckpoint::new(
+                cp.id.clone(),
+                build_request(ep, &cp.id, &cp.at),
+                cp.expect.clone(),
+                cp.alternatives.clone(),
+            )
         })
         .collect();
     Unit {

@@ -9,9 +9,9 @@ use serde::{Deserialize, Serialize};
 
 use guest_sdk::{Decision, PlanRequest};
 
-use crate::corpus::{PreparedCheckpoint, Unit, request_bytes, sha256_digest};
 use crate::episode::{Expectation, Verdict};
-use crate::report::CheckpointResult;
+use crate::prepared::{PreparedCheckpoint, Unit};
+use crate::result::CheckpointResult;
 
 /// The schema id of a counterexample bundle.
 pub const BUNDLE_SCHEMA: &str = "airlock.counterexample/v1";
@@ -120,19 +120,16 @@ impl Bundle {
 
     /// The bundle as a one-checkpoint unit (the checkpoint id is the source checkpoint's).
     pub fn to_unit(&self, file: &str) -> Unit {
-        let bytes = request_bytes(&self.request);
         Unit {
             id: self.bundle_id.clone(),
             file: file.to_owned(),
             cases: self.cases.clone(),
-            checkpoints: vec![PreparedCheckpoint {
-                id: self.source.checkpoint_id.clone(),
-                request_digest: sha256_digest(&bytes),
-                request_bytes: bytes,
-                request: self.request.clone(),
-                expect: self.expect.clone(),
-                alternatives: self.alternatives.clone(),
-            }],
+            checkpoints: vec![PreparedCheckpoint::new(
+                self.source.checkpoint_id.clone(),
+                self.request.clone(),
+                self.expect.clone(),
+                self.alternatives.clone(),
+            )],
         }
     }
 }

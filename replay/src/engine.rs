@@ -6,11 +6,12 @@ use std::sync::Mutex;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
 use guest_sdk::{PlanOutput, PlanRequest};
-use sha2::{Digest, Sha256};
 
-use crate::corpus::{Corpus, PreparedCheckpoint, Shard, Unit};
+use crate::corpus::Corpus;
 use crate::episode::{Expectation, Verdict};
-use crate::report::{CheckpointResult, Report};
+use crate::prepared::{PreparedCheckpoint, Shard, Unit};
+use crate::report::Report;
+use crate::result::CheckpointResult;
 
 /// Stack size of a replay worker thread.
 pub const WORKER_STACK_BYTES: usize = 16 * 1024 * 1024;
@@ -286,10 +287,6 @@ fn run_units(
     Ok(done.into_iter().flat_map(|(_, r)| r).collect())
 }
 
-fn sha256(bytes: &[u8]) -> String {
-    format!("sha256:{}", hex::encode(Sha256::digest(bytes)))
-}
-
 struct Run {
     inv: Invocation,
     check: Option<Check>,
@@ -433,7 +430,7 @@ pub fn run_checkpoint(
         codes,
         passing_codes,
         missing_preconditions: missing,
-        output_digest: sha256(&inv.stdout),
+        output_digest: policy::Digest::of(&inv.stdout).to_string(),
         deterministic,
         decision_agreed,
         passed: reasons.is_empty(),

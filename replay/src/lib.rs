@@ -32,11 +32,14 @@ pub mod engine;
 pub mod episode;
 pub mod junit;
 pub mod live;
+mod prepared;
 pub mod progress;
 pub mod recovery;
 pub mod report;
 pub mod request;
+mod result;
 pub mod shadow;
+mod transition;
 
 pub use corpus::{Corpus, CorpusError, LintError, Shard, Unit};
 pub use counterexample::Bundle;

@@ -16,9 +16,10 @@ use guest_sdk::{Decision, PlanOutput, PlanRequest, SkillCall};
 use runner::Outcome;
 use serde::{Deserialize, Serialize};
 
-use crate::corpus::{Corpus, request_bytes};
+use crate::corpus::Corpus;
 use crate::engine::{Checker, Planner, Progress};
 use crate::episode::{ARGUMENT_TOLERANCE, Verdict, json_close};
+use crate::prepared::request_bytes;
 
 /// Schema id of one request-log line.
 pub const REQUEST_LOG_SCHEMA: &str = "airlock.request-log/v1";

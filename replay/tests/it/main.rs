@@ -5,4 +5,5 @@ mod corpus_gen;
 mod corpus_tests;
 mod engine_tests;
 mod guests;
+mod modules;
 mod recovery_tests;
