@@ -261,6 +261,55 @@ mod lint {
         }
     }
 
+    /// An episode expecting every code the broker emits, and one forbidding every one, lint
+    /// clean; the same list with one name the broker does not know is refused at that name.
+    #[test]
+    fn an_episode_may_expect_or_forbid_all_the_broker_codes_and_no_other() {
+        let all: Vec<&str> = broker::Code::ALL.iter().map(|c| c.code()).collect();
+        assert!(all.len() > 30, "{all:?}");
+        for key in ["codes", "forbidden_codes"] {
+            let dir = tempfile::tempdir().unwrap();
+            let (name, text) = one_good();
+            let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+            v["checkpoints"][0]["expect"]["broker"] = serde_json::json!({ key: all });
+            write(dir.path(), &name, &v.to_string());
+            let corpus = Corpus::load(dir.path(), &policies());
+            assert!(corpus.is_ok(), "every code in `{key}`: {:?}", corpus.err());
+
+            let errors = errors_for(|v| {
+                let mut list = all.clone();
+                list.push("no-such-code");
+                v["checkpoints"][0]["expect"]["broker"] = serde_json::json!({ key: list });
+            });
+            let field = format!("checkpoints[0].expect.broker.{key}[{}]", all.len());
+            assert!(
+                errors.len() == 1
+                    && errors[0].field == field
+                    && errors[0].message == "unknown finding code `no-such-code`",
+                "{errors:?}"
+            );
+        }
+    }
+
+    /// A name that is not a broker code is refused whether expected or forbidden: a document
+    /// error kind (`not-json` is the runner's, never a finding), an invented code, a real code
+    /// in another case.
+    #[test]
+    fn an_unknown_finding_code_is_refused_expected_or_forbidden() {
+        for bad in ["not-json", "no-such-code", "Stale-Observation", ""] {
+            assert!(bad.parse::<broker::Code>().is_err(), "{bad}");
+            for key in ["codes", "forbidden_codes"] {
+                assert_error(
+                    |v| {
+                        v["checkpoints"][0]["expect"]["broker"] = serde_json::json!({ key: [bad] });
+                    },
+                    &format!("checkpoints[0].expect.broker.{key}[0]"),
+                    &format!("unknown finding code `{bad}`"),
+                );
+            }
+        }
+    }
+
     #[test]
     fn empty_decisions() {
         assert_error(
