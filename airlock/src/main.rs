@@ -43,6 +43,7 @@ macro_rules! errln {
 mod cli_tests;
 mod cmd;
 mod corpus;
+mod demo;
 #[cfg(test)]
 #[path = "../../xtask/src/doc_commands.rs"]
 mod doc_commands;
