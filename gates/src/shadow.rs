@@ -117,7 +117,7 @@ pub fn record(
         module,
         &candidate.skill_name,
         &candidate.skill_version,
-        &candidate.status,
+        candidate.status,
         &receipt.actor,
         std::slice::from_ref(receipt),
         Some(&signer),

@@ -101,7 +101,7 @@ pub fn submit(
         &module,
         &skill.name,
         &skill.version,
-        status.as_str(),
+        status.into(),
         &ctx.actor,
         &post,
         Some(&signer),

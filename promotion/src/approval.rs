@@ -16,146 +16,22 @@
 use ed25519_dalek::SigningKey;
 use serde::{Deserialize, Serialize};
 use time::OffsetDateTime;
-use time::format_description::well_known::Rfc3339;
 
 use crate::PromotionError;
-use crate::attest::{self, DSSE_MEDIA_TYPE, IN_TOTO_PAYLOAD_TYPE, Statement, StoredEnvelope};
+use crate::attest::{self, Statement, StoredEnvelope};
+use crate::canonical::canonical_json;
+pub use crate::clock::{now_utc, parse_time, rfc3339};
+pub use crate::media::KIND_APPROVAL;
+use crate::media::{DSSE_MEDIA_TYPE, IN_TOTO_PAYLOAD_TYPE};
 use crate::receipt::Verdict;
-use crate::store::{CandidateEntry, Store, canonical_json, sha256};
+pub use crate::refusal::{REFUSAL_CODES, Refusal, ReviewError};
+use crate::store::{CandidateEntry, Store, sha256};
 use crate::submitter::{SignedBy, signed_submitters};
 
 /// The in-toto predicate type of an approval.
 pub const APPROVAL_PREDICATE: &str = "https://airlock.invalid/attestations/approval/v1";
 /// The schema id of an approval predicate.
 pub const APPROVAL_SCHEMA: &str = "airlock.approval/v1";
-/// The `dev.airlock.kind` of an approval artifact.
-pub const KIND_APPROVAL: &str = "approval";
-
-/// Refusal codes of the approval and promotion path, with descriptions (stable, kebab-case).
-pub const REFUSAL_CODES: [(&str, &str); 25] = [
-    (
-        "unknown-candidate",
-        "no candidate in the store has this digest",
-    ),
-    ("no-receipts", "the candidate has no gate receipts"),
-    (
-        "gate-missing",
-        "a gate after intake has no receipt (interrupted or never run)",
-    ),
-    (
-        "gate-not-passed",
-        "a gate's verdict is not `pass` (reject, unknown, stale, incompatible or not_measured)",
-    ),
-    (
-        "unsigned-receipt",
-        "a receipt has no valid pipeline signature",
-    ),
-    (
-        "reviewer-unknown",
-        "the reviewer is not in the authority policy",
-    ),
-    (
-        "reviewer-scope",
-        "the reviewer may not approve one of the risk classes",
-    ),
-    (
-        "unknown-risk-class",
-        "the risk class is not one the cell registry uses",
-    ),
-    (
-        "self-approval",
-        "the reviewer submitted the candidate (the same registered name or the same key as a signed submission)",
-    ),
-    (
-        "submitter-unknown",
-        "the submission is signed with a key that is not a registered submitter in authority.toml",
-    ),
-    (
-        "submission-unsigned",
-        "the candidate carries no submission signed by a registered submitter",
-    ),
-    (
-        "approval-too-long",
-        "the approval's lifetime exceeds the authority policy's `max_approval_hours`",
-    ),
-    (
-        "key-mismatch",
-        "the key is not the reviewer's registered public key",
-    ),
-    ("approval-expired", "the approval's expiry is past"),
-    (
-        "approval-signature",
-        "the approval's signature does not verify",
-    ),
-    (
-        "approval-scope",
-        "the approval is for another digest, candidate or skill version",
-    ),
-    ("approval-missing", "the candidate has no valid approval"),
-    (
-        "version-immutable",
-        "the skill version is already promoted with another digest",
-    ),
-    (
-        "already-promoted",
-        "this skill version is already in the registry",
-    ),
-    (
-        "marked-bad",
-        "the version was rolled back from and is marked bad",
-    ),
-    (
-        "no-rollback-target",
-        "there is no earlier good version to roll back to",
-    ),
-    (
-        "registry-tampered",
-        "the registry log does not verify, so nothing is appended to it",
-    ),
-    (
-        "stage-not-measured",
-        "the evidence stage is one this airlock never measures (simulation, bounded trial)",
-    ),
-    (
-        "stage-evidence-missing",
-        "the stage, or an earlier stage this airlock measures, has not passed for the candidate",
-    ),
-    (
-        "approval-stage",
-        "the approval names another evidence stage than the promotion is to",
-    ),
-];
-
-/// A refusal: the thing checked failed (exit 1), with a stable code and one line.
-#[derive(Clone, Debug, PartialEq, Eq, Serialize, thiserror::Error)]
-#[error("{code}: {message}")]
-pub struct Refusal {
-    /// Stable code (see [`REFUSAL_CODES`]).
-    pub code: &'static str,
-    /// What exactly.
-    pub message: String,
-}
-
-impl Refusal {
-    /// A refusal with `code`.
-    pub fn new(code: &'static str, message: impl Into<String>) -> Self {
-        Self {
-            code,
-            message: message.into(),
-        }
-    }
-}
-
-/// A refusal (exit 1) or a host failure (exit 2).
-#[derive(Debug, thiserror::Error)]
-pub enum ReviewError {
-    /// Refused: the candidate, reviewer, approval or registry does not allow it.
-    #[error(transparent)]
-    Refused(#[from] Refusal),
-    /// The store or a file could not be read or written.
-    #[error(transparent)]
-    Host(#[from] PromotionError),
-}
 
 /// The approval predicate.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -217,23 +93,6 @@ pub struct ApproveRequest<'a> {
     /// The evidence stage approved: the candidate must have passed it (and every earlier
     /// stage this airlock measures).
     pub stage: crate::stage::Stage,
-}
-
-/// Now (UTC), for callers that do not inject a time.
-pub fn now_utc() -> OffsetDateTime {
-    OffsetDateTime::now_utc()
-}
-
-/// Formats a time as RFC 3339 UTC.
-pub fn rfc3339(t: OffsetDateTime) -> String {
-    t.to_offset(time::UtcOffset::UTC)
-        .format(&Rfc3339)
-        .unwrap_or_else(|_| "1970-01-01T00:00:00Z".to_owned())
-}
-
-/// Parses an RFC 3339 time.
-pub fn parse_time(text: &str) -> Option<OffsetDateTime> {
-    OffsetDateTime::parse(text, &Rfc3339).ok()
 }
 
 /// Parses an `--expires` value: RFC 3339 with offset, or a duration from `now` such as `30m`,

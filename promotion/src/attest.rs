@@ -28,29 +28,28 @@
 //! wholesale. Pin the public key (`airlock verify` prints it) outside the store for that.
 
 use std::io::{Read, Write};
-use std::sync::atomic::{AtomicU64, Ordering};
 
+use base64::Engine as _;
+use base64::engine::general_purpose::{STANDARD, STANDARD_NO_PAD, URL_SAFE, URL_SAFE_NO_PAD};
 use cap_std::ambient_authority;
-use cap_std::fs::{Dir, OpenOptions, OpenOptionsExt};
+use cap_std::fs::Dir;
 use ed25519_dalek::pkcs8::spki::der::pem::LineEnding;
 use ed25519_dalek::pkcs8::{DecodePrivateKey, DecodePublicKey, EncodePrivateKey, EncodePublicKey};
 use ed25519_dalek::{Signer, SigningKey, Verifier, VerifyingKey};
 use serde::{Deserialize, Serialize};
 
 use crate::PromotionError;
+pub(crate) use crate::atomic::write_atomic;
+use crate::canonical::canonical_json;
+use crate::media::{ANN_KIND, RECEIPT_MEDIA_TYPE};
+pub use crate::media::{DSSE_MEDIA_TYPE, IN_TOTO_PAYLOAD_TYPE, KIND_ATTESTATION};
 use crate::receipt::{IN_TOTO_STATEMENT_TYPE, Receipt, Verdict};
-use crate::store::{ANN_KIND, RECEIPT_MEDIA_TYPE, Store, canonical_json, digest_hex, sha256};
-
-/// The DSSE payload type of an in-toto statement.
-pub const IN_TOTO_PAYLOAD_TYPE: &str = "application/vnd.in-toto+json";
-/// The media type of a DSSE envelope (the artifact type of attestations and approvals).
-pub const DSSE_MEDIA_TYPE: &str = "application/vnd.dsse.envelope.v1+json";
+use crate::store::{Store, digest_hex, sha256};
+pub(crate) use crate::{io_err, store_err};
 /// The in-toto test-result predicate, for test gates.
 pub const TEST_RESULT_PREDICATE: &str = "https://in-toto.io/attestation/test-result/v0.1";
 /// The SLSA verification-summary predicate, for verdict gates.
 pub const VERIFICATION_PREDICATE: &str = "https://slsa.dev/verification_summary/v1";
-/// The `dev.airlock.kind` of a signed receipt.
-pub const KIND_ATTESTATION: &str = "attestation";
 /// The verifier id prefix of airlock gates in verification-summary predicates.
 pub const VERIFIER_ID: &str = "https://airlock.invalid/gates/";
 
@@ -63,8 +62,6 @@ pub const KEY_FILE_SCHEMA: &str = "airlock.ed25519-key/v1";
 pub const PRIVATE_KEY_PEM_BEGIN: &str = "-----BEGIN PRIVATE KEY-----";
 /// The first line of a public key (SPKI PEM).
 pub const PUBLIC_KEY_PEM_BEGIN: &str = "-----BEGIN PUBLIC KEY-----";
-
-static TEMP_COUNTER: AtomicU64 = AtomicU64::new(0);
 
 /// A DSSE envelope. Fields the DSSE spec does not define are ignored when read (other tools
 /// may add them; nothing outside `payload` is signed anyway) and never written.
@@ -881,59 +878,19 @@ pub fn write_key_file(path: &std::path::Path, key: &SigningKey) -> Result<(), Pr
     })
 }
 
-// ---- base64 (standard alphabet, padded), as DSSE uses ----
+// ---- base64, as DSSE uses it (the `base64` crate) ----
 
-const B64: &[u8; 64] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
-
-/// Standard padded base64.
+/// Standard padded base64 (what airlock writes).
 pub fn b64_encode(bytes: &[u8]) -> String {
-    let mut out = String::with_capacity(bytes.len().div_ceil(3) * 4);
-    for chunk in bytes.chunks(3) {
-        let b = [
-            chunk.first().copied().unwrap_or(0),
-            chunk.get(1).copied().unwrap_or(0),
-            chunk.get(2).copied().unwrap_or(0),
-        ];
-        let n = (u32::from(b[0]) << 16) | (u32::from(b[1]) << 8) | u32::from(b[2]);
-        let sextets = [(n >> 18) & 63, (n >> 12) & 63, (n >> 6) & 63, n & 63];
-        for (i, s) in sextets.iter().enumerate() {
-            if i <= chunk.len() {
-                out.push(char::from(B64.get(*s as usize).copied().unwrap_or(b'A')));
-            } else {
-                out.push('=');
-            }
-        }
-    }
-    out
+    STANDARD.encode(bytes)
 }
 
-/// Decodes standard (or URL-safe) base64, padded or not; `None` on any other character.
+/// Decodes base64 as DSSE allows it: the standard or the URL-safe alphabet, padded or not;
+/// `None` on any other character, a wrong padding or non-zero trailing bits.
 pub fn b64_decode(text: &str) -> Option<Vec<u8>> {
-    let text = text.trim_end_matches('=');
-    let mut out = Vec::with_capacity(text.len() * 3 / 4);
-    let mut acc: u32 = 0;
-    let mut bits = 0;
-    for c in text.bytes() {
-        let v = match c {
-            b'A'..=b'Z' => c - b'A',
-            b'a'..=b'z' => c - b'a' + 26,
-            b'0'..=b'9' => c - b'0' + 52,
-            b'+' | b'-' => 62,
-            b'/' | b'_' => 63,
-            _ => return None,
-        };
-        acc = (acc << 6) | u32::from(v);
-        bits += 6;
-        if bits >= 8 {
-            bits -= 8;
-            out.push(((acc >> bits) & 0xff) as u8);
-        }
-    }
-    // Leftover bits must be zero padding and fewer than a byte.
-    if bits >= 6 || (acc & ((1 << bits) - 1)) != 0 {
-        return None;
-    }
-    Some(out)
+    [STANDARD, STANDARD_NO_PAD, URL_SAFE, URL_SAFE_NO_PAD]
+        .iter()
+        .find_map(|engine| engine.decode(text).ok())
 }
 
 // ---- store files outside the OCI blobs (keys, registry) ----
@@ -943,50 +900,6 @@ pub(crate) fn open_root(store: &Store) -> Result<Dir, PromotionError> {
         "cannot open store `{}`",
         store.path().display()
     )))
-}
-
-/// Writes `name` (a fixed name under the store root) atomically with `mode`.
-pub(crate) fn write_atomic(
-    root: &Dir,
-    name: &str,
-    bytes: &[u8],
-    mode: u32,
-) -> Result<(), PromotionError> {
-    let (dir_name, file_name) = name.rsplit_once('/').unwrap_or((".", name));
-    let dir = root
-        .open_dir(dir_name)
-        .map_err(io_err(format!("cannot open `{dir_name}`")))?;
-    let tmp = format!(
-        ".tmp-{}-{}-{file_name}",
-        std::process::id(),
-        TEMP_COUNTER.fetch_add(1, Ordering::Relaxed)
-    );
-    let mut opts = OpenOptions::new();
-    opts.write(true).create_new(true).mode(mode);
-    let result = (|| {
-        let mut f = dir.open_with(&tmp, &opts)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-        drop(f);
-        dir.rename(&tmp, &dir, file_name)?;
-        // The directory entry itself must reach the disk: fsync the directory.
-        dir.open(".")?.sync_all()
-    })();
-    if result.is_err() {
-        let _ = dir.remove_file(&tmp);
-    }
-    result.map_err(io_err(format!("cannot write `{name}`")))
-}
-
-pub(crate) fn io_err(what: impl Into<String>) -> impl FnOnce(std::io::Error) -> PromotionError {
-    let what = what.into();
-    move |source| PromotionError::Io { what, source }
-}
-
-pub(crate) fn store_err(message: impl Into<String>) -> PromotionError {
-    PromotionError::Store {
-        message: message.into(),
-    }
 }
 
 #[cfg(test)]

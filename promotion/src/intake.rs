@@ -5,62 +5,23 @@ use std::path::Path;
 use serde::Serialize;
 
 use crate::PromotionError;
+use crate::media::{DSSE_MEDIA_TYPE, KIND_SUBMISSION};
 use crate::receipt::{GateFinding, GateRun, Receipt, ReceiptSubject, Verdict};
 use crate::source::{SourcePolicy, intake_crate};
+use crate::status::CandidateStatus;
 use crate::store::{Recorded, Store, sha256};
-use crate::submitter::{KIND_SUBMISSION, Submitter};
+use crate::submitter::Submitter;
 
-/// A skill id `NAME@VERSION` as submitted, validated so it can never name a path.
-#[derive(Clone, Debug, PartialEq, Eq, Serialize)]
-pub struct SkillId {
-    /// `[a-z][a-z0-9]*` words joined by single `_` or `-`, at most 64 characters.
-    pub name: String,
-    /// Alphanumeric words joined by single `.`, `-` or `+`, at most 64 characters.
-    pub version: String,
-}
+/// A skill id `NAME@VERSION` as submitted, validated so it can never name a path: the one
+/// rule of [`policy::skill_id`] (a semantic version).
+pub use policy::SkillId;
 
-fn words(s: &str, first_lower: bool, seps: &[char]) -> bool {
-    !s.is_empty()
-        && s.len() <= 64
-        && s.split(|c| seps.contains(&c)).all(|w| {
-            !w.is_empty()
-                && w.chars().all(|c| {
-                    c.is_ascii_digit()
-                        || c.is_ascii_lowercase()
-                        || (!first_lower && c.is_ascii_uppercase())
-                })
-        })
-        && (!first_lower || s.chars().next().is_some_and(|c| c.is_ascii_lowercase()))
-}
-
-impl SkillId {
-    /// Parses `NAME@VERSION`.
-    pub fn parse(s: &str) -> Result<Self, PromotionError> {
-        let usage = |why: &str| PromotionError::Usage {
-            message: format!("invalid skill `{s}`: {why}"),
-        };
-        let (name, version) = s
-            .split_once('@')
-            .ok_or_else(|| usage("expected NAME@VERSION"))?;
-        if !words(name, true, &['_', '-']) {
-            return Err(usage(
-                "the name must be lowercase letters and digits joined by single `_` or `-`",
-            ));
+/// A refused skill id is bad input (exit 2), with the one line that says why.
+impl From<policy::SkillIdError> for PromotionError {
+    fn from(e: policy::SkillIdError) -> Self {
+        PromotionError::Usage {
+            message: e.to_string(),
         }
-        if !words(version, false, &['.', '-', '+']) {
-            return Err(usage(
-                "the version must be letters and digits joined by single `.`, `-` or `+`",
-            ));
-        }
-        Ok(Self {
-            name: name.to_owned(),
-            version: version.to_owned(),
-        })
-    }
-
-    /// `name@version`.
-    pub fn id(&self) -> String {
-        format!("{}@{}", self.name, self.version)
     }
 }
 
@@ -80,6 +41,15 @@ impl Status {
         match self {
             Status::AwaitingReview => "awaiting-review",
             Status::Rejected => "rejected",
+        }
+    }
+}
+
+impl From<Status> for CandidateStatus {
+    fn from(s: Status) -> Self {
+        match s {
+            Status::AwaitingReview => CandidateStatus::AwaitingReview,
+            Status::Rejected => CandidateStatus::Rejected,
         }
     }
 }
@@ -277,15 +247,11 @@ pub fn submit(
                 m,
                 &skill.name,
                 &skill.version,
-                status.as_str(),
+                status.into(),
                 &ctx.actor,
                 &gates,
                 Some(sign),
-                &[(
-                    KIND_SUBMISSION,
-                    crate::attest::DSSE_MEDIA_TYPE,
-                    submission.as_slice(),
-                )],
+                &[(KIND_SUBMISSION, DSSE_MEDIA_TYPE, submission.as_slice())],
             )?;
             // Idempotent: signs nothing new (kept for receipts recorded before this change).
             crate::attest::attest_candidate(&store, &rec.candidate.manifest_digest)?;

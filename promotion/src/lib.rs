@@ -30,6 +30,12 @@
 //! - [`source`]: the source gates for a guest crate (lock, dependencies, unsafe, cargo-deny,
 //!   two isolated builds).
 //! - [`intake`]: [`submit`], which runs the gates and records the candidate.
+//!
+//! The modules use each other without a cycle (`tests/it/modules.rs` checks it): the leaves
+//! [`canonical`] (canonical JSON), `atomic` (the atomic file write), [`media`] (media types,
+//! annotations and artifact kinds), [`clock`] (RFC 3339 time), [`status`] (the candidate
+//! status) and [`refusal`] (the approval path's refusals) depend on nothing else in the crate
+//! but [`PromotionError`]; the store, receipts and attestations are built on them.
 #![deny(missing_docs)]
 #![cfg_attr(
     not(test),
@@ -42,15 +48,21 @@
 )]
 
 pub mod approval;
+mod atomic;
 pub mod attest;
+pub mod canonical;
+pub mod clock;
 pub mod codes;
 pub mod gate;
 pub mod intake;
+pub mod media;
 pub mod receipt;
+pub mod refusal;
 pub mod registry;
 pub mod sanitize;
 pub mod source;
 pub mod stage;
+pub mod status;
 pub mod store;
 pub mod submitter;
 pub mod verify;
@@ -59,6 +71,7 @@ pub use gate::Gate;
 pub use intake::{SkillId, Status, Submission, SubmitContext, default_actor, submit};
 pub use receipt::{GateFinding, GateId, Receipt, ReceiptSubject, Verdict};
 pub use source::SourcePolicy;
+pub use status::CandidateStatus;
 pub use store::{CandidateEntry, Recorded, Store};
 pub use submitter::Submitter;
 
@@ -85,4 +98,17 @@ pub enum PromotionError {
         /// What is wrong.
         message: String,
     },
+}
+
+/// A [`PromotionError::Io`] saying what was being done.
+pub(crate) fn io_err(what: impl Into<String>) -> impl FnOnce(std::io::Error) -> PromotionError {
+    let what = what.into();
+    move |source| PromotionError::Io { what, source }
+}
+
+/// A [`PromotionError::Store`]: the store is not a valid layout, or was tampered with.
+pub(crate) fn store_err(message: impl Into<String>) -> PromotionError {
+    PromotionError::Store {
+        message: message.into(),
+    }
 }

@@ -8,6 +8,8 @@ use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 
+pub use crate::clock::now;
+
 /// The schema id of a receipt document.
 pub const RECEIPT_SCHEMA: &str = "airlock.receipt/v1";
 /// The in-toto predicate type of a receipt.
@@ -122,7 +124,7 @@ impl Receipt {
 
     /// The receipt as canonical JSON bytes (sorted keys, no whitespace): what the store keeps.
     pub fn to_bytes(&self) -> Result<Vec<u8>, serde_json::Error> {
-        crate::store::canonical_json(self)
+        crate::canonical::canonical_json(self)
     }
 }
 
@@ -190,11 +192,4 @@ impl GateRun {
             actor: actor.to_owned(),
         }
     }
-}
-
-/// Now, RFC 3339 UTC.
-pub fn now() -> String {
-    time::OffsetDateTime::now_utc()
-        .format(&time::format_description::well_known::Rfc3339)
-        .unwrap_or_else(|_| "1970-01-01T00:00:00Z".to_owned())
 }

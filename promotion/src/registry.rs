@@ -24,9 +24,16 @@ use serde::{Deserialize, Serialize};
 use time::OffsetDateTime;
 
 use crate::PromotionError;
-use crate::approval::{self, Refusal, ReviewError, rfc3339};
-use crate::attest::{self, KIND_ATTESTATION, open_root, store_err, write_atomic};
-use crate::store::{Store, canonical_json, sha256};
+use crate::approval;
+use crate::atomic::write_atomic;
+use crate::attest::{self, open_root};
+use crate::canonical::canonical_json;
+use crate::clock::rfc3339;
+use crate::media::KIND_ATTESTATION;
+use crate::refusal::{Refusal, ReviewError};
+use crate::status::CandidateStatus;
+use crate::store::{Store, sha256};
+use crate::store_err;
 
 /// The log file (at the store root).
 pub const LOG_FILE: &str = "registry.jsonl";
@@ -567,7 +574,7 @@ pub fn promote_to(
         })
     })?;
     // Bookkeeping only: the registry, not the index annotation, is the record.
-    store.set_status(&c.manifest_digest, "promoted")?;
+    store.set_status(&c.manifest_digest, CandidateStatus::Promoted)?;
     Ok(appended)
 }
 
@@ -659,7 +666,7 @@ pub fn rollback(
         })
     })?;
     if let Some(m) = left_manifest {
-        store.set_status(&m, "rolled-back")?;
+        store.set_status(&m, CandidateStatus::RolledBack)?;
     }
     Ok(appended)
 }

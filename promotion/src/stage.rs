@@ -14,9 +14,9 @@ use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 
-use crate::approval::Refusal;
 use crate::attest::{self, StoredReceipt};
 use crate::receipt::Verdict;
+use crate::refusal::Refusal;
 use crate::store::{CandidateEntry, Store};
 use crate::{Gate, PromotionError};
 

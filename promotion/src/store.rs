@@ -19,35 +19,17 @@ use sha2::{Digest as _, Sha256};
 use crate::PromotionError;
 use crate::receipt::Receipt;
 
-/// Media type of a wasm artifact's config (CNCF wasm OCI artifact layout).
-pub const WASM_CONFIG_MEDIA_TYPE: &str = "application/vnd.wasm.config.v0+json";
-/// Media type of a wasm module layer.
-pub const WASM_LAYER_MEDIA_TYPE: &str = "application/wasm";
-/// Artifact type (and layer media type) of a gate receipt.
-pub const RECEIPT_MEDIA_TYPE: &str = "application/vnd.airlock.receipt.v1+json";
-/// The OCI empty descriptor's media type and content.
-pub const EMPTY_MEDIA_TYPE: &str = "application/vnd.oci.empty.v1+json";
+pub use crate::canonical::canonical_json;
+use crate::clock::now;
+pub use crate::media::{
+    ANN_GATE, ANN_KIND, ANN_MODULE_DIGEST, ANN_REF_NAME, ANN_SKILL_NAME, ANN_SKILL_VERSION,
+    ANN_STATUS, ANN_SUBJECT, ANN_VERDICT, EMPTY_MEDIA_TYPE, RECEIPT_MEDIA_TYPE,
+    WASM_CONFIG_MEDIA_TYPE, WASM_LAYER_MEDIA_TYPE,
+};
+use crate::media::{DSSE_MEDIA_TYPE, KIND_ATTESTATION, KIND_CANDIDATE, KIND_RECEIPT};
+pub use crate::status::{CandidateStatus, UnknownStatus};
+
 const EMPTY_JSON: &[u8] = b"{}";
-
-/// Annotation: what an index entry is (`candidate` or `receipt` or another artifact kind).
-pub const ANN_KIND: &str = "dev.airlock.kind";
-/// Annotation: skill name.
-pub const ANN_SKILL_NAME: &str = "dev.airlock.skill.name";
-/// Annotation: skill version.
-pub const ANN_SKILL_VERSION: &str = "dev.airlock.skill.version";
-/// Annotation: candidate status (`awaiting-review`, `rejected`, later `promoted` …).
-pub const ANN_STATUS: &str = "dev.airlock.status";
-/// Annotation: module digest (`sha256:`).
-pub const ANN_MODULE_DIGEST: &str = "dev.airlock.module.digest";
-/// Annotation: gate name of a receipt.
-pub const ANN_GATE: &str = "dev.airlock.gate";
-/// Annotation: verdict of a receipt.
-pub const ANN_VERDICT: &str = "dev.airlock.verdict";
-/// Annotation: the manifest digest an artifact refers to (mirrors its `subject`).
-pub const ANN_SUBJECT: &str = "dev.airlock.subject";
-/// OCI annotation: the reference name (`oci:STORE:REF`).
-pub const ANN_REF_NAME: &str = "org.opencontainers.image.ref.name";
-
 const LOCK_FILE: &str = "airlock.lock";
 const INDEX: &str = "index.json";
 const LAYOUT: &str = "oci-layout";
@@ -87,7 +69,7 @@ pub struct CandidateEntry {
     /// Skill version.
     pub skill_version: String,
     /// Status annotation.
-    pub status: String,
+    pub status: CandidateStatus,
     /// `org.opencontainers.image.ref.name`.
     pub reference: String,
 }
@@ -127,24 +109,6 @@ pub fn digest_hex(digest: &str) -> Option<&str> {
             .bytes()
             .all(|b| b.is_ascii_digit() || (b'a'..=b'f').contains(&b)))
     .then_some(hex)
-}
-
-/// Canonical JSON: object keys sorted, no whitespace. Same value, same bytes, same digest.
-pub fn canonical_json<T: Serialize>(value: &T) -> Result<Vec<u8>, serde_json::Error> {
-    fn sort(v: serde_json::Value) -> serde_json::Value {
-        match v {
-            serde_json::Value::Object(m) => {
-                let mut entries: Vec<(String, serde_json::Value)> = m.into_iter().collect();
-                entries.sort_by(|a, b| a.0.cmp(&b.0));
-                serde_json::Value::Object(entries.into_iter().map(|(k, v)| (k, sort(v))).collect())
-            }
-            serde_json::Value::Array(a) => {
-                serde_json::Value::Array(a.into_iter().map(sort).collect())
-            }
-            other => other,
-        }
-    }
-    serde_json::to_vec(&sort(serde_json::to_value(value)?))
 }
 
 fn descriptor(media_type: &str, bytes: &[u8]) -> Result<Descriptor, PromotionError> {
@@ -254,7 +218,7 @@ impl Store {
 
     /// Writes `bytes` to `name` atomically: temp file, fsync, rename, fsync of the directory.
     fn write_atomic(&self, name: &str, bytes: &[u8]) -> Result<(), PromotionError> {
-        crate::attest::write_atomic(&self.root, name, bytes, 0o644)
+        crate::atomic::write_atomic(&self.root, name, bytes, 0o644)
     }
 
     /// Stores a blob (idempotent) and returns its descriptor.
@@ -321,12 +285,11 @@ impl Store {
 
     /// Every candidate in the index, in index order.
     pub fn candidates(&self) -> Result<Vec<CandidateEntry>, PromotionError> {
-        Ok(self
-            .index()?
+        self.index()?
             .manifests()
             .iter()
             .filter_map(candidate_entry)
-            .collect())
+            .collect()
     }
 
     /// The candidate whose manifest digest or module digest is `digest` (the latest one when a
@@ -358,7 +321,7 @@ impl Store {
     pub fn receipts(&self, manifest_digest: &str) -> Result<Vec<Receipt>, PromotionError> {
         let mut out = Vec::new();
         for (digest, ann) in self.referrers(manifest_digest)? {
-            if ann.get(ANN_KIND).map(String::as_str) != Some("receipt") {
+            if ann.get(ANN_KIND).map(String::as_str) != Some(KIND_RECEIPT) {
                 continue;
             }
             let manifest = self.manifest(&digest)?;
@@ -383,15 +346,19 @@ impl Store {
 
     /// Sets the status annotation of a candidate's index entry (the manifest is immutable; the
     /// status is bookkeeping in `index.json`).
-    pub fn set_status(&self, manifest_digest: &str, status: &str) -> Result<(), PromotionError> {
+    pub fn set_status(
+        &self,
+        manifest_digest: &str,
+        status: CandidateStatus,
+    ) -> Result<(), PromotionError> {
         let _lock = self.lock()?;
         let mut index = self.index()?;
         let mut found = false;
         let mut manifests = index.manifests().clone();
         for d in manifests.iter_mut() {
-            if d.digest().to_string() == manifest_digest && candidate_entry(d).is_some() {
+            if d.digest().to_string() == manifest_digest && is_candidate(d) {
                 let mut ann = d.annotations().clone().unwrap_or_default();
-                ann.insert(ANN_STATUS.to_owned(), status.to_owned());
+                ann.insert(ANN_STATUS.to_owned(), status.as_str().to_owned());
                 d.set_annotations(Some(ann));
                 found = true;
             }
@@ -413,7 +380,7 @@ impl Store {
         module: &[u8],
         name: &str,
         version: &str,
-        status: &str,
+        status: CandidateStatus,
         actor: &str,
         receipts: &[Receipt],
     ) -> Result<Recorded, PromotionError> {
@@ -431,7 +398,7 @@ impl Store {
         module: &[u8],
         name: &str,
         version: &str,
-        status: &str,
+        status: CandidateStatus,
         actor: &str,
         receipts: &[Receipt],
         sign: Option<&Signer<'_>>,
@@ -450,7 +417,7 @@ impl Store {
         module: &[u8],
         name: &str,
         version: &str,
-        status: &str,
+        status: CandidateStatus,
         actor: &str,
         receipts: &[Receipt],
         sign: Option<&Signer<'_>>,
@@ -463,6 +430,8 @@ impl Store {
             .manifests()
             .iter()
             .filter_map(candidate_entry)
+            .collect::<Result<Vec<_>, _>>()?
+            .into_iter()
             .find(|c| {
                 c.module_digest == module_digest
                     && c.skill_name == name
@@ -488,11 +457,11 @@ impl Store {
         entry.set_artifact_type(Some(MediaType::from(WASM_CONFIG_MEDIA_TYPE)));
         let ann: HashMap<String, String> = [
             (ANN_REF_NAME, reference.as_str()),
-            (ANN_KIND, "candidate"),
+            (ANN_KIND, KIND_CANDIDATE),
             (ANN_SKILL_NAME, name),
             (ANN_SKILL_VERSION, version),
             (ANN_MODULE_DIGEST, module_digest.as_str()),
-            (ANN_STATUS, status),
+            (ANN_STATUS, status.as_str()),
         ]
         .into_iter()
         .map(|(k, v)| (k.to_owned(), v.to_owned()))
@@ -511,7 +480,7 @@ impl Store {
                 .to_bytes()
                 .map_err(|e| corrupt(format!("cannot encode receipt: {e}")))?;
             let extra = [
-                (ANN_KIND, "receipt"),
+                (ANN_KIND, KIND_RECEIPT),
                 (ANN_GATE, r.gate.name.as_str()),
                 (ANN_VERDICT, r.verdict.as_str()),
             ];
@@ -522,22 +491,16 @@ impl Store {
                 let envelope = sign(r, &sha256(&bytes))?;
                 let a = self.write_artifact(
                     &entry,
-                    crate::attest::DSSE_MEDIA_TYPE,
+                    DSSE_MEDIA_TYPE,
                     &envelope,
-                    &[(ANN_KIND, crate::attest::KIND_ATTESTATION)],
-                    &crate::receipt::now(),
+                    &[(ANN_KIND, KIND_ATTESTATION)],
+                    &now(),
                 )?;
                 manifests.push(a);
             }
         }
         for (kind, media_type, bytes) in artifacts {
-            let a = self.write_artifact(
-                &entry,
-                media_type,
-                bytes,
-                &[(ANN_KIND, kind)],
-                &crate::receipt::now(),
-            )?;
+            let a = self.write_artifact(&entry, media_type, bytes, &[(ANN_KIND, kind)], &now())?;
             manifests.push(a);
         }
         index.set_manifests(manifests);
@@ -548,7 +511,7 @@ impl Store {
                 module_digest,
                 skill_name: name.to_owned(),
                 skill_version: version.to_owned(),
-                status: status.to_owned(),
+                status,
                 reference,
             },
             receipts: receipt_digests,
@@ -573,13 +536,7 @@ impl Store {
             .find(|d| d.digest().to_string() == manifest_digest)
             .cloned()
             .ok_or_else(|| corrupt(format!("no manifest `{manifest_digest}` in the index")))?;
-        let d = self.write_artifact(
-            &subject,
-            artifact_type,
-            bytes,
-            &[(ANN_KIND, kind)],
-            &crate::receipt::now(),
-        )?;
+        let d = self.write_artifact(&subject, artifact_type, bytes, &[(ANN_KIND, kind)], &now())?;
         let digest = d.digest().to_string();
         let mut manifests = index.manifests().clone();
         manifests.push(d);
@@ -638,7 +595,7 @@ impl Store {
         version: &str,
         actor: &str,
     ) -> Result<Descriptor, PromotionError> {
-        let created = crate::receipt::now();
+        let created = now();
         let mut layer = self.put_blob(WASM_LAYER_MEDIA_TYPE, module)?;
         let mut layer_ann = HashMap::new();
         layer_ann.insert(
@@ -717,20 +674,35 @@ fn manifest_value(
     canonical_json(&parsed).map_err(|e| corrupt(format!("manifest: {e}")))
 }
 
-fn candidate_entry(d: &Descriptor) -> Option<CandidateEntry> {
-    let ann = d.annotations().as_ref()?;
-    if ann.get(ANN_KIND).map(String::as_str) != Some("candidate") {
-        return None;
-    }
+/// Whether an index entry is a candidate's.
+fn is_candidate(d: &Descriptor) -> bool {
+    d.annotations()
+        .as_ref()
+        .and_then(|ann| ann.get(ANN_KIND))
+        .is_some_and(|k| k == KIND_CANDIDATE)
+}
+
+/// The candidate of an index entry (`None` when the entry is another artifact); a status that
+/// is not a [`CandidateStatus`] is a store error naming the entry.
+fn candidate_entry(d: &Descriptor) -> Option<Result<CandidateEntry, PromotionError>> {
+    let ann = d.annotations().as_ref().filter(|_| is_candidate(d))?;
     let get = |k: &str| ann.get(k).cloned().unwrap_or_default();
-    Some(CandidateEntry {
-        manifest_digest: d.digest().to_string(),
+    let manifest_digest = d.digest().to_string();
+    let raw = get(ANN_STATUS);
+    let Ok(status) = raw.parse::<CandidateStatus>() else {
+        let e = UnknownStatus(crate::sanitize::line(&raw).into_owned());
+        return Some(Err(corrupt(format!(
+            "index.json: candidate `{manifest_digest}`: {e}"
+        ))));
+    };
+    Some(Ok(CandidateEntry {
+        manifest_digest,
         module_digest: get(ANN_MODULE_DIGEST),
         skill_name: get(ANN_SKILL_NAME),
         skill_version: get(ANN_SKILL_VERSION),
-        status: get(ANN_STATUS),
+        status,
         reference: get(ANN_REF_NAME),
-    })
+    }))
 }
 
 /// The reference name of a candidate (`oci:STORE:REF`): the skill name with `_` as `-` (OCI

@@ -12,16 +12,17 @@ use ed25519_dalek::SigningKey;
 use serde::{Deserialize, Serialize};
 
 use crate::PromotionError;
-use crate::approval::Refusal;
-use crate::attest::{self, Envelope, IN_TOTO_PAYLOAD_TYPE, Statement, StoredEnvelope};
-use crate::store::{CandidateEntry, Store, canonical_json};
+use crate::attest::{self, Envelope, Statement, StoredEnvelope};
+use crate::canonical::canonical_json;
+use crate::media::IN_TOTO_PAYLOAD_TYPE;
+pub use crate::media::KIND_SUBMISSION;
+use crate::refusal::Refusal;
+use crate::store::{CandidateEntry, Store};
 
 /// The in-toto predicate type of a submission.
 pub const SUBMISSION_PREDICATE: &str = "https://airlock.invalid/attestations/submission/v1";
 /// The schema id of a submission predicate.
 pub const SUBMISSION_SCHEMA: &str = "airlock.submission/v1";
-/// The `dev.airlock.kind` of a submission artifact.
-pub const KIND_SUBMISSION: &str = "submission";
 
 /// A submitter whose key is registered in the authority policy. Only
 /// [`Submitter::authenticate`] makes one.
@@ -83,7 +84,7 @@ impl Submitter {
             submitter_key: self.public_key_hex(),
             source_kind: source_kind.to_owned(),
             source_digest: source_digest.to_owned(),
-            submitted_at: crate::receipt::now(),
+            submitted_at: crate::clock::now(),
         };
         let value = serde_json::to_value(&predicate)
             .map_err(|e| attest::store_err(format!("cannot encode submission: {e}")))?;

@@ -196,7 +196,7 @@ fn identity(
         module_digest: c.module_digest.clone(),
         manifest_digest: c.manifest_digest.clone(),
         reference: c.reference.clone(),
-        status: c.status.clone(),
+        status: c.status.to_string(),
         schema_version: PLANNER_SCHEMA_VERSION.to_owned(),
         submitters: approval::submitters(store, c)?,
         submitted_at,

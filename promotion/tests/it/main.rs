@@ -1,5 +1,6 @@
 //! Integration tests of the proposal store and the intake gates.
 
+mod codes;
 mod intake_bundled;
 mod intake_jail;
 mod intake_skopeo;
@@ -7,6 +8,8 @@ mod intake_source;
 mod intake_store;
 mod intake_wasm;
 mod keys;
+mod module_graph;
+mod modules;
 mod review;
 
 use std::path::{Path, PathBuf};

@@ -98,9 +98,9 @@ fn candidate_with(
         rs.push(receipt(module, id, gate, f, actor));
     }
     let status = if rs.iter().all(|r| r.verdict == promotion::Verdict::Pass) {
-        "awaiting-review"
+        promotion::CandidateStatus::AwaitingReview
     } else {
-        "rejected"
+        promotion::CandidateStatus::Rejected
     };
     let rec = f
         .store
@@ -1072,7 +1072,7 @@ fn shadowed(f: &Fixture, module: &[u8], id: &str, finding: Option<GateFinding>) 
             module,
             name,
             version,
-            "awaiting-review",
+            promotion::CandidateStatus::AwaitingReview,
             "airlock-shadow",
             &[r],
         )
@@ -1182,7 +1182,7 @@ fn a_failed_shadow_blocks_every_stage_and_an_unsigned_one_counts_for_nothing() {
             &module,
             "tabletop-planner",
             "2.1.0",
-            "awaiting-review",
+            promotion::CandidateStatus::AwaitingReview,
             "x",
             &[r],
         )

@@ -133,9 +133,9 @@ fn report_bytes(r: &Report) -> Vec<u8> {
 fn record(f: &Fx, module: &[u8], id: &str, receipts: &[Receipt], reports: &[&Report]) -> String {
     let (name, version) = id.split_once('@').unwrap();
     let status = if receipts.iter().all(|r| r.verdict == Verdict::Pass) {
-        "awaiting-review"
+        promotion::CandidateStatus::AwaitingReview
     } else {
-        "rejected"
+        promotion::CandidateStatus::Rejected
     };
     let rec = f
         .store

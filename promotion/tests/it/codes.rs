@@ -1,0 +1,56 @@
+//! The code lists are stable: one snapshot of each (intake finding codes, refusal codes, the
+//! gates, the candidate statuses), so a rename or a new entry shows in review.
+
+use promotion::stage::Stage;
+use promotion::{CandidateStatus, Gate};
+
+#[test]
+fn intake_codes_snapshot() {
+    let list: Vec<_> = promotion::codes::CODES
+        .iter()
+        .map(|(code, description)| serde_json::json!({"code": code, "description": description}))
+        .collect();
+    insta::assert_json_snapshot!("intake_codes", list);
+}
+
+#[test]
+fn refusal_codes_snapshot() {
+    let list: Vec<_> = promotion::approval::REFUSAL_CODES
+        .iter()
+        .map(|(code, description)| serde_json::json!({"code": code, "description": description}))
+        .collect();
+    insta::assert_json_snapshot!("refusal_codes", list);
+}
+
+#[test]
+fn gates_snapshot() {
+    let list: Vec<_> = Gate::ALL
+        .iter()
+        .map(|g| {
+            // The evidence stage a gate's receipt counts towards (`stage::ladder`), or intake.
+            let stage = if Gate::POST_INTAKE.contains(g) {
+                Stage::Replay.name()
+            } else if *g == Gate::Shadow {
+                Stage::Shadow.name()
+            } else {
+                "intake"
+            };
+            serde_json::json!({
+                "name": g.name(),
+                "description": g.description(),
+                "stage": stage,
+                "kind": if g.is_test() { "test-result" } else { "verification" },
+                "predicate_type": promotion::attest::predicate_type_for(g.name()),
+                "source_only": Gate::SOURCE.contains(g),
+                "every_candidate": Gate::EVERY_CANDIDATE.contains(g),
+            })
+        })
+        .collect();
+    insta::assert_json_snapshot!("gates", list);
+}
+
+#[test]
+fn candidate_statuses_snapshot() {
+    let list: Vec<_> = CandidateStatus::ALL.iter().map(|s| s.as_str()).collect();
+    insta::assert_json_snapshot!("candidate_statuses", list);
+}
