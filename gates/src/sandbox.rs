@@ -3,7 +3,7 @@
 use std::collections::BTreeMap;
 use std::sync::Mutex;
 
-use replay::{Invocation, Planner};
+use replay::{Invocation, Planner, WasmPlanner};
 
 /// What one request cost (the largest of its runs).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -16,14 +16,11 @@ pub struct Usage {
     pub completed: bool,
 }
 
-/// A module prepared once and run in a fresh sandbox instance per invocation (like
-/// [`replay::WasmPlanner`]), recording fuel and peak memory per request digest.
+/// A [`replay::WasmPlanner`] that also records what every run used: the gates' view of the
+/// candidate (one sandbox configuration, one way to run a module, shared with replay).
 #[derive(Debug)]
 pub struct SandboxPlanner {
-    runner: runner::Runner,
-    module: Result<runner::Prepared, runner::Refusal>,
-    wasm: Vec<u8>,
-    digest: String,
+    planner: WasmPlanner,
     usage: Mutex<BTreeMap<String, Usage>>,
 }
 
@@ -32,20 +29,14 @@ impl SandboxPlanner {
     /// reports the refusal's outcome.
     pub fn new(runner: &runner::Runner, wasm: Vec<u8>) -> SandboxPlanner {
         SandboxPlanner {
-            module: runner.prepare(&wasm),
-            runner: runner.clone(),
-            digest: runner::digest(&wasm),
-            wasm,
+            planner: WasmPlanner::new(runner, wasm),
             usage: Mutex::new(BTreeMap::new()),
         }
     }
 
-    /// One run, with the full runner report.
+    /// One run, with the full runner report; its fuel and peak memory are recorded.
     pub fn run(&self, request: &[u8]) -> Result<runner::RunReport, String> {
-        let report = match &self.module {
-            Ok(p) => self.runner.run(p, request).map_err(|e| e.to_string())?,
-            Err(refusal) => self.runner.refused(&self.wasm, request, refusal),
-        };
+        let report = self.planner.run(request)?;
         if let Ok(mut u) = self.usage.lock() {
             let e = u.entry(report.request_digest.clone()).or_default();
             e.fuel = e.fuel.max(report.fuel_used);
@@ -69,24 +60,16 @@ impl SandboxPlanner {
 
     /// The runner's limits.
     pub fn limits(&self) -> &policy::RunLimits {
-        self.runner.limits()
+        self.planner.limits()
     }
 }
 
 impl Planner for SandboxPlanner {
     fn module_digest(&self) -> String {
-        self.digest.clone()
+        self.planner.module_digest()
     }
 
     fn invoke(&self, request: &[u8]) -> Result<Invocation, String> {
-        let report = self.run(request)?;
-        Ok(Invocation {
-            outcome: report.outcome,
-            fuel_used: report.fuel_used,
-            wall_us: report.wall_us,
-            output: report.output,
-            stdout: report.stdout,
-            detail: (!report.detail.is_empty()).then_some(report.detail),
-        })
+        self.run(request).map(Invocation::from)
     }
 }

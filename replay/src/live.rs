@@ -30,6 +30,33 @@ impl WasmPlanner {
     pub fn refusal(&self) -> Option<&runner::Refusal> {
         self.module.as_ref().err()
     }
+
+    /// One run in a fresh sandbox instance, with the runner's full report (a refused module
+    /// gives the refusal's report without running). `Err` only on a host failure.
+    pub fn run(&self, request: &[u8]) -> Result<runner::RunReport, String> {
+        match &self.module {
+            Ok(p) => self.runner.run(p, request).map_err(|e| e.to_string()),
+            Err(refusal) => Ok(self.runner.refused(&self.wasm, request, refusal)),
+        }
+    }
+
+    /// The runner's limits.
+    pub fn limits(&self) -> &policy::RunLimits {
+        self.runner.limits()
+    }
+}
+
+impl From<runner::RunReport> for Invocation {
+    fn from(report: runner::RunReport) -> Invocation {
+        Invocation {
+            outcome: report.outcome,
+            fuel_used: report.fuel_used,
+            wall_us: report.wall_us,
+            output: report.output,
+            stdout: report.stdout,
+            detail: (!report.detail.is_empty()).then_some(report.detail),
+        }
+    }
 }
 
 impl Planner for WasmPlanner {
@@ -38,18 +65,7 @@ impl Planner for WasmPlanner {
     }
 
     fn invoke(&self, request: &[u8]) -> Result<Invocation, String> {
-        let report = match &self.module {
-            Ok(p) => self.runner.run(p, request).map_err(|e| e.to_string())?,
-            Err(refusal) => self.runner.refused(&self.wasm, request, refusal),
-        };
-        Ok(Invocation {
-            outcome: report.outcome,
-            fuel_used: report.fuel_used,
-            wall_us: report.wall_us,
-            output: report.output,
-            stdout: report.stdout,
-            detail: (!report.detail.is_empty()).then_some(report.detail),
-        })
+        self.run(request).map(Invocation::from)
     }
 }
 
