@@ -928,6 +928,14 @@ mod tests {
         assert_eq!(b64_decode("aGVsbG8gd29ybGQ").unwrap(), b"hello world");
         assert!(b64_decode("a*==").is_none());
         assert!(b64_decode("aGVsbG8gd29ybGR=").is_none());
+        // Either alphabet, padded or not; not the two mixed, not a wrong padding.
+        assert_eq!(b64_encode(&[0xfb, 0xff]), "+/8=");
+        for text in ["+/8=", "+/8", "-_8=", "-_8"] {
+            assert_eq!(b64_decode(text).unwrap(), [0xfb, 0xff], "{text}");
+        }
+        for text in ["+_8=", "+/8==", "+/8=x", "+/", " +/8="] {
+            assert!(b64_decode(text).is_none(), "{text}");
+        }
     }
 
     #[test]

@@ -217,3 +217,69 @@ fn a_non_empty_directory_is_not_taken_for_a_store() {
     let e = Store::open(tmp.path()).unwrap_err().to_string();
     assert!(e.contains("not a store"), "{e}");
 }
+
+#[test]
+fn a_status_annotation_that_is_no_candidate_status_is_a_store_error() {
+    let tmp = tempfile::tempdir().unwrap();
+    let store_path = tmp.path().join("store");
+    let m = module(tmp.path(), "m", GOOD);
+    submit(&store_path, &m, "planner@1.0.0").unwrap();
+    let store = Store::open(&store_path).unwrap();
+    let c = store.candidates().unwrap().remove(0);
+    assert_eq!(c.status, promotion::CandidateStatus::AwaitingReview);
+    // Set and read back through the enum: the annotation is the kebab-case string.
+    store
+        .set_status(&c.manifest_digest, promotion::CandidateStatus::RolledBack)
+        .unwrap();
+    let index = json(&store_path.join("index.json"));
+    let cand = index["manifests"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|d| d["annotations"]["dev.airlock.kind"] == "candidate")
+        .unwrap();
+    assert_eq!(cand["annotations"]["dev.airlock.status"], "rolled-back");
+    assert_eq!(
+        store.candidates().unwrap()[0].status,
+        promotion::CandidateStatus::RolledBack
+    );
+    // Another writer's (or a tamperer's) status: every read of the candidates says so.
+    let text = std::fs::read_to_string(store_path.join("index.json")).unwrap();
+    for (bad, shown) in [
+        ("approved", "approved"),
+        ("evil\u{1b}[2J", "evil\\u{1b}[2J"),
+    ] {
+        let entry = serde_json::to_string(&serde_json::json!({"dev.airlock.status": bad})).unwrap();
+        let tampered = text.replace(
+            r#""dev.airlock.status":"rolled-back""#,
+            entry.trim_matches(['{', '}']),
+        );
+        assert_ne!(tampered, text);
+        std::fs::write(store_path.join("index.json"), tampered).unwrap();
+        for e in [
+            store.candidates().unwrap_err(),
+            store.find_candidate(&c.manifest_digest).unwrap_err(),
+            Store::open(&store_path)
+                .unwrap()
+                .record_candidate(
+                    b"other",
+                    "planner",
+                    "1.0.1",
+                    promotion::CandidateStatus::AwaitingReview,
+                    "x",
+                    &[],
+                )
+                .unwrap_err(),
+        ] {
+            assert!(matches!(e, promotion::PromotionError::Store { .. }), "{e}");
+            let e = e.to_string();
+            assert_eq!(
+                e,
+                format!(
+                    "store: index.json: candidate `{}`: unknown candidate status `{shown}` (expected one of awaiting-review, rejected, promoted, rolled-back)",
+                    c.manifest_digest
+                )
+            );
+        }
+    }
+}

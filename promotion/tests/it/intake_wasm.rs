@@ -170,3 +170,45 @@ fn resubmitting_the_same_module_keeps_one_candidate() {
         .unwrap();
     assert_eq!(found.skill_version, "1.0.1");
 }
+
+#[test]
+fn a_skill_version_is_a_semantic_version() {
+    let tmp = tempfile::tempdir().unwrap();
+    let store_path = tmp.path().join("store");
+    let good = module(tmp.path(), "good", GOOD);
+    for (bad, why) in [
+        (
+            "a@1.0",
+            "unexpected end of input while parsing minor version number",
+        ),
+        ("a@01.2.3", "invalid leading zero in major version number"),
+        (
+            "a@1",
+            "unexpected end of input while parsing major version number",
+        ),
+        (
+            "a@latest",
+            "unexpected character 'l' while parsing major version number",
+        ),
+    ] {
+        let e = submit(&store_path, &good, bad).unwrap_err();
+        assert!(
+            matches!(e, promotion::PromotionError::Usage { .. }),
+            "{bad}: {e}"
+        );
+        assert_eq!(
+            e.to_string(),
+            format!(
+                "invalid skill `{bad}`: the version must be {}: {why}",
+                policy::skill_id::VERSION_FORM
+            )
+        );
+    }
+    assert!(!store_path.exists());
+    for ok in ["a@1.0.0", "a@1.1.0-flawed", "a@2.0.0-rc.1+build.5"] {
+        let s = submit(&store_path, &good, ok).unwrap();
+        assert_eq!(s.status, Status::AwaitingReview, "{ok}");
+        let id = promotion::SkillId::parse(ok).unwrap();
+        assert_eq!(id.id(), ok);
+    }
+}
