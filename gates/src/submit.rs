@@ -146,7 +146,12 @@ fn module_of(store: &Store, manifest_digest: &str) -> Result<Vec<u8>, PromotionE
 }
 
 /// The references of the comparison: promoted version, `--baseline`, else the floor.
-fn references(store: &Store, skill_name: &str, baseline: Option<&PathBuf>) -> Vec<Reference> {
+fn references(
+    store: &Store,
+    skill_name: &str,
+    baseline: Option<&PathBuf>,
+    policies: &policy::Policies,
+) -> Vec<Reference> {
     let mut refs = Vec::new();
     match compare::promoted(store, skill_name) {
         Ok(Some((id, bytes))) => refs.push(Reference {
@@ -165,12 +170,23 @@ fn references(store: &Store, skill_name: &str, baseline: Option<&PathBuf>) -> Ve
     }
     if let Some(path) = baseline {
         let skill = path.display().to_string();
-        match std::fs::read(path) {
-            Ok(bytes) => refs.push(Reference {
+        // Bounded like every module door: an oversized baseline is never held in memory.
+        match analysis::read_module(path, &policies.runner) {
+            Ok(analysis::ModuleFile::Bytes(bytes)) => refs.push(Reference {
                 role: Role::Baseline,
                 skill,
                 module: Some(bytes),
                 unavailable: None,
+            }),
+            Ok(analysis::ModuleFile::TooLarge(a)) => refs.push(Reference {
+                role: Role::Baseline,
+                skill,
+                module: None,
+                unavailable: Some(format!(
+                    "`{}` ({} bytes) is over the module-size limit",
+                    path.display(),
+                    a.facts.module_bytes
+                )),
             }),
             Err(e) => refs.push(Reference {
                 role: Role::Baseline,
@@ -310,7 +326,7 @@ pub fn run_gates(
     ms[5] = since(t);
 
     let t = clock();
-    let refs = references(store, c.skill_name, inputs.baseline.as_ref());
+    let refs = references(store, c.skill_name, inputs.baseline.as_ref(), policies);
     let comparison = compare::gate(
         first.as_ref().map_err(String::as_str),
         held.as_ref().ok(),

@@ -21,7 +21,7 @@ use replay::{BrokerChecker, WasmPlanner};
 use crate::{Global, Verdict};
 
 /// The largest request log read (bytes).
-const LOG_LIMIT: u64 = 256 * 1024 * 1024;
+pub const LOG_LIMIT: u64 = 256 * 1024 * 1024;
 
 /// Who a shadow receipt names as its actor: the pipeline that ran it (the store's pipeline key
 /// signs it).

@@ -439,8 +439,12 @@ fn promote_digest(d: &mut Demo<'_>, l: &mut Lines<'_>, digest: &str) -> anyhow::
 /// signed `shadow` receipt attached to the candidate.
 fn shadow_candidate(d: &mut Demo<'_>, l: &mut Lines<'_>) -> anyhow::Result<()> {
     let log_path = d.corpus().join(DEMO_REQUEST_LOG);
-    let log_bytes = std::fs::read(&log_path)
-        .with_context(|| format!("cannot read the request log `{}`", log_path.display()))?;
+    let log_bytes = crate::cmd::read_limited(
+        &log_path,
+        "request log",
+        crate::cmd::shadow::LOG_LIMIT,
+        "the shadow log",
+    )?;
     let text = std::str::from_utf8(&log_bytes).context("the request log is not UTF-8")?;
     let entries = replay::shadow::read_log(text)
         .with_context(|| format!("invalid request log `{}`", log_path.display()))?;
@@ -462,8 +466,15 @@ fn shadow_candidate(d: &mut Demo<'_>, l: &mut Lines<'_>) -> anyhow::Result<()> {
         );
         return Ok(());
     };
-    let wasm = std::fs::read(d.guests.join("candidate_planner.wasm"))
-        .context("cannot read the candidate module")?;
+    let module = d.guests.join("candidate_planner.wasm");
+    let analysis::ModuleFile::Bytes(wasm) = crate::cmd::read_module(&module, d.policies()?)? else {
+        l.done(
+            "not run",
+            false,
+            format!("`{}` is over the module-size limit", module.display()),
+        );
+        return Ok(());
+    };
     let name = reference.0.clone();
     let done = crate::cmd::shadow::shadow_run(
         d.policies()?,
