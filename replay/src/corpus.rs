@@ -2,6 +2,7 @@
 
 use std::collections::BTreeSet;
 use std::fmt;
+use std::io::Read as _;
 use std::path::{Path, PathBuf};
 
 use guest_sdk::{DocError, SafetyEventKind, SkillStatus, Timestamp};
@@ -187,6 +188,11 @@ pub struct Corpus {
     pub units: Vec<Unit>,
 }
 
+/// The largest corpus file read (an episode or a bundle), bytes: far above any real episode
+/// (the largest bundled one is under 40 KiB), low enough that a corpus directory cannot make
+/// the host hold an arbitrary file.
+pub const MAX_FILE_BYTES: u64 = 16 * 1024 * 1024;
+
 impl Corpus {
     /// Reads and lints every `*.json` file directly in `dir` (episodes and bundles).
     pub fn load(dir: &Path, policies: &policy::Policies) -> Result<Corpus, CorpusError> {
@@ -195,6 +201,7 @@ impl Corpus {
             source: e,
         };
         let mut files: Vec<(String, Vec<u8>)> = Vec::new();
+        let mut errors = Vec::new();
         for entry in std::fs::read_dir(dir).map_err(io)? {
             let entry = entry.map_err(io)?;
             let path = entry.path();
@@ -202,14 +209,30 @@ impl Corpus {
                 continue;
             }
             let name = entry.file_name().to_string_lossy().into_owned();
-            let bytes = std::fs::read(&path).map_err(|e| CorpusError::Io {
+            let io_at = |e: std::io::Error| CorpusError::Io {
                 path: path.display().to_string(),
                 source: e,
-            })?;
+            };
+            // Bounded like every other door: an oversized file is named, never held.
+            let file = std::fs::File::open(&path).map_err(io_at)?;
+            let mut bytes = Vec::new();
+            file.take(MAX_FILE_BYTES + 1)
+                .read_to_end(&mut bytes)
+                .map_err(io_at)?;
+            if bytes.len() as u64 > MAX_FILE_BYTES {
+                errors.push(LintError {
+                    file: name,
+                    field: ".".into(),
+                    message: format!(
+                        "the file is over the corpus-file limit of {MAX_FILE_BYTES} bytes"
+                    ),
+                });
+                continue;
+            }
             files.push((name, bytes));
         }
         files.sort();
-        if files.is_empty() {
+        if files.is_empty() && errors.is_empty() {
             return Err(CorpusError::Empty {
                 path: dir.display().to_string(),
             });
@@ -222,7 +245,6 @@ impl Corpus {
             hasher.update(bytes);
         }
         let digest = policy::Digest::finish(hasher).to_string();
-        let mut errors = Vec::new();
         let mut units = Vec::new();
         for (name, bytes) in &files {
             match parse_unit(name, bytes, policies) {

@@ -407,3 +407,37 @@ mod lint {
         ));
     }
 }
+
+/// A corpus file over `MAX_FILE_BYTES` is named as a lint error without being held in memory
+/// (the read stops one byte past the limit), beside the valid episodes of the same directory.
+#[test]
+fn an_oversized_corpus_file_is_refused_by_name() {
+    let dir = tempfile::tempdir().unwrap();
+    let ep = held_out().into_iter().next().unwrap();
+    std::fs::write(
+        dir.path().join(format!("{}.json", ep.episode_id)),
+        render(&ep),
+    )
+    .unwrap();
+    let big = std::fs::File::create(dir.path().join("big.json")).unwrap();
+    big.set_len(replay::corpus::MAX_FILE_BYTES + 1).unwrap();
+    let e = Corpus::load(dir.path(), &policies()).unwrap_err();
+    let errors = e.lint_errors();
+    assert_eq!(errors.len(), 1, "{errors:?}");
+    assert_eq!(errors[0].file, "big.json");
+    assert!(errors[0].message.contains("corpus-file limit"), "{e}");
+    // Exactly the limit is read and linted like any file (here: not JSON, not too large).
+    big_at_limit(dir.path());
+}
+
+fn big_at_limit(dir: &std::path::Path) {
+    let f = std::fs::OpenOptions::new()
+        .write(true)
+        .open(dir.join("big.json"))
+        .unwrap();
+    f.set_len(replay::corpus::MAX_FILE_BYTES).unwrap();
+    let e = Corpus::load(dir, &policies()).unwrap_err();
+    let errors = e.lint_errors();
+    assert_eq!(errors.len(), 1, "{e}");
+    assert!(!errors[0].message.contains("corpus-file limit"), "{e}");
+}
