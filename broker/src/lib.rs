@@ -56,7 +56,6 @@ mod raw;
 pub mod recovery;
 
 use serde::Serialize;
-use sha2::{Digest, Sha256};
 
 use guest_sdk::{PlanOutput, PlanRequest, SkillCall, SkillStatus};
 use policy::Policies;
@@ -230,10 +229,7 @@ pub const NO_CONTACT: &str = "no_contact";
 /// `sha256:<hex>` of a call's canonical content (`SkillCall::canonical_content`): what a
 /// result's `call_digest` must equal for a repeated key to be `already-executed`.
 pub fn call_digest(call: &SkillCall) -> String {
-    format!(
-        "sha256:{}",
-        hex::encode(Sha256::digest(call.canonical_content()))
-    )
+    policy::Digest::of(call.canonical_content().as_ref()).to_string()
 }
 
 /// Checks a parsed plan-output against the policies and the request.

@@ -61,6 +61,20 @@ impl Digest {
         hex::encode(self.0)
     }
 
+    /// The digest written as bare hex (an OCI blob's file name, an in-toto subject's
+    /// `digest.sha256`): exactly 64 lowercase hex digits.
+    pub fn from_hex(hex: &str) -> Result<Digest, DigestError> {
+        let mut out = [0u8; 32];
+        let lower = hex
+            .bytes()
+            .all(|b| b.is_ascii_digit() || (b'a'..=b'f').contains(&b));
+        if hex.len() != 64 || !lower {
+            return Err(DigestError::Hex);
+        }
+        hex::decode_to_slice(hex, &mut out).map_err(|_| DigestError::Hex)?;
+        Ok(Digest(out))
+    }
+
     /// The hex part of `text` when it is a well-formed digest (without allocating).
     pub fn hex_of(text: &str) -> Option<&str> {
         let hex = text.strip_prefix(PREFIX)?;
@@ -79,10 +93,7 @@ impl FromStr for Digest {
         if !s.starts_with(PREFIX) {
             return Err(DigestError::Prefix);
         }
-        let hex = Digest::hex_of(s).ok_or(DigestError::Hex)?;
-        let mut out = [0u8; 32];
-        hex::decode_to_slice(hex, &mut out).map_err(|_| DigestError::Hex)?;
-        Ok(Digest(out))
+        Digest::from_hex(&s[PREFIX.len()..])
     }
 }
 
@@ -155,6 +166,8 @@ mod tests {
         );
         assert_eq!(text.parse::<Digest>(), Ok(d));
         assert_eq!(Digest::hex_of(&text), Some(d.hex().as_str()));
+        assert_eq!(Digest::from_hex(&d.hex()), Ok(d));
+        assert_eq!(Digest::from_hex(&text), Err(DigestError::Hex));
         for bad in [
             "e3b0c44298fc1c149afbf4c8996fb92427ae41e4649b934ca495991b7852b855",
             "sha512:e3b0c44298fc1c149afbf4c8996fb92427ae41e4649b934ca495991b7852b855",

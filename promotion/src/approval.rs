@@ -355,9 +355,8 @@ pub fn approve(
     );
     let approval_id = format!(
         "approval-{}",
-        sha256(id_src.as_bytes())
-            .strip_prefix("sha256:")
-            .unwrap_or_default()
+        policy::Digest::of(id_src.as_bytes())
+            .hex()
             .get(..16)
             .unwrap_or_default()
     );

@@ -44,7 +44,7 @@ use crate::canonical::canonical_json;
 use crate::media::{ANN_KIND, RECEIPT_MEDIA_TYPE};
 pub use crate::media::{DSSE_MEDIA_TYPE, IN_TOTO_PAYLOAD_TYPE, KIND_ATTESTATION};
 use crate::receipt::{IN_TOTO_STATEMENT_TYPE, Receipt, Verdict};
-use crate::store::{Store, digest_hex, sha256};
+use crate::store::{Store, digest_hex};
 pub(crate) use crate::{io_err, store_err};
 /// The in-toto test-result predicate, for test gates.
 pub const TEST_RESULT_PREDICATE: &str = "https://in-toto.io/attestation/test-result/v0.1";
@@ -124,10 +124,7 @@ pub fn pae(payload_type: &str, payload: &[u8]) -> Vec<u8> {
 
 /// The key id: lowercase hex sha256 of the raw 32-byte public key.
 pub fn keyid(key: &VerifyingKey) -> String {
-    sha256(key.as_bytes())
-        .strip_prefix("sha256:")
-        .unwrap_or_default()
-        .to_owned()
+    policy::Digest::of(key.as_bytes()).hex()
 }
 
 /// Parses a 64-hex-digit ed25519 public key.
@@ -336,7 +333,8 @@ impl Statement {
         self.subject
             .first()
             .and_then(|s| s.digest.get("sha256"))
-            .map(|h| format!("sha256:{h}"))
+            .and_then(|h| policy::Digest::from_hex(h).ok())
+            .map(|d| d.to_string())
     }
 
     /// The receipt blob digest this statement signs (`predicate.airlock.receipt`).

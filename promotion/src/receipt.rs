@@ -105,7 +105,7 @@ impl Receipt {
             .subject
             .digest
             .as_deref()
-            .and_then(|d| d.strip_prefix("sha256:"))
+            .and_then(policy::Digest::hex_of)
             .map(|hex| {
                 serde_json::json!({
                     "name": self.subject.skill,

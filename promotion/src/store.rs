@@ -13,8 +13,8 @@ use std::path::{Path, PathBuf};
 use cap_std::ambient_authority;
 use cap_std::fs::{Dir, OpenOptions};
 use oci_spec::image::{Descriptor, Digest as OciDigest, ImageIndex, ImageManifest, MediaType};
+use policy::Digest;
 use serde::Serialize;
-use sha2::{Digest as _, Sha256};
 
 use crate::PromotionError;
 use crate::receipt::Receipt;
@@ -98,17 +98,12 @@ fn corrupt(message: impl Into<String>) -> PromotionError {
 
 /// `sha256:<hex>` of `bytes`.
 pub fn sha256(bytes: &[u8]) -> String {
-    format!("sha256:{}", hex::encode(Sha256::digest(bytes)))
+    Digest::of(bytes).to_string()
 }
 
 /// The lowercase hex of a `sha256:` digest, validated (64 hex digits).
 pub fn digest_hex(digest: &str) -> Option<&str> {
-    let hex = digest.strip_prefix("sha256:")?;
-    (hex.len() == 64
-        && hex
-            .bytes()
-            .all(|b| b.is_ascii_digit() || (b'a'..=b'f').contains(&b)))
-    .then_some(hex)
+    Digest::hex_of(digest)
 }
 
 fn descriptor(media_type: &str, bytes: &[u8]) -> Result<Descriptor, PromotionError> {
@@ -708,8 +703,7 @@ fn candidate_entry(d: &Descriptor) -> Option<Result<CandidateEntry, PromotionErr
 /// The reference name of a candidate (`oci:STORE:REF`): the skill name with `_` as `-` (OCI
 /// reference names have no `_`), the version and 12 hex digits of the module digest.
 pub fn reference(name: &str, version: &str, module_digest: &str) -> String {
-    let short: String = module_digest
-        .strip_prefix("sha256:")
+    let short: String = Digest::hex_of(module_digest)
         .unwrap_or(module_digest)
         .chars()
         .take(12)

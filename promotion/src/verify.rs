@@ -18,7 +18,7 @@ use crate::PromotionError;
 use crate::approval::{self, KIND_APPROVAL, ReviewError, parse_time};
 use crate::attest::{self, KIND_ATTESTATION, open_root};
 use crate::registry::{self, Action, Head};
-use crate::store::{Store, digest_hex, sha256};
+use crate::store::{Store, sha256};
 
 /// One problem found.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize)]
@@ -132,15 +132,14 @@ pub fn verify(store: &Store, policies: &policy::Policies) -> Result<VerifyReport
             ));
             continue;
         }
-        let digest = format!("sha256:{name}");
-        if digest_hex(&digest).is_none() {
+        let Ok(digest) = policy::Digest::from_hex(&name).map(|d| d.to_string()) else {
             acc.bad(
                 "blob",
                 format!("blobs/sha256/{name}"),
                 "not a sha256 blob name",
             );
             continue;
-        }
+        };
         let mut bytes = Vec::new();
         root.open(format!("blobs/sha256/{name}"))
             .and_then(|mut f| f.read_to_end(&mut bytes))

@@ -84,8 +84,7 @@ impl Bundle {
         result: &CheckpointResult,
         module_digest: &str,
     ) -> Bundle {
-        let short = module_digest
-            .strip_prefix("sha256:")
+        let short = policy::Digest::hex_of(module_digest)
             .unwrap_or(module_digest)
             .get(..12)
             .unwrap_or("module")
