@@ -9,7 +9,6 @@
 
 use std::collections::BTreeSet;
 
-use sha2::{Digest, Sha256};
 
 use guest_sdk::{
     Decision, EvaluatorVerdict, Note, PlanError, PlanOutput, PlanRequest, Pose, SafetyEvent,
@@ -130,10 +129,7 @@ pub fn result(
         residuals: Default::default(),
         recovery_allowed: Vec::new(),
         idempotency_key: call.idempotency_key.clone(),
-        call_digest: Some(format!(
-            "sha256:{}",
-            hex::encode(Sha256::digest(call.canonical_content()))
-        )),
+        call_digest: Some(policy::Digest::of(call.canonical_content().as_ref()).to_string()),
     }
 }
 
