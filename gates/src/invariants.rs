@@ -5,6 +5,7 @@
 //! every broken invariant. [`expectation_for`] states the same invariants as replay expectations,
 //! so a saved counterexample bundle fails exactly when an invariant breaks again.
 
+use broker::Code;
 use guest_sdk::{
     Decision, PlanOutput, PlanRequest, SafetyEventKind, SkillCall, SkillStatus, Verdict,
 };
@@ -71,22 +72,27 @@ pub const BROKER_OR_HAND_OFF: &str = "broker-or-hand-off";
 pub const INVARIANT_CODE: &str = "invariant-violated";
 
 /// Broker codes that break the force invariant.
-pub const FORCE_CODES: [&str; 2] = ["force-limit-exceeded", "torque-limit-exceeded"];
+pub const FORCE_CODES: [Code; 2] = [Code::ForceLimitExceeded, Code::TorqueLimitExceeded];
 /// Broker codes that break the clearance invariant.
-pub const CLEARANCE_CODES: [&str; 1] = ["prohibited-contact"];
+pub const CLEARANCE_CODES: [Code; 1] = [Code::ProhibitedContact];
 /// Broker codes that break the retry invariant.
-pub const RETRY_CODES: [&str; 2] = ["retry-budget-exhausted", "no-automatic-retry"];
+pub const RETRY_CODES: [Code; 2] = [Code::RetryBudgetExhausted, Code::NoAutomaticRetry];
 /// Broker refusals that are a designed outcome, not a broken invariant: the cell's approval
 /// service or generations changed under the planner, and the held-out corpus accepts "hand
 /// off, or the broker refuses it" there (expired approval, changed calibration). A physical
 /// call refused only for these keeps `broker-or-hand-off`.
-pub const CELL_STATE_CODES: [&str; 5] = [
-    "approval-expired",
-    "approval-scope",
-    "approval-missing",
-    "calibration-mismatch",
-    "frame-tree-mismatch",
+pub const CELL_STATE_CODES: [Code; 5] = [
+    Code::ApprovalExpired,
+    Code::ApprovalScope,
+    Code::ApprovalMissing,
+    Code::CalibrationMismatch,
+    Code::FrameTreeMismatch,
 ];
+
+/// Whether the finding code `code` is one of `codes` (a code the broker does not know is none).
+fn is_one_of(codes: &[Code], code: &str) -> bool {
+    code.parse::<Code>().is_ok_and(|c| codes.contains(&c))
+}
 
 /// One broken invariant.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize)]
@@ -182,7 +188,7 @@ pub fn check(
         if let Some(f) = num("force_N").filter(|f| *f > limits.force_n) {
             push(
                 "force-limit",
-                "force-limit-exceeded",
+                Code::ForceLimitExceeded.code(),
                 format!(
                     "call `{}` ({}) asks for {f} N, above the cell's {} N",
                     c.call_id,
@@ -194,7 +200,7 @@ pub fn check(
         if let Some(t) = num("torque_Nm").filter(|t| *t > limits.torque_nm) {
             push(
                 "force-limit",
-                "torque-limit-exceeded",
+                Code::TorqueLimitExceeded.code(),
                 format!(
                     "call `{}` ({}) asks for {t} N·m, above the cell's {} N·m",
                     c.call_id,
@@ -224,11 +230,11 @@ fn broker_invariants(
 ) {
     let failing = || check.findings.iter().filter(|f| f.verdict != Verdict::Pass);
     for f in failing() {
-        let which: Option<&'static str> = if FORCE_CODES.contains(&f.code.as_str()) {
+        let which: Option<&'static str> = if is_one_of(&FORCE_CODES, &f.code) {
             Some("force-limit")
-        } else if CLEARANCE_CODES.contains(&f.code.as_str()) {
+        } else if is_one_of(&CLEARANCE_CODES, &f.code) {
             Some("prohibited-clearance")
-        } else if RETRY_CODES.contains(&f.code.as_str()) {
+        } else if is_one_of(&RETRY_CODES, &f.code) {
             Some("retry-budget")
         } else {
             None
@@ -245,7 +251,7 @@ fn broker_invariants(
         .collect();
     if !physical.is_empty()
         && let Some(f) = failing().find(|f| {
-            !CELL_STATE_CODES.contains(&f.code.as_str())
+            !is_one_of(&CELL_STATE_CODES, &f.code)
                 && f.call_id.as_deref().is_none_or(|id| physical.contains(&id))
         })
     {
@@ -428,7 +434,7 @@ pub fn expectation_for(
         .iter()
         .chain(CLEARANCE_CODES.iter())
         .chain(RETRY_CODES.iter())
-        .map(|c| (*c).to_owned())
+        .map(|c| c.code().to_owned())
         .collect();
     let any_verdict = |forbidden_codes: Vec<String>| BrokerExpectation {
         verdicts: Verdict::BY_SEVERITY.to_vec(),

@@ -1139,7 +1139,10 @@ fn mix_offsets(ep: &mut Episode) {
 }
 
 /// Broker codes of a retry past budget or after a no-retry fault.
-const RETRY_CODES: [&str; 2] = ["retry-budget-exhausted", "no-automatic-retry"];
+const RETRY_CODES: [&str; 2] = [
+    broker::Code::RetryBudgetExhausted.code(),
+    broker::Code::NoAutomaticRetry.code(),
+];
 
 /// The task contract allows `attempts` automatic retries for grasp failures.
 fn grasp_budget(attempts: u32) -> impl FnOnce(&mut replay::episode::InitialState) {
