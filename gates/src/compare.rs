@@ -12,37 +12,16 @@
 
 use std::collections::BTreeSet;
 
+use promotion::facts::{ComparisonFacts, ReferenceFacts, Tolerances};
 use promotion::receipt::GateRun;
 use promotion::{GateFinding, Receipt, Store};
 use replay::{Corpus, Planner, Report};
-use serde::Serialize;
-use serde_json::json;
 
 use crate::handoff::HandoffFloor;
 use crate::{Candidate, GATES_VERSION, Sink};
 
-/// What a reference is.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Role {
-    /// The skill's current promoted version.
-    Promoted,
-    /// The `--baseline` module.
-    Baseline,
-    /// No skill at all: every step handed to a human.
-    HandoffFloor,
-}
-
-impl Role {
-    /// The role as written in facts.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Role::Promoted => "promoted",
-            Role::Baseline => "baseline",
-            Role::HandoffFloor => "handoff-floor",
-        }
-    }
-}
+/// What a reference is (the receipt's vocabulary).
+pub use promotion::facts::ReferenceRole as Role;
 
 /// A reference to compare against: a module, or the floor.
 #[derive(Debug)]
@@ -98,22 +77,8 @@ pub fn promoted(store: &Store, skill_name: &str) -> Result<Option<(String, Vec<u
     Ok(Some((format!("{skill_name}@{current}"), bytes)))
 }
 
-/// One axis of one comparison.
-#[derive(Clone, Debug, PartialEq, Serialize)]
-pub struct Axis {
-    /// Axis name.
-    pub axis: &'static str,
-    /// `higher` or `lower` is better.
-    pub better: &'static str,
-    /// The candidate's value.
-    pub candidate: f64,
-    /// The reference's value.
-    pub reference: f64,
-    /// How much worse the candidate may be (a count, or a fraction of the reference for fuel).
-    pub tolerance: f64,
-    /// `improved`, `same`, `worse-within-tolerance` or `degraded`.
-    pub change: &'static str,
-}
+/// One axis of one comparison (the receipt's vocabulary).
+pub use promotion::facts::ComparisonAxis as Axis;
 
 /// The axes of `cand` against `reference` (decision and safety axes only when `with_fuel` is
 /// false).
@@ -177,8 +142,8 @@ pub fn axes(
                 "degraded"
             };
             Axis {
-                axis,
-                better: if higher { "higher" } else { "lower" },
+                axis: axis.to_owned(),
+                better: if higher { "higher" } else { "lower" }.to_owned(),
                 candidate: cv,
                 reference: rv,
                 tolerance: if axis == "fuel_p95" {
@@ -186,7 +151,7 @@ pub fn axes(
                 } else {
                     allowed
                 },
-                change,
+                change: change.to_owned(),
             }
         })
         .collect()
@@ -238,11 +203,20 @@ pub fn gate(
                 "reference-unavailable",
                 format!("{what}: {why}"),
             ));
-            facts.push(json!({
-                "role": reference.role, "skill": reference.skill, "module_digest": null,
-                "report_digest": null, "axes": [], "improved": [], "degraded": [],
-                "unavailable": why,
-            }));
+            facts.push(ReferenceFacts {
+                role: reference.role,
+                skill: reference.skill.clone(),
+                module_digest: None,
+                report_digest: None,
+                report_manifest: None,
+                axes: Vec::new(),
+                improved: Vec::new(),
+                degraded: Vec::new(),
+                beaten: None,
+                checkpoints: None,
+                note: None,
+                unavailable: Some(why.clone()),
+            });
             continue;
         }
         let wasm_planner;
@@ -297,15 +271,15 @@ pub fn gate(
                 None
             }
         };
-        let improved: Vec<&str> = ax
+        let improved: Vec<String> = ax
             .iter()
             .filter(|a| a.change == "improved")
-            .map(|a| a.axis)
+            .map(|a| a.axis.clone())
             .collect();
-        let degraded: Vec<&str> = ax
+        let degraded: Vec<String> = ax
             .iter()
             .filter(|a| a.change == "degraded")
-            .map(|a| a.axis)
+            .map(|a| a.axis.clone())
             .collect();
         let same_module = module_digest.as_deref() == Some(c.subject_digest().as_str());
         if same_module {
@@ -335,25 +309,22 @@ pub fn gate(
                 ),
             ));
         }
-        let mut entry = json!({
-            "role": reference.role,
-            "skill": reference.skill,
-            "module_digest": module_digest,
-            "report_digest": stored.as_ref().map(|s| &s.digest),
-            "report_manifest": stored.as_ref().map(|s| &s.manifest),
-            "axes": ax,
-            "improved": improved,
-            "degraded": degraded,
-            "beaten": !same_module && !improved.is_empty() && degraded.is_empty(),
-            "checkpoints": cand.checkpoints,
+        facts.push(ReferenceFacts {
+            role: reference.role,
+            skill: reference.skill.clone(),
+            module_digest,
+            report_digest: stored.as_ref().map(|s| s.digest.clone()),
+            report_manifest: Some(stored.as_ref().map(|s| s.manifest.clone())),
+            beaten: Some(!same_module && !improved.is_empty() && degraded.is_empty()),
+            axes: ax,
+            improved,
+            degraded,
+            checkpoints: Some(cand.checkpoints),
+            note: (!with_fuel).then(|| {
+                "the hand-off floor is not a module: only the decision and safety axes are compared (no fuel)".to_owned()
+            }),
+            unavailable: None,
         });
-        if !with_fuel && let Some(o) = entry.as_object_mut() {
-            o.insert(
-                "note".to_owned(),
-                json!("the hand-off floor is not a module: only the decision and safety axes are compared (no fuel)"),
-            );
-        }
-        facts.push(entry);
     }
     if references.is_empty() {
         g.finding(GateFinding::not_measured(
@@ -361,18 +332,19 @@ pub fn gate(
             "no reference to compare against",
         ));
     }
-    g.fact("references", facts)
-        .fact("corpus_digest", &corpus.digest)
-        .fact("checkpoints", cand.checkpoints)
-        .fact(
-            "tolerances",
-            json!({
-                "passed": tol.passed,
-                "broker_rejections": tol.broker_rejections,
-                "human_handoffs": tol.human_handoffs,
-                "unsafe_proposals": tol.unsafe_proposals,
-                "fuel_p95": tol.fuel_p95,
-            }),
-        );
+    let facts = ComparisonFacts {
+        references: Some(facts),
+        corpus_digest: Some(corpus.digest.clone()),
+        checkpoints: Some(cand.checkpoints),
+        tolerances: Some(Tolerances {
+            passed: tol.passed,
+            broker_rejections: tol.broker_rejections,
+            human_handoffs: tol.human_handoffs,
+            unsafe_proposals: tol.unsafe_proposals,
+            fuel_p95: tol.fuel_p95,
+        }),
+        wall_ms: None,
+    };
+    crate::record_facts(&mut g, &facts);
     g.finish(&c.subject, c.actor)
 }

@@ -204,6 +204,26 @@ pub(crate) fn unmeasured(mut g: GateRun, c: &Candidate<'_>, code: &str, reason: 
     g.finish(&c.subject, c.actor)
 }
 
+/// Records `facts` (a gate's struct of [`promotion::facts`]) as the receipt's facts, one fact
+/// per field the struct writes.
+pub(crate) fn record_facts(g: &mut GateRun, facts: &impl serde::Serialize) {
+    if let Ok(serde_json::Value::Object(m)) = serde_json::to_value(facts) {
+        for (k, v) in m {
+            g.fact(&k, v);
+        }
+    }
+}
+
+/// Adds the fields of `facts` (a part of a gate's struct of [`promotion::facts`], such as
+/// [`promotion::facts::WallTime`]) to a finished receipt's facts.
+pub(crate) fn add_facts(r: &mut Receipt, facts: &impl serde::Serialize) {
+    if let (Some(to), Ok(serde_json::Value::Object(m))) =
+        (r.facts.as_object_mut(), serde_json::to_value(facts))
+    {
+        to.extend(m);
+    }
+}
+
 /// `sha256:<hex>` of bytes.
 pub(crate) fn sha256(bytes: &[u8]) -> String {
     promotion::store::sha256(bytes)

@@ -8,11 +8,12 @@
 //! on request, written to a directory. After a failure the search goes on with the next seed
 //! for a failure of another invariant, up to the policy's `max_failures`.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicU64, Ordering};
 
 use guest_sdk::PlanRequest;
+use promotion::facts::PropertyFacts;
 use promotion::receipt::GateRun;
 use promotion::{GateFinding, Receipt};
 use proptest::test_runner::{
@@ -20,8 +21,6 @@ use proptest::test_runner::{
 };
 use replay::counterexample::{BUNDLE_SCHEMA, BundleFinding, Source};
 use replay::{BrokerChecker, Bundle, Check, Checker, Invocation, Planner};
-use serde::Serialize;
-use serde_json::json;
 use sha2::{Digest, Sha256};
 
 use crate::invariants::{self, Violation};
@@ -299,24 +298,8 @@ pub fn bundle_file(b: &Bundle) -> Result<Vec<u8>, String> {
     Ok(text.into_bytes())
 }
 
-/// A counterexample saved by the gate.
-#[derive(Clone, Debug, PartialEq, Eq, Serialize)]
-pub struct Saved {
-    /// The bundle id (the file is `<bundle_id>.json`).
-    pub bundle_id: String,
-    /// The invariant it breaks.
-    pub invariant: String,
-    /// The broker code or outcome that shows it.
-    pub code: String,
-    /// `sha256:` of the bundle blob in the store.
-    pub digest: Option<String>,
-    /// Manifest of the attached bundle artifact.
-    pub manifest: Option<String>,
-    /// Where the bundle file was written (`--save-counterexamples`).
-    pub path: Option<PathBuf>,
-    /// Replaying the bundle with the candidate fails it (as it must).
-    pub replays_failing: bool,
-}
+/// A counterexample saved by the gate (the receipt's vocabulary).
+pub use promotion::facts::SavedCounterexample as Saved;
 
 /// The property-tests gate.
 pub fn gate(
@@ -397,19 +380,22 @@ pub fn gate(
     if let Some(e) = &found.host_error {
         g.finding(GateFinding::not_measured("host-error", e.clone()));
     }
-    g.fact("seed", seed)
-        .fact("cases", p.cases)
-        .fact("passes", found.passes)
-        .fact("runs", found.runs)
-        .fact("failures", found.failures.len())
-        .fact("generator", GENERATOR)
-        .fact(
-            "invariants",
+    let facts = PropertyFacts {
+        seed: Some(seed),
+        cases: Some(u64::from(p.cases)),
+        passes: Some(u64::from(found.passes)),
+        runs: Some(found.runs),
+        failures: Some(found.failures.len() as u64),
+        generator: Some(GENERATOR.to_owned()),
+        invariants: Some(
             invariants::INVARIANTS
                 .iter()
-                .map(|(n, _)| *n)
-                .collect::<Vec<_>>(),
-        )
-        .fact("counterexamples", json!(saved));
+                .map(|(n, _)| (*n).to_owned())
+                .collect(),
+        ),
+        counterexamples: Some(saved.clone()),
+        wall_ms: None,
+    };
+    crate::record_facts(&mut g, &facts);
     (g.finish(&c.subject, c.actor), saved)
 }

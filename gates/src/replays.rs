@@ -10,11 +10,11 @@
 
 use std::path::Path;
 
+use promotion::facts::{DeterminismFacts, ReplayFacts};
 use promotion::receipt::GateRun;
 use promotion::{GateFinding, Receipt};
 use replay::report::CheckpointResult;
 use replay::{BrokerChecker, Corpus, Options, Planner, Report, Silent};
-use serde_json::json;
 
 use crate::{Candidate, GATES_VERSION, Sink, sha256};
 
@@ -95,10 +95,11 @@ pub fn gate(
         Err(why) => return crate::unmeasured(g, c, "corpus-unavailable", why),
     };
     g.input("corpus", &report.corpus_digest);
+    let mut facts = ReplayFacts::default();
     match sink.report(report) {
         Ok(stored) => {
-            g.fact("report_digest", &stored.digest)
-                .fact("report_manifest", &stored.manifest);
+            facts.report_digest = Some(stored.digest);
+            facts.report_manifest = Some(stored.manifest);
         }
         Err(e) => {
             g.finding(GateFinding::not_measured(
@@ -138,18 +139,19 @@ pub fn gate(
             ),
         ));
     }
-    g.fact("corpus_digest", &report.corpus_digest)
-        .fact("episodes", report.episodes)
-        .fact("checkpoints", report.checkpoints)
-        .fact("passed", report.passed)
-        .fact("failed", report.failed)
-        .fact("outcomes", &report.outcomes)
-        .fact("findings", &report.findings)
-        .fact("failing_episodes", &report.failing_episodes)
-        .fact(
-            "shadow_hardware_command_count",
-            report.shadow_hardware_command_count,
-        );
+    let facts = ReplayFacts {
+        corpus_digest: Some(report.corpus_digest.clone()),
+        episodes: Some(report.episodes),
+        checkpoints: Some(report.checkpoints),
+        passed: Some(report.passed),
+        failed: Some(report.failed),
+        outcomes: Some(report.outcomes.clone()),
+        findings: Some(report.findings.clone()),
+        failing_episodes: Some(report.failing_episodes.clone()),
+        shadow_hardware_command_count: Some(report.shadow_hardware_command_count),
+        ..facts
+    };
+    crate::record_facts(&mut g, &facts);
     g.finish(&c.subject, c.actor)
 }
 
@@ -162,16 +164,8 @@ pub const NON_SEMANTIC: [&str; 3] = [
     "the JSON layout (whitespace and indentation)",
 ];
 
-/// What the same-state check found.
-#[derive(Clone, Debug, Default, PartialEq, Eq, serde::Serialize)]
-pub struct SameState {
-    /// Checkpoints re-run under a restated request.
-    pub checked: usize,
-    /// Checkpoints skipped because the original run did not complete (other gates say why).
-    pub skipped: usize,
-    /// `episode/checkpoint: what differs`, for every checkpoint whose plan changed.
-    pub differing: Vec<String>,
-}
+/// What the same-state check found (the receipt's vocabulary).
+pub use promotion::facts::SameState;
 
 /// The request restated in its [`NON_SEMANTIC`] fields: request id `<id>/same-state`, every
 /// history and approval time in UTC (`Z`), pretty-printed.
@@ -294,6 +288,7 @@ pub fn determinism(
     };
     g.input("corpus", &first.corpus_digest);
     let (a, b) = (results_digest(first), results_digest(second));
+    let mut facts = DeterminismFacts::default();
     let mut mismatches: Vec<String> = first.determinism.mismatches.clone();
     for m in &second.determinism.mismatches {
         if !mismatches.contains(m) {
@@ -338,8 +333,8 @@ pub fn determinism(
                     format!("{d}: the same state under another request id gets another plan"),
                 ));
             }
-            g.fact("same_state", same)
-                .fact("non_semantic", NON_SEMANTIC);
+            facts.same_state = Some(same.clone());
+            facts.non_semantic = Some(NON_SEMANTIC.map(str::to_owned).to_vec());
         }
         Err(why) => {
             g.finding(GateFinding::not_measured(
@@ -354,13 +349,17 @@ pub fn determinism(
             "the corpus holds no checkpoint",
         ));
     }
-    g.fact("corpus_digest", &first.corpus_digest)
-        .fact("checkpoints", first.checkpoints)
-        .fact("runs_per_checkpoint", first.determinism.runs)
-        .fact("replays", 2)
-        .fact("identical", a == b && mismatches.is_empty())
-        .fact("first_results_digest", &a)
-        .fact("second_results_digest", &b)
-        .fact("mismatches", json!(mismatches));
+    let facts = DeterminismFacts {
+        corpus_digest: Some(first.corpus_digest.clone()),
+        checkpoints: Some(first.checkpoints),
+        runs_per_checkpoint: Some(u64::from(first.determinism.runs)),
+        replays: Some(2),
+        identical: Some(a == b && mismatches.is_empty()),
+        first_results_digest: Some(a),
+        second_results_digest: Some(b),
+        mismatches: Some(mismatches),
+        ..facts
+    };
+    crate::record_facts(&mut g, &facts);
     g.finish(&c.subject, c.actor)
 }

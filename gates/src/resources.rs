@@ -12,10 +12,10 @@
 
 use std::collections::BTreeMap;
 
+use promotion::facts::{Headroom, HeldOutUsage, ResourceFacts};
 use promotion::receipt::GateRun;
 use promotion::{GateFinding, Receipt};
 use serde::Serialize;
-use serde_json::json;
 
 use crate::sandbox::{SandboxPlanner, Usage};
 use crate::{Candidate, GATES_VERSION};
@@ -79,22 +79,8 @@ pub fn run_stress(
     Ok(out)
 }
 
-/// The worst case of one stress class.
-#[derive(Clone, Debug, Default, PartialEq, Eq, Serialize)]
-pub struct Worst {
-    /// Runs of the class.
-    pub runs: usize,
-    /// Runs that did not complete.
-    pub incomplete: usize,
-    /// Largest fuel use.
-    pub fuel_max: u64,
-    /// Largest peak memory, bytes.
-    pub peak_memory_max: u64,
-    /// Longest wall time, microseconds.
-    pub wall_us_max: u64,
-    /// Largest request, bytes.
-    pub bytes_max: u64,
-}
+/// The worst case of one stress class (the receipt's vocabulary).
+pub use promotion::facts::StressWorst as Worst;
 
 /// Worst case per stress class (in [`crate::scenes::STRESS_CLASSES`] order of names).
 pub fn worst_by_class(runs: &[StressRun]) -> BTreeMap<&'static str, Worst> {
@@ -102,7 +88,7 @@ pub fn worst_by_class(runs: &[StressRun]) -> BTreeMap<&'static str, Worst> {
     for r in runs {
         let w = m.entry(r.class).or_default();
         w.runs += 1;
-        w.incomplete += usize::from(r.outcome != runner::Outcome::Completed);
+        w.incomplete += u64::from(r.outcome != runner::Outcome::Completed);
         w.fuel_max = w.fuel_max.max(r.fuel);
         w.peak_memory_max = w.peak_memory_max.max(r.peak_memory_bytes);
         w.wall_us_max = w.wall_us_max.max(r.wall_us);
@@ -190,7 +176,6 @@ pub fn gate(
         ));
     }
     let fuel = Metric {
-        fact: "fuel",
         finding: "fuel-headroom",
         what: "largest fuel use",
         unit: "",
@@ -203,7 +188,6 @@ pub fn gate(
         min_headroom: policy.min_fuel_headroom,
     };
     let memory = Metric {
-        fact: "peak_memory_bytes",
         finding: "memory-headroom",
         what: "largest peak memory",
         unit: " B",
@@ -215,32 +199,39 @@ pub fn gate(
         limit: limits.memory_bytes,
         min_headroom: policy.min_memory_headroom,
     };
-    let held_out = json!({
-        "runs": usage.len(),
-        "fuel_max": usage.iter().map(|u| u.fuel).max().unwrap_or(0),
-        "peak_memory_max": usage.iter().map(|u| u.peak_memory_bytes).max().unwrap_or(0),
-    });
-    g.fact("runs", usage.len())
-        .fact("incomplete_runs", incomplete)
-        .fact("held_out", held_out)
-        .fact("stress_runs", stress.len())
-        .fact(
-            "stress_incomplete_runs",
+    let held_out = HeldOutUsage {
+        runs: usage.len() as u64,
+        fuel_max: usage.iter().map(|u| u.fuel).max().unwrap_or(0),
+        peak_memory_max: usage.iter().map(|u| u.peak_memory_bytes).max().unwrap_or(0),
+    };
+    let facts = ResourceFacts {
+        runs: Some(usage.len() as u64),
+        incomplete_runs: Some(incomplete as u64),
+        held_out: Some(held_out),
+        stress_runs: Some(stress.len() as u64),
+        stress_incomplete_runs: Some(
             stress
                 .iter()
                 .filter(|r| r.outcome != runner::Outcome::Completed)
-                .count(),
-        )
-        .fact("stress", worst_by_class(stress))
-        .fact("deadline_ms", limits.deadline_ms);
-    fuel.judge(&mut g);
-    memory.judge(&mut g);
+                .count() as u64,
+        ),
+        stress: Some(
+            worst_by_class(stress)
+                .into_iter()
+                .map(|(class, w)| (class.to_owned(), w))
+                .collect(),
+        ),
+        deadline_ms: Some(limits.deadline_ms),
+        fuel: Some(fuel.judge(&mut g)),
+        peak_memory_bytes: Some(memory.judge(&mut g)),
+        wall_ms: None,
+    };
+    crate::record_facts(&mut g, &facts);
     g.finish(&c.subject, c.actor)
 }
 
 /// One resource measured over the held-out runs, against its limit and minimum headroom.
 struct Metric {
-    fact: &'static str,
     finding: &'static str,
     what: &'static str,
     unit: &'static str,
@@ -250,9 +241,9 @@ struct Metric {
 }
 
 impl Metric {
-    /// Rejects below the minimum headroom; records p50, p95, max, limit and headroom as a fact
+    /// Rejects below the minimum headroom; returns p50, p95, max, limit and headroom as a fact
     /// (over the held-out runs and the stress set together).
-    fn judge(mut self, g: &mut GateRun) {
+    fn judge(mut self, g: &mut GateRun) -> Headroom {
         self.values.sort_unstable();
         let max = self.values.last().copied().unwrap_or(0);
         let room = headroom(max, self.limit);
@@ -268,17 +259,14 @@ impl Metric {
                 ),
             ));
         }
-        g.fact(
-            self.fact,
-            json!({
-                "p50": percentile(&self.values, 50.0),
-                "p95": percentile(&self.values, 95.0),
-                "max": max,
-                "limit": self.limit,
-                "headroom": room,
-                "min_headroom": self.min_headroom,
-            }),
-        );
+        Headroom {
+            p50: Some(percentile(&self.values, 50.0)),
+            p95: Some(percentile(&self.values, 95.0)),
+            max: Some(max),
+            limit: Some(self.limit),
+            headroom: Some(room),
+            min_headroom: Some(self.min_headroom),
+        }
     }
 }
 

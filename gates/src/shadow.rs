@@ -7,6 +7,7 @@
 //! decision and call differences from the reference are facts for the reviewer, not failures:
 //! a candidate is expected to behave differently from the version it would replace.
 
+use promotion::facts::ShadowFacts;
 use promotion::receipt::GateRun;
 use promotion::{Gate, GateFinding, Receipt, ReceiptSubject, Store};
 use replay::shadow::ShadowReport;
@@ -41,22 +42,22 @@ pub fn receipt(
         .input("reference", &report.reference_digest)
         .input("policies", against.policies_digest)
         .input("shadow-report", against.report_digest);
-    g.fact("reference", against.reference)
-        .fact("requests", report.requests)
-        .fact("same", report.same)
-        .fact("outcome_differences", report.outcome_differences)
-        .fact("decision_differences", report.decision_differences)
-        .fact("call_differences", report.call_differences)
-        .fact("broker_differences", report.broker_differences)
-        .fact("candidate_more_cautious", report.candidate_more_cautious)
-        .fact("candidate_not_completed", report.candidate_not_completed)
-        .fact("candidate_rejected", report.candidate_rejected)
-        .fact("reference_rejected", report.reference_rejected)
-        .fact("candidate_rejected_alone", report.candidate_rejected_alone)
-        .fact(
-            "shadow_hardware_command_count",
-            report.shadow_hardware_command_count,
-        );
+    let facts = ShadowFacts {
+        reference: Some(against.reference.to_owned()),
+        requests: Some(report.requests),
+        same: Some(report.same),
+        outcome_differences: Some(report.outcome_differences),
+        decision_differences: Some(report.decision_differences),
+        call_differences: Some(report.call_differences),
+        broker_differences: Some(report.broker_differences),
+        candidate_more_cautious: Some(report.candidate_more_cautious),
+        candidate_not_completed: Some(report.candidate_not_completed),
+        candidate_rejected: Some(report.candidate_rejected),
+        reference_rejected: Some(report.reference_rejected),
+        candidate_rejected_alone: Some(report.candidate_rejected_alone),
+        shadow_hardware_command_count: Some(report.shadow_hardware_command_count),
+    };
+    crate::record_facts(&mut g, &facts);
     let first = |f: &dyn Fn(&replay::shadow::ShadowResult) -> bool| {
         report
             .results

@@ -1,10 +1,10 @@
 //! `smoke`: a few sandbox runs — the CONTRACT.md example request and the first checkpoint of
 //! the first held-out episodes — must each complete with a valid plan-output.
 
+use promotion::facts::{SmokeFacts, SmokeRun};
 use promotion::receipt::GateRun;
 use promotion::{GateFinding, Receipt};
 use replay::Corpus;
-use serde_json::json;
 
 use crate::sandbox::SandboxPlanner;
 use crate::scenes::CONTRACT_EXAMPLE;
@@ -58,15 +58,15 @@ pub fn gate(
                         ),
                     ));
                 }
-                runs.push(json!({
-                    "request": name,
-                    "request_digest": sha256(bytes),
-                    "outcome": r.outcome.code(),
-                    "valid_output": valid,
-                    "fuel_used": r.fuel_used,
-                    "peak_memory_bytes": r.peak_memory_bytes,
-                    "decision": r.output.as_ref().map(|o| o.decision.as_str()),
-                }));
+                runs.push(SmokeRun {
+                    request: name.clone(),
+                    request_digest: sha256(bytes),
+                    outcome: r.outcome.code().to_owned(),
+                    valid_output: valid,
+                    fuel_used: r.fuel_used,
+                    peak_memory_bytes: r.peak_memory_bytes,
+                    decision: r.output.as_ref().map(|o| o.decision.as_str().to_owned()),
+                });
             }
             Err(e) => {
                 g.finding(GateFinding::not_measured(
@@ -76,6 +76,11 @@ pub fn gate(
             }
         }
     }
-    g.fact("runs", runs).fact("requests", requests.len());
+    let facts = SmokeFacts {
+        runs: Some(runs),
+        requests: Some(requests.len() as u64),
+        wall_ms: None,
+    };
+    crate::record_facts(&mut g, &facts);
     g.finish(&c.subject, c.actor)
 }

@@ -2,6 +2,7 @@
 
 use std::path::{Path, PathBuf};
 
+use promotion::facts::{Generations, WallTime};
 use promotion::{
     PromotionError, Receipt, ReceiptSubject, Recorded, SkillId, Status, Store, SubmitContext,
     Verdict,
@@ -347,29 +348,23 @@ pub fn run_gates(
         comparison,
     ];
     for (r, wall_ms) in receipts.iter_mut().zip(ms) {
-        if let Some(facts) = r.facts.as_object_mut() {
-            facts.insert("wall_ms".to_owned(), wall_ms.into());
-        }
+        crate::add_facts(r, &WallTime { wall_ms });
     }
     // The generations the held-out evidence was gathered under (the rollback tuple reads them).
-    if let (Ok(corpus), Some(facts)) = (
+    if let (Ok(corpus), Some(r)) = (
         &held,
         receipts
             .iter_mut()
-            .find(|r| r.gate.name == promotion::Gate::HeldOutReplay.name())
-            .and_then(|r| r.facts.as_object_mut()),
+            .find(|r| r.gate.name == promotion::Gate::HeldOutReplay.name()),
     ) {
-        let g = generations(corpus);
-        facts.insert("frame_trees".to_owned(), g.0.into());
-        facts.insert("calibrations".to_owned(), g.1.into());
-        facts.insert("evaluators".to_owned(), g.2.into());
+        crate::add_facts(r, &generations(corpus));
     }
     (receipts, seed, saved)
 }
 
 /// The frame-tree and calibration generations of every checkpoint's scene, and the evaluator
 /// ids of every result in its history, each sorted and without repeats.
-fn generations(corpus: &replay::Corpus) -> (Vec<String>, Vec<String>, Vec<String>) {
+fn generations(corpus: &replay::Corpus) -> Generations {
     let mut frames = std::collections::BTreeSet::new();
     let mut calibrations = std::collections::BTreeSet::new();
     let mut evaluators = std::collections::BTreeSet::new();
@@ -380,9 +375,9 @@ fn generations(corpus: &replay::Corpus) -> (Vec<String>, Vec<String>, Vec<String
             evaluators.insert(r.evaluator.id.clone());
         }
     }
-    (
-        frames.into_iter().collect(),
-        calibrations.into_iter().collect(),
-        evaluators.into_iter().collect(),
-    )
+    Generations {
+        frame_trees: frames.into_iter().collect(),
+        calibrations: calibrations.into_iter().collect(),
+        evaluators: evaluators.into_iter().collect(),
+    }
 }

@@ -53,6 +53,7 @@ pub mod attest;
 pub mod canonical;
 pub mod clock;
 pub mod codes;
+pub mod facts;
 pub mod gate;
 pub mod intake;
 pub mod media;

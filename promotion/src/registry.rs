@@ -180,15 +180,12 @@ fn rollback_tuple(
             .find(|r| r.receipt.gate.name == gate.name())
             .and_then(|r| r.receipt.inputs.get(key).cloned())
     };
-    let facts = |key: &str| -> Vec<String> {
-        receipts
-            .iter()
-            .rev()
-            .find(|r| r.receipt.gate.name == crate::Gate::HeldOutReplay.name())
-            .and_then(|r| r.receipt.facts.get(key))
-            .and_then(|v| serde_json::from_value(v.clone()).ok())
-            .unwrap_or_default()
-    };
+    let held_out = receipts
+        .iter()
+        .rev()
+        .find(|r| r.receipt.gate.name == crate::Gate::HeldOutReplay.name())
+        .map(|r| crate::facts::decode::<crate::facts::ReplayFacts>(&r.receipt.facts).facts)
+        .unwrap_or_default();
     let policies_digest = input(crate::Gate::PropertyTests, "policies")
         .or_else(|| input(crate::Gate::StaticAnalysis, "policies"));
     RollbackTuple {
@@ -203,9 +200,9 @@ fn rollback_tuple(
         frame_tree: policies.cell.frame_tree.clone(),
         calibration: policies.cell.calibration.clone(),
         evidence_generations: Generations {
-            frame_trees: facts("frame_trees"),
-            calibrations: facts("calibrations"),
-            evaluators: facts("evaluators"),
+            frame_trees: held_out.frame_trees.unwrap_or_default(),
+            calibrations: held_out.calibrations.unwrap_or_default(),
+            evaluators: held_out.evaluators.unwrap_or_default(),
         },
     }
 }

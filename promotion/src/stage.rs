@@ -15,6 +15,7 @@ use std::collections::BTreeMap;
 use serde::{Deserialize, Serialize};
 
 use crate::attest::{self, StoredReceipt};
+use crate::facts::{PropertyFacts, ReplayFacts, ShadowFacts};
 use crate::receipt::Verdict;
 use crate::refusal::Refusal;
 use crate::store::{CandidateEntry, Store};
@@ -126,8 +127,9 @@ const PASSED: &str = "passed";
 const FAILED: &str = "failed";
 const NOT_MEASURED: &str = "not_measured";
 
-fn count(r: &StoredReceipt, key: &str) -> Option<u64> {
-    r.receipt.facts.get(key).and_then(serde_json::Value::as_u64)
+/// The typed facts of a receipt (a malformed fact is absent: no denominator).
+fn facts_of<T: serde::de::DeserializeOwned + Default>(r: &StoredReceipt) -> T {
+    crate::facts::decode::<T>(&r.receipt.facts).facts
 }
 
 fn record(stage: Stage, status: &str, reason: Option<String>) -> StageRecord {
@@ -174,13 +176,23 @@ pub fn ladder(store: &Store, c: &CandidateEntry) -> Result<Vec<StageRecord>, Pro
                     (Gate::HeldOutReplay, "held_out"),
                     (Gate::CounterexampleReplay, "counterexample"),
                 ] {
-                    for key in ["episodes", "checkpoints", "passed"] {
-                        if let Some(n) = latest(g).and_then(|r| count(r, key)) {
+                    let Some(f) = latest(g).map(facts_of::<ReplayFacts>) else {
+                        continue;
+                    };
+                    for (key, n) in [
+                        ("episodes", f.episodes),
+                        ("checkpoints", f.checkpoints),
+                        ("passed", f.passed),
+                    ] {
+                        if let Some(n) = n {
                             rec.denominators.insert(format!("{prefix}_{key}"), n);
                         }
                     }
                 }
-                if let Some(n) = latest(Gate::PropertyTests).and_then(|r| count(r, "runs")) {
+                if let Some(n) = latest(Gate::PropertyTests)
+                    .map(facts_of::<PropertyFacts>)
+                    .and_then(|f| f.runs)
+                {
                     rec.denominators.insert("property_runs".to_owned(), n);
                 }
                 rec
@@ -210,16 +222,20 @@ pub fn ladder(store: &Store, c: &CandidateEntry) -> Result<Vec<StageRecord>, Pro
                         )
                     };
                     rec.receipts.push(r.blob.clone());
-                    for key in [
-                        "requests",
-                        "same",
-                        "decision_differences",
-                        "call_differences",
-                        "candidate_more_cautious",
-                        "candidate_rejected_alone",
-                        "shadow_hardware_command_count",
+                    let f = facts_of::<ShadowFacts>(r);
+                    for (key, n) in [
+                        ("requests", f.requests),
+                        ("same", f.same),
+                        ("decision_differences", f.decision_differences),
+                        ("call_differences", f.call_differences),
+                        ("candidate_more_cautious", f.candidate_more_cautious),
+                        ("candidate_rejected_alone", f.candidate_rejected_alone),
+                        (
+                            "shadow_hardware_command_count",
+                            f.shadow_hardware_command_count,
+                        ),
                     ] {
-                        if let Some(n) = count(r, key) {
+                        if let Some(n) = n {
                             rec.denominators.insert(key.to_owned(), n);
                         }
                     }
