@@ -5,6 +5,10 @@ use std::collections::{BTreeMap, BTreeSet};
 use promotion::Gate;
 use promotion::approval::{self, Approval, ReviewError};
 use promotion::attest::{self, KIND_ATTESTATION};
+use promotion::facts::{
+    self, ComparisonFacts, GateFacts, PropertyFacts, ReferenceFacts, ReplayFacts, ResourceFacts,
+    SavedCounterexample,
+};
 use promotion::registry::{self, PLANNER_SCHEMA_VERSION};
 use promotion::store::CandidateEntry;
 use promotion::{Store, Verdict};
@@ -18,7 +22,7 @@ use crate::{
     Rollback,
 };
 
-/// Gates whose receipt names a replay report (`facts.report_digest`).
+/// Gates whose receipt names a replay report ([`ReplayFacts::report_digest`]).
 const REPORT_GATES: [&str; 2] =
     promotion::gate::names([Gate::HeldOutReplay, Gate::CounterexampleReplay]);
 
@@ -40,20 +44,7 @@ pub fn build(
     // Gates: every receipt in order, then each expected gate that has none.
     let mut gates: Vec<GateView> = receipts
         .iter()
-        .map(|r| GateView {
-            gate: r.receipt.gate.name.clone(),
-            version: Some(r.receipt.gate.version.clone()),
-            verdict: r.receipt.verdict,
-            summary: summary(&r.receipt.gate.name, &r.receipt.facts, r.receipt.verdict),
-            findings: r
-                .receipt
-                .findings
-                .iter()
-                .map(|f| format!("{} {}: {}", f.verdict.as_str(), f.code, f.message))
-                .collect(),
-            signed: signed.contains(&r.blob),
-            receipt: Some(r.blob.clone()),
-        })
+        .map(|r| gate_view(r, signed.contains(&r.blob)))
         .collect();
     for g in EXPECTED_GATES {
         if !receipts.iter().any(|r| r.receipt.gate.name == g) {
@@ -72,7 +63,7 @@ pub fn build(
     // parse) is not measured, whatever the receipt says.
     for (g, r) in gates.iter_mut().zip(&receipts) {
         if REPORT_GATES.contains(&g.gate.as_str())
-            && let Err(why) = read_report(store, report_digest(&r.receipt.facts))
+            && let Err(why) = read_report(store, replay_facts(&r.receipt).report_digest.as_deref())
         {
             g.verdict = g.verdict.worst(Verdict::NotMeasured);
             g.summary = format!("{}; report not measured: {why}", g.summary);
@@ -112,7 +103,7 @@ pub fn build(
         }),
     }
     let worst_case = latest("resource-profile")
-        .map(|r| worst_case(&r.facts))
+        .map(worst_case)
         .unwrap_or_default();
     let approvals = approvals(store, policies, &c, at)?;
     let rollback = rollback(store, &c)?;
@@ -132,6 +123,46 @@ pub fn build(
         rollback,
         evidence,
     })
+}
+
+/// One receipt as a row of the gates table. Its facts are read with the gate's struct of
+/// [`promotion::facts`]: a fact that is present but malformed makes the row `not_measured`
+/// (whatever the receipt's verdict says) and is named in the summary.
+fn gate_view(r: &attest::StoredReceipt, signed: bool) -> GateView {
+    let receipt = &r.receipt;
+    let typed = facts::read(&receipt.gate.name, &receipt.facts);
+    let verdict = if typed.malformed.is_empty() {
+        receipt.verdict
+    } else {
+        receipt.verdict.worst(Verdict::NotMeasured)
+    };
+    let mut summary = summary(&receipt.gate.name, &receipt.facts, &typed.facts, verdict);
+    if !typed.malformed.is_empty() {
+        let what: Vec<String> = typed.malformed.iter().map(ToString::to_string).collect();
+        summary = format!(
+            "{summary}; malformed facts, not measured: {}",
+            what.join("; ")
+        );
+    }
+    GateView {
+        gate: receipt.gate.name.clone(),
+        version: Some(receipt.gate.version.clone()),
+        verdict,
+        summary,
+        findings: receipt
+            .findings
+            .iter()
+            .map(|f| format!("{} {}: {}", f.verdict.as_str(), f.code, f.message))
+            .collect(),
+        signed,
+        receipt: Some(r.blob.clone()),
+    }
+}
+
+/// The facts of a replay receipt (`held-out-replay`, `counterexample-replay`); a malformed
+/// fact is absent (the gates table flags it).
+fn replay_facts(r: &promotion::Receipt) -> ReplayFacts {
+    facts::decode::<ReplayFacts>(&r.facts).facts
 }
 
 /// Blob digests of the receipts a valid pipeline attestation about this module covers.
@@ -242,21 +273,22 @@ fn flatten(prefix: &str, v: &Value, out: &mut Vec<Fact>, depth: usize) {
     }
 }
 
-/// The per-class worst cases of a resource-profile receipt's `stress` fact.
-fn worst_case(facts: &Value) -> Vec<crate::WorstCase> {
-    let Some(classes) = facts.get("stress").and_then(Value::as_object) else {
-        return Vec::new();
-    };
-    classes
-        .iter()
+/// The per-class worst cases of a resource-profile receipt's `stress` fact (none when it is
+/// absent or malformed: shown as not measured).
+fn worst_case(r: &promotion::Receipt) -> Vec<crate::WorstCase> {
+    let facts = facts::decode::<ResourceFacts>(&r.facts).facts;
+    facts
+        .stress
+        .unwrap_or_default()
+        .into_iter()
         .map(|(class, w)| crate::WorstCase {
-            class: class.clone(),
-            runs: u(w, "runs").unwrap_or(0),
-            incomplete: u(w, "incomplete").unwrap_or(0),
-            fuel_max: u(w, "fuel_max").unwrap_or(0),
-            peak_memory_max: u(w, "peak_memory_max").unwrap_or(0),
-            wall_us_max: u(w, "wall_us_max").unwrap_or(0),
-            bytes_max: u(w, "bytes_max").unwrap_or(0),
+            class,
+            runs: w.runs,
+            incomplete: w.incomplete,
+            fuel_max: w.fuel_max,
+            peak_memory_max: w.peak_memory_max,
+            wall_us_max: w.wall_us_max,
+            bytes_max: w.bytes_max,
         })
         .collect()
 }
@@ -265,59 +297,59 @@ fn u(facts: &Value, key: &str) -> Option<u64> {
     facts.get(key).and_then(Value::as_u64)
 }
 
-/// One line on what a gate measured.
-fn summary(gate: &str, facts: &Value, verdict: Verdict) -> String {
-    let measured =
-        match Gate::parse(gate) {
-            Some(Gate::HeldOutReplay | Gate::CounterexampleReplay) => {
-                match (u(facts, "passed"), u(facts, "checkpoints")) {
-                    (Some(p), Some(n)) => Some(format!(
-                        "passed {p}/{n} checkpoints{}",
-                        u(facts, "episodes")
-                            .map(|e| format!(" over {e} episodes"))
-                            .unwrap_or_default()
-                    )),
-                    _ => None,
-                }
-            }
-            Some(Gate::PropertyTests) => match (facts.get("seed"), u(facts, "cases")) {
-                (Some(seed), Some(cases)) => Some(format!(
-                    "seed {}, {cases} cases, {} failures",
-                    text_of(seed),
-                    u(facts, "failures").map_or("?".to_owned(), |f| f.to_string())
-                )),
-                _ => None,
-            },
-            Some(Gate::BaselineComparison) => facts
-                .get("references")
-                .and_then(Value::as_array)
-                .map(|refs| {
-                    refs.iter()
-                        .map(|r| {
-                            let list = |k: &str| {
-                                r.get(k)
-                                    .and_then(Value::as_array)
-                                    .map(|a| a.iter().map(text_of).collect::<Vec<_>>().join(", "))
-                                    .filter(|s| !s.is_empty())
-                                    .unwrap_or_else(|| "none".to_owned())
-                            };
-                            format!(
-                                "vs {} {}: {}improved {}; degraded {}",
-                                r.get("role").map(text_of).unwrap_or_default(),
-                                r.get("skill").map(text_of).unwrap_or_default(),
-                                match r.get("beaten").and_then(Value::as_bool) {
-                                    Some(true) => "beaten; ",
-                                    Some(false) => "NOT beaten; ",
-                                    None => "",
-                                },
-                                list("improved"),
-                                list("degraded")
-                            )
-                        })
-                        .collect::<Vec<_>>()
-                        .join(" | ")
-                }),
-            Some(Gate::StaticAnalysis) => facts.get("analysis").map(|a| {
+/// `a, b`, or `none`.
+fn list_or_none(items: &[String]) -> String {
+    if items.is_empty() {
+        "none".to_owned()
+    } else {
+        items.join(", ")
+    }
+}
+
+/// One comparison reference on one line.
+fn reference_line(r: &ReferenceFacts) -> String {
+    format!(
+        "vs {} {}: {}improved {}; degraded {}",
+        r.role.as_str(),
+        r.skill,
+        match r.beaten {
+            Some(true) => "beaten; ",
+            Some(false) => "NOT beaten; ",
+            None => "",
+        },
+        list_or_none(&r.improved),
+        list_or_none(&r.degraded)
+    )
+}
+
+/// One line on what a gate measured, from its typed facts (`raw` for the intake gates and the
+/// fallback listing).
+fn summary(gate: &str, raw: &Value, typed: &GateFacts, verdict: Verdict) -> String {
+    let measured = match typed {
+        GateFacts::Replay(f) => match (f.passed, f.checkpoints) {
+            (Some(p), Some(n)) => Some(format!(
+                "passed {p}/{n} checkpoints{}",
+                f.episodes
+                    .map(|e| format!(" over {e} episodes"))
+                    .unwrap_or_default()
+            )),
+            _ => None,
+        },
+        GateFacts::PropertyTests(f) => match (f.seed, f.cases) {
+            (Some(seed), Some(cases)) => Some(format!(
+                "seed {seed}, {cases} cases, {} failures",
+                f.failures.map_or("?".to_owned(), |f| f.to_string())
+            )),
+            _ => None,
+        },
+        GateFacts::BaselineComparison(f) => f.references.as_ref().map(|refs| {
+            refs.iter()
+                .map(reference_line)
+                .collect::<Vec<_>>()
+                .join(" | ")
+        }),
+        GateFacts::Untyped if Gate::parse(gate) == Some(Gate::StaticAnalysis) => {
+            raw.get("analysis").map(|a| {
                 format!(
                     "{} bytes, {} imports, {} defined functions",
                     u(a, "module_bytes").map_or("?".to_owned(), |n| n.to_string()),
@@ -326,12 +358,13 @@ fn summary(gate: &str, facts: &Value, verdict: Verdict) -> String {
                         .map_or(0, |i| i.len()),
                     u(a, "defined_functions").map_or("?".to_owned(), |n| n.to_string()),
                 )
-            }),
-            _ => None,
-        };
+            })
+        }
+        _ => None,
+    };
     let measured = measured.unwrap_or_else(|| {
         let mut facts_list = Vec::new();
-        flatten("", facts, &mut facts_list, 1);
+        flatten("", raw, &mut facts_list, 1);
         let line: Vec<String> = facts_list
             .iter()
             .take(4)
@@ -401,10 +434,6 @@ fn read_report(store: &Store, digest: Option<&str>) -> Result<Report, String> {
     serde_json::from_slice(&bytes).map_err(|e| format!("report `{d}` does not parse: {e}"))
 }
 
-fn report_digest(facts: &Value) -> Option<&str> {
-    facts.get("report_digest").and_then(Value::as_str)
-}
-
 struct Col {
     column: Column,
     side: Option<Side>,
@@ -454,37 +483,34 @@ fn comparison(
 ) -> Result<Comparison, CardError> {
     let skill = format!("{}@{}", c.skill_name, c.skill_version);
     let mut cols: Vec<Col> = Vec::new();
+    let held_report = held_out.and_then(|r| replay_facts(r).report_digest);
     let candidate_report = match held_out {
         None => Err("no held-out-replay receipt".to_owned()),
-        Some(r) if r.verdict == Verdict::NotMeasured && report_digest(&r.facts).is_none() => {
+        Some(r) if r.verdict == Verdict::NotMeasured && held_report.is_none() => {
             Err("held-out replay was not measured".to_owned())
         }
-        Some(r) => read_report(store, report_digest(&r.facts)),
+        Some(_) => read_report(store, held_report.as_deref()),
     };
     match &candidate_report {
         Ok(rep) => cols.push(measured(
             "candidate",
             Some(skill.clone()),
-            held_out.and_then(|r| report_digest(&r.facts)),
+            held_report.as_deref(),
             Side::of(rep),
             "held-out replay",
         )),
         Err(why) => cols.push(unmeasured("candidate", format!("not measured: {why}"))),
     }
-    let references: Vec<&Value> = baseline_cmp
-        .and_then(|r| r.facts.get("references"))
-        .and_then(Value::as_array)
-        .map(|a| a.iter().collect())
+    let references: Vec<ReferenceFacts> = baseline_cmp
+        .and_then(|r| facts::decode::<ComparisonFacts>(&r.facts).facts.references)
         .unwrap_or_default();
     for role in ["baseline", "promoted", "handoff-floor"] {
-        let reference = references
-            .iter()
-            .find(|r| r.get("role").and_then(Value::as_str) == Some(role));
+        let reference = references.iter().find(|r| r.role.as_str() == role);
         let col = match reference {
             Some(r) => {
-                let module = r.get("module_digest").and_then(Value::as_str);
-                let rd = report_digest(r);
-                let ref_skill = r.get("skill").map(text_of);
+                let module = r.module_digest.as_deref();
+                let rd = r.report_digest.as_deref();
+                let ref_skill = Some(r.skill.clone());
                 match read_report(store, rd) {
                     Ok(rep) => {
                         // The reference's own report, or a candidate report with it as baseline.
@@ -521,7 +547,7 @@ fn comparison(
                     Some(s) => measured(
                         role,
                         None,
-                        held_out.and_then(|r| report_digest(&r.facts)),
+                        held_report.as_deref(),
                         s,
                         "the held-out report's baseline",
                     ),
@@ -702,7 +728,8 @@ fn promoted_from_registry(
         .iter()
         .rev()
         .find(|r| r.receipt.gate.name == Gate::HeldOutReplay.name());
-    let rd = held_out.and_then(|r| report_digest(&r.receipt.facts));
+    let rd = held_out.and_then(|r| replay_facts(&r.receipt).report_digest);
+    let rd = rd.as_deref();
     let mut col = match read_report(store, rd) {
         Ok(rep) => {
             if candidate.is_some_and(|c| c.corpus_digest != rep.corpus_digest) {
@@ -893,7 +920,8 @@ fn counterexamples(
     let replay_verdict = match cx {
         None => Verdict::NotMeasured,
         Some(r) => {
-            match read_report(store, report_digest(&r.facts)) {
+            let f = replay_facts(r);
+            match read_report(store, f.report_digest.as_deref()) {
                 Ok(rep) => {
                     replay_checkpoints = Some(rep.checkpoints);
                     for f in &rep.failures {
@@ -906,7 +934,7 @@ fn counterexamples(
                     }
                 }
                 Err(why) => {
-                    replay_checkpoints = u(&r.facts, "checkpoints");
+                    replay_checkpoints = f.checkpoints;
                     replay_failures.push(format!("report not measured: {why}"));
                 }
             }
@@ -915,17 +943,30 @@ fn counterexamples(
     };
     let (property_verdict, seed, cases, failures, found) = match props {
         None => (Verdict::NotMeasured, None, None, None, Vec::new()),
-        Some(r) => (
-            r.verdict,
-            r.facts.get("seed").map(text_of),
-            u(&r.facts, "cases"),
-            u(&r.facts, "failures"),
-            r.facts
-                .get("counterexamples")
-                .and_then(Value::as_array)
-                .map(|a| a.iter().map(counterexample_line).collect())
-                .unwrap_or_default(),
-        ),
+        Some(r) => {
+            let d = facts::decode::<PropertyFacts>(&r.facts);
+            let mut found: Vec<String> = d
+                .facts
+                .counterexamples
+                .iter()
+                .flatten()
+                .map(counterexample_line)
+                .collect();
+            // A list that does not read is not an empty one.
+            found.extend(
+                d.malformed
+                    .iter()
+                    .filter(|m| m.fact == "counterexamples")
+                    .map(|m| format!("not measured: {m}")),
+            );
+            (
+                r.verdict,
+                d.facts.seed.map(|s| s.to_string()),
+                d.facts.cases,
+                d.facts.failures,
+                found,
+            )
+        }
     };
     Counterexamples {
         replay_verdict,
@@ -939,21 +980,19 @@ fn counterexamples(
     }
 }
 
-/// One saved counterexample: `bundle: breaks invariant (code)`, or the value as recorded.
-fn counterexample_line(v: &Value) -> String {
-    let field = |k: &str| v.get(k).map(text_of);
-    match (field("bundle_id"), field("invariant")) {
-        (Some(id), Some(inv)) => format!(
-            "{id}: breaks `{inv}`{}{}",
-            field("code").map(|c| format!(" ({c})")).unwrap_or_default(),
-            match v.get("replays_failing").and_then(Value::as_bool) {
-                Some(true) => "; its bundle replays failing",
-                Some(false) => "; its bundle does NOT replay failing",
-                None => "",
-            }
-        ),
-        _ => text_of(v),
-    }
+/// One saved counterexample: `bundle: breaks invariant (code); whether it replays failing`.
+fn counterexample_line(c: &SavedCounterexample) -> String {
+    format!(
+        "{}: breaks `{}` ({}){}",
+        c.bundle_id,
+        c.invariant,
+        c.code,
+        if c.replays_failing {
+            "; its bundle replays failing"
+        } else {
+            "; its bundle does NOT replay failing"
+        }
+    )
 }
 
 fn approvals(

@@ -2,6 +2,8 @@
 //! whatever is missing, candidate vs baseline vs promoted from the replay reports, the plot,
 //! counterexamples, approvals, the rollback tuple, and HTML escaping.
 
+mod facts;
+
 use promotion::approval::{self, ApproveRequest};
 use promotion::attest;
 use promotion::receipt::{GateFinding, GateRun, ReceiptSubject};
