@@ -4,10 +4,8 @@ use std::path::{Path, PathBuf};
 
 use promotion::facts::{Generations, WallTime};
 use promotion::{
-    PromotionError, Receipt, ReceiptSubject, Recorded, SkillId, Status, Store, SubmitContext,
-    Verdict,
+    PromotionError, Receipt, ReceiptSubject, SkillId, Status, Store, SubmitContext, Verdict,
 };
-use serde::Serialize;
 
 use crate::compare::{self, Reference, Role};
 use crate::property::{self, Saved};
@@ -20,24 +18,9 @@ pub type GateRunError = PromotionError;
 /// The reason recorded on every post-intake gate when intake rejected the candidate.
 pub const NOT_RUN_INTAKE_REJECTED: &str = "not run: intake rejected";
 
-/// What [`submit`] did.
-#[derive(Clone, Debug, Serialize)]
-pub struct Submission {
-    /// `sha256:` of the module; `null` when no module was built.
-    pub digest: Option<String>,
-    /// `awaiting-review` (every receipt passes) or `rejected`.
-    pub status: Status,
-    /// Every receipt: intake's, then one per post-intake gate (in [`GATES`] order).
-    pub gates: Vec<Receipt>,
-    /// Where it was recorded (`null` when intake could not record anything).
-    pub recorded: Option<Recorded>,
-    /// The first non-passing finding, on one line; `null` when awaiting review.
-    pub cause: Option<String>,
-    /// The property-test seed used (`null` when the gates did not run).
-    pub seed: Option<u64>,
-    /// Counterexamples the property tests saved.
-    pub counterexamples: Vec<Saved>,
-}
+/// What [`submit`] did: the one submission result, intake's fields filled in by every
+/// post-intake gate (receipts in [`GATES`] order after intake's, the seed, the counterexamples).
+pub use promotion::Submission;
 
 /// Submits `source` as `skill`: intake ([`promotion::submit`]); when it passed, every gate of
 /// [`GATES`]; their receipts are attached to the candidate and signed; the status is

@@ -54,19 +54,24 @@ impl From<Status> for CandidateStatus {
     }
 }
 
-/// What `submit` did.
+/// What a submission did: intake's result ([`submit`]), or the whole airlock's when the
+/// post-intake gates ran after it (`gates::submit`, which fills the same fields).
 #[derive(Clone, Debug, Serialize)]
 pub struct Submission {
     /// `sha256:` of the module (the implementation digest); `null` when no module was built.
     pub digest: Option<String>,
     /// `awaiting-review` or `rejected`.
     pub status: Status,
-    /// One receipt per gate that ran, in order.
+    /// One receipt per gate that ran (or was recorded as not run), in order.
     pub gates: Vec<Receipt>,
     /// Where it was recorded; `null` when the store was left unchanged (nothing to record).
     pub recorded: Option<Recorded>,
     /// The first refusal, on one line; `null` when awaiting review.
     pub cause: Option<String>,
+    /// The property-test seed used; `null` when the property gate did not run.
+    pub seed: Option<u64>,
+    /// Counterexamples the property tests saved.
+    pub counterexamples: Vec<crate::facts::SavedCounterexample>,
 }
 
 /// Inputs that are the same for every submission.
@@ -265,6 +270,8 @@ pub fn submit(
         gates,
         recorded,
         cause,
+        seed: None,
+        counterexamples: Vec::new(),
     })
 }
 
