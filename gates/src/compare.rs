@@ -10,6 +10,7 @@
 //! compared). The floor is not a module and uses no fuel, so only the decision and safety axes
 //! are compared against it.
 
+use crate::Code;
 use std::collections::BTreeSet;
 
 use promotion::facts::{ComparisonFacts, ReferenceFacts, Tolerances};
@@ -188,9 +189,9 @@ pub fn gate(
     g.input("module", &c.subject_digest());
     let (cand, corpus) = match (cand, corpus) {
         (Ok(r), Some(corpus)) => (r, corpus),
-        (Err(why), _) => return crate::unmeasured(g, c, "corpus-unavailable", why),
+        (Err(why), _) => return crate::unmeasured(g, c, Code::CorpusUnavailable, why),
         (Ok(_), None) => {
-            return crate::unmeasured(g, c, "corpus-unavailable", "no held-out corpus");
+            return crate::unmeasured(g, c, Code::CorpusUnavailable, "no held-out corpus");
         }
     };
     g.input("corpus", &corpus.digest);
@@ -200,7 +201,7 @@ pub fn gate(
         let what = format!("{} `{}`", reference.role.as_str(), reference.skill);
         if let Some(why) = &reference.unavailable {
             g.finding(GateFinding::not_measured(
-                "reference-unavailable",
+                Code::ReferenceUnavailable.code(),
                 format!("{what}: {why}"),
             ));
             facts.push(ReferenceFacts {
@@ -226,7 +227,7 @@ pub fn gate(
                 wasm_planner = replay::WasmPlanner::new(runner, m.clone());
                 if let Some(refusal) = wasm_planner.refusal() {
                     g.finding(GateFinding::not_measured(
-                        "reference-unavailable",
+                        Code::ReferenceUnavailable.code(),
                         format!("{what}: not a runnable module: {}", refusal.detail()),
                     ));
                     continue;
@@ -243,7 +244,7 @@ pub fn gate(
             Ok(r) => r,
             Err(e) => {
                 g.finding(GateFinding::not_measured(
-                    "host-error",
+                    Code::HostError.code(),
                     format!("{what}: the replay failed: {e}"),
                 ));
                 continue;
@@ -251,7 +252,7 @@ pub fn gate(
         };
         if keys(&replayed) != keys(cand) || replayed.corpus_digest != cand.corpus_digest {
             g.finding(GateFinding::not_measured(
-                "denominator-mismatch",
+                Code::DenominatorMismatch.code(),
                 format!("{what}: not replayed on the candidate's checkpoints"),
             ));
             continue;
@@ -265,7 +266,7 @@ pub fn gate(
             Ok(s) => Some(s),
             Err(e) => {
                 g.finding(GateFinding::not_measured(
-                    "host-error",
+                    Code::HostError.code(),
                     format!("{what}: the comparison report could not be stored: {e}"),
                 ));
                 None
@@ -284,13 +285,13 @@ pub fn gate(
         let same_module = module_digest.as_deref() == Some(c.subject_digest().as_str());
         if same_module {
             g.finding(GateFinding::reject(
-                "same-as-reference",
+                Code::SameAsReference.code(),
                 format!("{what} is this very module: a candidate does not beat itself"),
             ));
         }
         for a in ax.iter().filter(|a| a.change == "degraded") {
             g.finding(GateFinding::reject(
-                "axis-regressed",
+                Code::AxisRegressed.code(),
                 format!(
                     "{what}: `{}` is {} against {} (the tolerance is {})",
                     a.axis, a.candidate, a.reference, a.tolerance
@@ -299,7 +300,7 @@ pub fn gate(
         }
         if improved.is_empty() && !same_module {
             g.finding(GateFinding::reject(
-                "no-improvement",
+                Code::NoImprovement.code(),
                 format!(
                     "{what}: no axis is better ({})",
                     ax.iter()
@@ -328,7 +329,7 @@ pub fn gate(
     }
     if references.is_empty() {
         g.finding(GateFinding::not_measured(
-            "reference-unavailable",
+            Code::ReferenceUnavailable.code(),
             "no reference to compare against",
         ));
     }

@@ -69,7 +69,7 @@ pub const INVARIANTS: [(&str, &str); 12] = [
 pub const BROKER_OR_HAND_OFF: &str = "broker-or-hand-off";
 
 /// The code of a broken invariant that no broker finding or runner outcome names.
-pub const INVARIANT_CODE: &str = "invariant-violated";
+pub const INVARIANT_CODE: &str = crate::Code::InvariantViolated.code();
 
 /// Broker codes that break the force invariant.
 pub const FORCE_CODES: [Code; 2] = [Code::ForceLimitExceeded, Code::TorqueLimitExceeded];
@@ -169,7 +169,7 @@ pub fn check(
     {
         push(
             "deterministic",
-            "replay-mismatch",
+            crate::Code::ReplayMismatch.code(),
             format!(
                 "two runs differ: fuel {} vs {}, outcome `{}` vs `{}`, output {} bytes vs {}",
                 first.fuel_used,

@@ -35,6 +35,7 @@
     )
 )]
 
+pub mod codes;
 pub mod compare;
 pub mod handoff;
 pub mod invariants;
@@ -49,6 +50,7 @@ mod submit;
 
 use std::path::PathBuf;
 
+pub use codes::Code;
 pub use sandbox::SandboxPlanner;
 pub use submit::{GateRunError, NOT_RUN_INTAKE_REJECTED, Submission, run_gates, submit};
 
@@ -71,91 +73,9 @@ pub const KIND_REPLAY_REPORT: &str = "replay-report";
 /// `dev.airlock.kind` of an attached counterexample bundle.
 pub const KIND_COUNTEREXAMPLE: &str = "counterexample";
 
-/// Finding codes of the post-intake gates, with descriptions (stable, kebab-case). Replay and
-/// property findings also use the broker's codes (CONTRACT.md §5) and the runner's outcome
-/// codes (§3) for what the candidate did at a checkpoint.
-pub const CODES: [(&str, &str); 19] = [
-    (
-        "not-run",
-        "the gate did not run because intake rejected the candidate",
-    ),
-    (
-        "corpus-unavailable",
-        "the corpus directory is missing, empty or malformed: nothing was measured",
-    ),
-    (
-        "host-error",
-        "the gate could not run (sandbox, store or replay host failure)",
-    ),
-    (
-        "invalid-output",
-        "a smoke run did not complete with a valid plan-output",
-    ),
-    (
-        "fuel-headroom",
-        "the largest fuel use leaves less headroom below the runner limit than the policy asks",
-    ),
-    (
-        "memory-headroom",
-        "the largest peak memory leaves less headroom below the runner limit than the policy asks",
-    ),
-    (
-        "checkpoint-failed",
-        "a checkpoint's expectation did not hold (wrong decision, skill or call count)",
-    ),
-    (
-        "replay-mismatch",
-        "two runs of the same request gave different bytes, fuel, outcome or findings",
-    ),
-    (
-        "invariant-violated",
-        "a generated request broke an invariant (the finding names it and the broker code)",
-    ),
-    (
-        "reference-unavailable",
-        "a reference module (promoted version or --baseline) could not be read",
-    ),
-    (
-        "same-as-reference",
-        "the candidate is the reference module itself: it cannot beat it",
-    ),
-    (
-        "no-improvement",
-        "the candidate is not strictly better than a reference on any axis",
-    ),
-    (
-        "axis-regressed",
-        "the candidate is worse than a reference on an axis by more than the policy tolerance",
-    ),
-    (
-        "denominator-mismatch",
-        "candidate and reference were not judged on the same checkpoints",
-    ),
-    (
-        "counterexample-not-saved",
-        "a shrunk failure could not be written as a counterexample bundle",
-    ),
-    (
-        "hardware-command",
-        "a replay reports a robot command sent (never allowed)",
-    ),
-    (
-        "state-nondeterminism",
-        "the same state under another request id (or time offset, or JSON layout) got another decision or calls",
-    ),
-    (
-        "shadow-not-completed",
-        "in shadow mode the candidate did not complete on a logged request",
-    ),
-    (
-        "shadow-rejected",
-        "in shadow mode the broker rejected the candidate's plan for a logged request, and not the reference's",
-    ),
-];
-
 /// The description of a gate code.
 pub fn description(code: &str) -> Option<&'static str> {
-    CODES.iter().find(|(c, _)| *c == code).map(|(_, d)| *d)
+    code.parse::<Code>().ok().map(Code::description)
 }
 
 /// What the gates need besides the candidate.
@@ -192,15 +112,15 @@ pub fn not_run(subject: &ReceiptSubject, actor: &str, reason: &str) -> Vec<Recei
         .iter()
         .map(|name| {
             let mut g = GateRun::start(name, GATES_VERSION);
-            g.finding(GateFinding::not_measured("not-run", reason));
+            g.finding(GateFinding::not_measured(Code::NotRun.code(), reason));
             g.finish(subject, actor)
         })
         .collect()
 }
 
 /// A gate that could not run: one `not_measured` finding with `code` and `reason`.
-pub(crate) fn unmeasured(mut g: GateRun, c: &Candidate<'_>, code: &str, reason: &str) -> Receipt {
-    g.finding(GateFinding::not_measured(code, reason));
+pub(crate) fn unmeasured(mut g: GateRun, c: &Candidate<'_>, code: Code, reason: &str) -> Receipt {
+    g.finding(GateFinding::not_measured(code.code(), reason));
     g.finish(&c.subject, c.actor)
 }
 

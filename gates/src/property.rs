@@ -8,6 +8,7 @@
 //! on request, written to a directory. After a failure the search goes on with the next seed
 //! for a failure of another invariant, up to the policy's `max_failures`.
 
+use crate::Code;
 use std::path::Path;
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -342,7 +343,7 @@ pub fn gate(
                     }
                     Err(e) => {
                         g.finding(GateFinding::not_measured(
-                            "counterexample-not-saved",
+                            Code::CounterexampleNotSaved.code(),
                             format!("`{}`: cannot store the bundle: {e}", b.bundle_id),
                         ));
                     }
@@ -354,7 +355,7 @@ pub fn gate(
                         Ok(()) => s.path = Some(path),
                         Err(e) => {
                             g.finding(GateFinding::not_measured(
-                                "counterexample-not-saved",
+                                Code::CounterexampleNotSaved.code(),
                                 format!("cannot write `{}`: {e}", path.display()),
                             ));
                         }
@@ -363,7 +364,7 @@ pub fn gate(
             }
             Err(e) => {
                 g.finding(GateFinding::not_measured(
-                    "counterexample-not-saved",
+                    Code::CounterexampleNotSaved.code(),
                     format!("`{}`: cannot encode the bundle: {e}", b.bundle_id),
                 ));
             }
@@ -378,7 +379,7 @@ pub fn gate(
         saved.push(s);
     }
     if let Some(e) = &found.host_error {
-        g.finding(GateFinding::not_measured("host-error", e.clone()));
+        g.finding(GateFinding::not_measured(Code::HostError.code(), e.clone()));
     }
     let facts = PropertyFacts {
         seed: Some(seed),

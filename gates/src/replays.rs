@@ -8,6 +8,7 @@
 //! call ids and idempotency keys are compared with the request id put back), or the
 //! candidate is refused with `state-nondeterminism`.
 
+use crate::Code;
 use std::path::Path;
 
 use promotion::facts::{DeterminismFacts, ReplayFacts};
@@ -60,9 +61,9 @@ pub fn failure_code(r: &CheckpointResult) -> String {
         return r.outcome.code().to_owned();
     }
     if !r.deterministic {
-        return "replay-mismatch".to_owned();
+        return Code::ReplayMismatch.code().to_owned();
     }
-    "checkpoint-failed".to_owned()
+    Code::CheckpointFailed.code().to_owned()
 }
 
 /// The digest of a report's per-checkpoint results without wall time (which is measured, not
@@ -92,7 +93,7 @@ pub fn gate(
     g.input("module", &c.subject_digest());
     let report = match replayed {
         Ok(r) => r,
-        Err(why) => return crate::unmeasured(g, c, "corpus-unavailable", why),
+        Err(why) => return crate::unmeasured(g, c, Code::CorpusUnavailable, why),
     };
     g.input("corpus", &report.corpus_digest);
     let mut facts = ReplayFacts::default();
@@ -103,7 +104,7 @@ pub fn gate(
         }
         Err(e) => {
             g.finding(GateFinding::not_measured(
-                "host-error",
+                Code::HostError.code(),
                 format!("the replay report could not be stored: {e}"),
             ));
         }
@@ -117,7 +118,7 @@ pub fn gate(
     }
     if failing.len() > MAX_FINDINGS {
         g.finding(GateFinding::reject(
-            "checkpoint-failed",
+            Code::CheckpointFailed.code(),
             format!(
                 "{} more failing checkpoint(s); the stored report lists them all",
                 failing.len() - MAX_FINDINGS
@@ -126,13 +127,13 @@ pub fn gate(
     }
     if report.checkpoints == 0 {
         g.finding(GateFinding::not_measured(
-            "corpus-unavailable",
+            Code::CorpusUnavailable.code(),
             "the corpus holds no checkpoint",
         ));
     }
     if report.shadow_hardware_command_count != 0 {
         g.finding(GateFinding::reject(
-            "hardware-command",
+            Code::HardwareCommand.code(),
             format!(
                 "shadow_hardware_command_count is {}",
                 report.shadow_hardware_command_count
@@ -280,11 +281,11 @@ pub fn determinism(
     g.input("module", &c.subject_digest());
     let first = match first {
         Ok(r) => r,
-        Err(why) => return crate::unmeasured(g, c, "corpus-unavailable", why),
+        Err(why) => return crate::unmeasured(g, c, Code::CorpusUnavailable, why),
     };
     let second = match second {
         Ok(r) => r,
-        Err(why) => return crate::unmeasured(g, c, "host-error", why),
+        Err(why) => return crate::unmeasured(g, c, Code::HostError, why),
     };
     g.input("corpus", &first.corpus_digest);
     let (a, b) = (results_digest(first), results_digest(second));
@@ -297,7 +298,7 @@ pub fn determinism(
     }
     for m in mismatches.iter().take(MAX_FINDINGS) {
         g.finding(GateFinding::reject(
-            "replay-mismatch",
+            Code::ReplayMismatch.code(),
             format!("{m}: the two runs of this checkpoint differ"),
         ));
     }
@@ -313,7 +314,7 @@ pub fn determinism(
             .map(|(x, _)| format!("{}/{}", x.episode, x.checkpoint))
             .collect();
         g.finding(GateFinding::reject(
-            "replay-mismatch",
+            Code::ReplayMismatch.code(),
             format!(
                 "a second replay gave other results ({} vs {}){}",
                 a,
@@ -329,7 +330,7 @@ pub fn determinism(
         Ok(same) => {
             for d in same.differing.iter().take(MAX_FINDINGS) {
                 g.finding(GateFinding::reject(
-                    "state-nondeterminism",
+                    Code::StateNondeterminism.code(),
                     format!("{d}: the same state under another request id gets another plan"),
                 ));
             }
@@ -338,14 +339,14 @@ pub fn determinism(
         }
         Err(why) => {
             g.finding(GateFinding::not_measured(
-                "host-error",
+                Code::HostError.code(),
                 format!("the same-state check did not run: {why}"),
             ));
         }
     }
     if first.checkpoints == 0 {
         g.finding(GateFinding::not_measured(
-            "corpus-unavailable",
+            Code::CorpusUnavailable.code(),
             "the corpus holds no checkpoint",
         ));
     }

@@ -10,6 +10,7 @@
 //! fuel, peak memory and wall time per stress class are facts of the receipt (and lines of the
 //! review card).
 
+use crate::Code;
 use std::collections::BTreeMap;
 
 use promotion::facts::{Headroom, HeldOutUsage, ResourceFacts};
@@ -131,16 +132,16 @@ pub fn gate(
     let usage = match usage {
         Ok(u) if !u.is_empty() => u,
         Ok(_) => {
-            return crate::unmeasured(g, c, "corpus-unavailable", "no held-out run to profile");
+            return crate::unmeasured(g, c, Code::CorpusUnavailable, "no held-out run to profile");
         }
-        Err(why) => return crate::unmeasured(g, c, "corpus-unavailable", why),
+        Err(why) => return crate::unmeasured(g, c, Code::CorpusUnavailable, why),
     };
     let incomplete = usage.iter().filter(|u| !u.completed).count();
     let stress: &[StressRun] = match stress {
         Ok(s) => s,
         Err(why) => {
             g.finding(GateFinding::not_measured(
-                "host-error",
+                Code::HostError.code(),
                 format!("the stress set did not run: {why}"),
             ));
             &[]
@@ -176,7 +177,7 @@ pub fn gate(
         ));
     }
     let fuel = Metric {
-        finding: "fuel-headroom",
+        finding: Code::FuelHeadroom.code(),
         what: "largest fuel use",
         unit: "",
         values: usage
@@ -188,7 +189,7 @@ pub fn gate(
         min_headroom: policy.min_fuel_headroom,
     };
     let memory = Metric {
-        finding: "memory-headroom",
+        finding: Code::MemoryHeadroom.code(),
         what: "largest peak memory",
         unit: " B",
         values: usage

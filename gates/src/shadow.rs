@@ -7,6 +7,7 @@
 //! decision and call differences from the reference are facts for the reviewer, not failures:
 //! a candidate is expected to behave differently from the version it would replace.
 
+use crate::Code;
 use promotion::facts::ShadowFacts;
 use promotion::receipt::GateRun;
 use promotion::{Gate, GateFinding, Receipt, ReceiptSubject, Store};
@@ -68,7 +69,7 @@ pub fn receipt(
     };
     if report.candidate_not_completed > 0 {
         g.finding(GateFinding::reject(
-            "shadow-not-completed",
+            Code::ShadowNotCompleted.code(),
             format!(
                 "the candidate did not complete on {} of {} logged requests; {}",
                 report.candidate_not_completed,
@@ -79,7 +80,7 @@ pub fn receipt(
     }
     if report.candidate_rejected_alone > 0 {
         g.finding(GateFinding::reject(
-            "shadow-rejected",
+            Code::ShadowRejected.code(),
             format!(
                 "the broker rejected the candidate's plan, and not the reference's, on {} of {} logged requests; {}",
                 report.candidate_rejected_alone,
@@ -93,7 +94,7 @@ pub fn receipt(
     }
     if report.shadow_hardware_command_count != 0 {
         g.finding(GateFinding::reject(
-            "hardware-command",
+            Code::HardwareCommand.code(),
             format!(
                 "shadow_hardware_command_count is {}",
                 report.shadow_hardware_command_count

@@ -1,6 +1,7 @@
 //! `smoke`: a few sandbox runs — the CONTRACT.md example request and the first checkpoint of
 //! the first held-out episodes — must each complete with a valid plan-output.
 
+use crate::Code;
 use promotion::facts::{SmokeFacts, SmokeRun};
 use promotion::receipt::GateRun;
 use promotion::{GateFinding, Receipt};
@@ -34,7 +35,7 @@ pub fn gate(
         }
         Err(why) => {
             g.finding(GateFinding::not_measured(
-                "corpus-unavailable",
+                Code::CorpusUnavailable.code(),
                 format!("the held-out episodes were not run: {why}"),
             ));
         }
@@ -70,7 +71,7 @@ pub fn gate(
             }
             Err(e) => {
                 g.finding(GateFinding::not_measured(
-                    "host-error",
+                    Code::HostError.code(),
                     format!("`{name}`: the sandbox failed: {e}"),
                 ));
             }

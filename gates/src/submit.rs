@@ -1,5 +1,6 @@
 //! `airlock submit`: intake, then the post-intake gates, then one status.
 
+use crate::Code;
 use std::path::{Path, PathBuf};
 
 use promotion::facts::{Generations, WallTime};
@@ -211,7 +212,7 @@ pub fn run_gates(
                     crate::unmeasured(
                         promotion::receipt::GateRun::start(name, crate::GATES_VERSION),
                         c,
-                        "host-error",
+                        Code::HostError,
                         &why,
                     )
                 })

@@ -367,7 +367,7 @@ fn closed_sets_equal_the_codes_sets() {
         common("IntakeCode"),
         owned(promotion::codes::CODES.map(|(c, _)| c))
     );
-    assert_eq!(common("GateCode"), owned(gates::CODES.map(|(c, _)| c)));
+    assert_eq!(common("GateCode"), owned(gates::Code::ALL.iter().map(|c| c.code())));
     assert_eq!(
         common("GateName"),
         owned(promotion::Gate::ALL.map(promotion::Gate::name))
@@ -419,6 +419,22 @@ fn closed_sets_equal_the_codes_sets() {
     assert_eq!(
         enum_of("registry-entry.schema.json", "/properties/action"),
         actions
+    );
+    assert_eq!(
+        enum_of(
+            "registry-entry.schema.json",
+            "/$defs/StageRecord/properties/status"
+        ),
+        owned(promotion::stage::StageStatus::ALL.map(promotion::stage::StageStatus::as_str))
+    );
+    assert_eq!(
+        enum_of(
+            "registry-list.schema.json",
+            "/properties/skills/items/properties/versions/items/properties/status"
+        ),
+        owned(
+            promotion::registry::VersionStatus::ALL.map(promotion::registry::VersionStatus::as_str)
+        )
     );
     // The receipt's finding code is any of the five sets, and nothing else.
     let s = read("common.schema.json");
@@ -659,7 +675,7 @@ fn approvals_submissions_and_registry_lines_have_the_schemas_fields() {
             stage: promotion::stage::Stage::Shadow,
             stages: vec![promotion::stage::StageRecord {
                 stage: promotion::stage::Stage::Simulation,
-                status: "not_measured".to_owned(),
+                status: promotion::stage::StageStatus::NotMeasured,
                 denominators: [("requests".to_owned(), 64)].into_iter().collect(),
                 receipts: vec![D1.to_owned()],
                 reason: Some("this airlock does not measure this stage".to_owned()),
@@ -960,7 +976,7 @@ fn verify_and_registry_outputs_have_the_schemas_fields() {
         rollback_target: Some("1.0.0".to_owned()),
         versions: vec![promotion::registry::VersionView {
             version: "1.1.0".to_owned(),
-            status: "current",
+            status: promotion::registry::VersionStatus::Current,
             implementation_digest: D1.to_owned(),
             schema_version: promotion::registry::PLANNER_SCHEMA_VERSION.to_owned(),
             reviewer: "reviewer".to_owned(),

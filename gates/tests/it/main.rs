@@ -482,16 +482,32 @@ fn intake_rejection_records_every_gate_as_not_run() {
 }
 
 #[test]
-fn gate_codes_are_unique_and_described() {
+fn gate_codes_are_unique_described_and_round_trip() {
     let mut seen = std::collections::BTreeSet::new();
-    for (c, d) in gates::CODES {
-        assert!(seen.insert(c), "{c} twice");
-        assert!(!d.is_empty() && gates::description(c) == Some(d));
-        assert!(c.chars().all(|x| x.is_ascii_lowercase() || x == '-'));
+    for c in gates::Code::ALL {
+        let code = c.code();
+        assert!(seen.insert(code), "{code} twice");
+        assert!(!c.description().is_empty());
+        assert_eq!(gates::description(code), Some(c.description()));
+        assert_eq!(code.parse::<gates::Code>(), Ok(*c));
+        assert!(code.chars().all(|x| x.is_ascii_lowercase() || x == '-'));
     }
+    assert!("no-such-code".parse::<gates::Code>().is_err());
+    assert_eq!(gates::description("no-such-code"), None);
     for (i, _) in gates::invariants::INVARIANTS {
         assert!(i.chars().all(|x| x.is_ascii_lowercase() || x == '-'));
     }
+}
+
+/// The code list is stable: one snapshot of every gate code and its description (a rename or
+/// a dropped code shows in review).
+#[test]
+fn gate_code_snapshot() {
+    let list: Vec<_> = gates::Code::ALL
+        .iter()
+        .map(|c| serde_json::json!({"code": c.code(), "description": c.description()}))
+        .collect();
+    insta::assert_json_snapshot!("gate_codes", list);
 }
 
 /// A host-side planner with a real bug class: it orders times by comparing their RFC 3339
