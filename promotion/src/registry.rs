@@ -668,13 +668,50 @@ pub fn rollback(
     Ok(appended)
 }
 
+/// Where a promoted version stands in the registry listing, one closed set (written as
+/// `current`, `bad` or `superseded`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum VersionStatus {
+    /// The skill's current version.
+    Current,
+    /// Marked bad by a rollback: never promoted again.
+    Bad,
+    /// Promoted once and replaced since (a rollback target).
+    Superseded,
+}
+
+impl VersionStatus {
+    /// Every status.
+    pub const ALL: [VersionStatus; 3] = [
+        VersionStatus::Current,
+        VersionStatus::Bad,
+        VersionStatus::Superseded,
+    ];
+
+    /// The stable name (its serialized form).
+    pub const fn as_str(self) -> &'static str {
+        match self {
+            VersionStatus::Current => "current",
+            VersionStatus::Bad => "bad",
+            VersionStatus::Superseded => "superseded",
+        }
+    }
+}
+
+impl std::fmt::Display for VersionStatus {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.pad(self.as_str())
+    }
+}
+
 /// One version in the registry listing.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize)]
 pub struct VersionView {
     /// The version.
     pub version: String,
     /// `current`, `superseded` or `bad`.
-    pub status: &'static str,
+    pub status: VersionStatus,
     /// `sha256:` of the module.
     pub implementation_digest: String,
     /// Interface schema.
@@ -720,11 +757,11 @@ pub fn list(store: &Store) -> Result<Vec<SkillView>, ReviewError> {
                 continue;
             };
             let status = if *v == current {
-                "current"
+                VersionStatus::Current
             } else if s.bad.contains(v) {
-                "bad"
+                VersionStatus::Bad
             } else {
-                "superseded"
+                VersionStatus::Superseded
             };
             versions.push(VersionView {
                 version: v.clone(),

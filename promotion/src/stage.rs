@@ -96,6 +96,44 @@ impl std::fmt::Display for Stage {
     }
 }
 
+/// What a stage showed, one closed set: the `status` of a [`StageRecord`] (written as
+/// `passed`, `failed` or `not_measured`; any other value in a stored registry entry does not
+/// deserialize).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StageStatus {
+    /// Every receipt the stage rests on passed.
+    Passed,
+    /// A receipt the stage rests on did not pass.
+    Failed,
+    /// The stage has no evidence: a receipt is missing, or this airlock never measures it.
+    NotMeasured,
+}
+
+impl StageStatus {
+    /// Every status.
+    pub const ALL: [StageStatus; 3] = [
+        StageStatus::Passed,
+        StageStatus::Failed,
+        StageStatus::NotMeasured,
+    ];
+
+    /// The stable name (its serialized form).
+    pub const fn as_str(self) -> &'static str {
+        match self {
+            StageStatus::Passed => "passed",
+            StageStatus::Failed => "failed",
+            StageStatus::NotMeasured => "not_measured",
+        }
+    }
+}
+
+impl std::fmt::Display for StageStatus {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.pad(self.as_str())
+    }
+}
+
 /// What one stage showed for a candidate.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -103,7 +141,7 @@ pub struct StageRecord {
     /// The stage.
     pub stage: Stage,
     /// `passed`, `failed` or `not_measured`.
-    pub status: String,
+    pub status: StageStatus,
     /// Its denominators and counts (checkpoints, episodes, requests, …).
     pub denominators: BTreeMap<String, u64>,
     /// Digests of the receipt blobs it rests on.
@@ -123,19 +161,15 @@ pub struct Evidence {
     pub stages: Vec<StageRecord>,
 }
 
-const PASSED: &str = "passed";
-const FAILED: &str = "failed";
-const NOT_MEASURED: &str = "not_measured";
-
 /// The typed facts of a receipt (a malformed fact is absent: no denominator).
 fn facts_of<T: serde::de::DeserializeOwned + Default>(r: &StoredReceipt) -> T {
     crate::facts::decode::<T>(&r.receipt.facts).facts
 }
 
-fn record(stage: Stage, status: &str, reason: Option<String>) -> StageRecord {
+fn record(stage: Stage, status: StageStatus, reason: Option<String>) -> StageRecord {
     StageRecord {
         stage,
-        status: status.to_owned(),
+        status,
         denominators: BTreeMap::new(),
         receipts: Vec::new(),
         reason,
@@ -155,17 +189,19 @@ pub fn ladder(store: &Store, c: &CandidateEntry) -> Result<Vec<StageRecord>, Pro
         .into_iter()
         .map(|stage| match stage {
             Stage::Replay => {
-                let mut rec = record(stage, PASSED, None);
+                let mut rec = record(stage, StageStatus::Passed, None);
                 for g in Gate::POST_INTAKE {
                     match latest(g) {
                         None => {
-                            rec.status = NOT_MEASURED.to_owned();
+                            rec.status = StageStatus::NotMeasured;
                             rec.reason.get_or_insert(format!("no `{g}` receipt"));
                         }
                         Some(r) => {
                             rec.receipts.push(r.blob.clone());
-                            if r.receipt.verdict != Verdict::Pass && rec.status == PASSED {
-                                rec.status = FAILED.to_owned();
+                            if r.receipt.verdict != Verdict::Pass
+                                && rec.status == StageStatus::Passed
+                            {
+                                rec.status = StageStatus::Failed;
                                 rec.reason =
                                     Some(format!("`{g}` is `{}`", r.receipt.verdict.as_str()));
                             }
@@ -200,16 +236,16 @@ pub fn ladder(store: &Store, c: &CandidateEntry) -> Result<Vec<StageRecord>, Pro
             Stage::Shadow => match latest(Gate::Shadow) {
                 None => record(
                     stage,
-                    NOT_MEASURED,
+                    StageStatus::NotMeasured,
                     Some("no `shadow` receipt: run `airlock shadow` on the candidate".to_owned()),
                 ),
                 Some(r) => {
                     let mut rec = if r.receipt.verdict == Verdict::Pass {
-                        record(stage, PASSED, None)
+                        record(stage, StageStatus::Passed, None)
                     } else {
                         record(
                             stage,
-                            FAILED,
+                            StageStatus::Failed,
                             Some(format!(
                                 "the `shadow` receipt is `{}`{}",
                                 r.receipt.verdict.as_str(),
@@ -244,7 +280,7 @@ pub fn ladder(store: &Store, c: &CandidateEntry) -> Result<Vec<StageRecord>, Pro
             },
             Stage::Simulation | Stage::BoundedTrial => record(
                 stage,
-                NOT_MEASURED,
+                StageStatus::NotMeasured,
                 Some("this airlock does not measure this stage".to_owned()),
             ),
         })
@@ -270,7 +306,7 @@ pub fn evidence_for(
     if let Some(missing) = stages
         .iter()
         .filter(|r| r.stage <= stage && r.stage.measured_here())
-        .find(|r| r.status != PASSED)
+        .find(|r| r.status != StageStatus::Passed)
     {
         return Ok(Err(Refusal::new(
             "stage-evidence-missing",
@@ -309,5 +345,32 @@ mod tests {
         assert_eq!(measured, [Stage::Replay, Stage::Shadow]);
         assert_eq!(Stage::default(), Stage::Replay);
         assert_eq!(Stage::parse("trial"), None);
+    }
+
+    #[test]
+    fn a_stage_status_is_written_by_its_name_and_an_unknown_one_does_not_read() {
+        for s in StageStatus::ALL {
+            assert_eq!(serde_json::to_value(s).unwrap(), s.as_str());
+            assert_eq!(s.to_string(), s.as_str());
+        }
+        let rec = StageRecord {
+            stage: Stage::Simulation,
+            status: StageStatus::NotMeasured,
+            denominators: BTreeMap::new(),
+            receipts: Vec::new(),
+            reason: None,
+        };
+        let json = serde_json::to_string(&rec).unwrap();
+        assert_eq!(
+            json,
+            r#"{"stage":"simulation","status":"not_measured","denominators":{},"receipts":[]}"#
+        );
+        assert_eq!(serde_json::from_str::<StageRecord>(&json).unwrap(), rec);
+        let err = serde_json::from_str::<StageRecord>(&json.replace("not_measured", "skipped"))
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("unknown variant `skipped`"), "{err}");
+        assert!(err.contains("not_measured"), "{err}");
+        assert_eq!(format!("[{:<7}]", StageStatus::Failed), "[failed ]");
     }
 }

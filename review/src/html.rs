@@ -462,9 +462,9 @@ fn evidence(h: &mut String, stages: &[StageRecord]) {
             h,
             "<tr data-stage=\"{}\" data-status=\"{}\"><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
             escape(st.stage.name()),
-            escape(&st.status),
+            escape(st.status.as_str()),
             escape(st.stage.name()),
-            escape(&st.status),
+            escape(st.status.as_str()),
             escape(&counts.join(", ")),
             escape(st.reason.as_deref().unwrap_or(""))
         );

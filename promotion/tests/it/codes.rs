@@ -1,7 +1,9 @@
 //! The code lists are stable: one snapshot of each (intake finding codes, refusal codes, the
-//! gates, the candidate statuses), so a rename or a new entry shows in review.
+//! gates, the candidate statuses, the evidence stage statuses, the registry version statuses),
+//! so a rename or a new entry shows in review.
 
-use promotion::stage::Stage;
+use promotion::registry::VersionStatus;
+use promotion::stage::{Stage, StageStatus};
 use promotion::{CandidateStatus, Gate};
 
 #[test]
@@ -53,4 +55,30 @@ fn gates_snapshot() {
 fn candidate_statuses_snapshot() {
     let list: Vec<_> = CandidateStatus::ALL.iter().map(|s| s.as_str()).collect();
     insta::assert_json_snapshot!("candidate_statuses", list);
+}
+
+#[test]
+fn stage_statuses_snapshot() {
+    let list: Vec<_> = StageStatus::ALL
+        .iter()
+        .map(|s| {
+            let json = serde_json::to_value(s).unwrap();
+            assert_eq!(json, s.as_str(), "serialized as its name");
+            json
+        })
+        .collect();
+    insta::assert_json_snapshot!("stage_statuses", list);
+}
+
+#[test]
+fn version_statuses_snapshot() {
+    let list: Vec<_> = VersionStatus::ALL
+        .iter()
+        .map(|s| {
+            let json = serde_json::to_value(s).unwrap();
+            assert_eq!(json, s.as_str(), "serialized as its name");
+            json
+        })
+        .collect();
+    insta::assert_json_snapshot!("version_statuses", list);
 }

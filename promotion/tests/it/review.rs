@@ -509,7 +509,10 @@ fn promote_appends_a_chained_entry_and_verify_passes() {
     assert_eq!(r.entries, 2);
     let list = registry::list(&f.store).unwrap();
     assert_eq!(list[0].current.as_deref(), Some("1.1.0"));
-    assert_eq!(list[0].versions[1].status, "superseded");
+    assert_eq!(
+        list[0].versions[1].status,
+        registry::VersionStatus::Superseded
+    );
     assert_eq!(
         f.store.find_candidate(&d).unwrap().unwrap().status,
         "promoted"
@@ -751,7 +754,13 @@ fn rollback_appends_and_never_returns_to_a_bad_version() {
         .iter()
         .map(|v| (v.version.as_str(), v.status))
         .collect();
-    assert_eq!(statuses, [("1.1.0", "bad"), ("1.0.0", "current")]);
+    assert_eq!(
+        statuses,
+        [
+            ("1.1.0", registry::VersionStatus::Bad),
+            ("1.0.0", registry::VersionStatus::Current)
+        ]
+    );
     // Roll forward with a new version, then back to 1.0.0 explicitly.
     let d3 = candidate(&f, b"v3", "planner@1.2.0");
     approve(&f, &d3);
@@ -1032,7 +1041,7 @@ fn dsse_fixture_store() {
 
 // ---- evidence stages ----------------------------------------------------------------------
 
-use promotion::stage::Stage;
+use promotion::stage::{Stage, StageStatus};
 
 fn approve_at(f: &Fixture, digest: &str, stage: Stage) -> Result<approval::Approved, ReviewError> {
     approval::approve(
@@ -1118,18 +1127,14 @@ fn a_stage_is_approved_only_on_its_evidence_and_recorded_on_promotion() {
         .clone()
         .expect("the entry records its evidence");
     assert_eq!(ev.stage, Stage::Shadow);
-    let status: Vec<(Stage, &str)> = ev
-        .stages
-        .iter()
-        .map(|s| (s.stage, s.status.as_str()))
-        .collect();
+    let status: Vec<(Stage, StageStatus)> = ev.stages.iter().map(|s| (s.stage, s.status)).collect();
     assert_eq!(
         status,
         [
-            (Stage::Replay, "passed"),
-            (Stage::Simulation, "not_measured"),
-            (Stage::Shadow, "passed"),
-            (Stage::BoundedTrial, "not_measured"),
+            (Stage::Replay, StageStatus::Passed),
+            (Stage::Simulation, StageStatus::NotMeasured),
+            (Stage::Shadow, StageStatus::Passed),
+            (Stage::BoundedTrial, StageStatus::NotMeasured),
         ]
     );
     let shadow = &ev.stages[2];
