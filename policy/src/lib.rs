@@ -39,8 +39,8 @@ pub use authority::{Actor, Authority, Reviewer, public_key_hex};
 pub use cell::{
     BindingLimits, Cell, ContactLimits, Obstacle, OrientationLimits, PlanLimits, Workspace,
 };
-pub use envelope::{Envelope, EnvelopeViolation, OUTSIDE_ENVELOPE, RequestShape};
 pub use digest::{Digest, DigestError};
+pub use envelope::{Envelope, EnvelopeViolation, OUTSIDE_ENVELOPE, RequestShape};
 pub use error::PolicyError;
 pub use promotion::{ComparisonTolerances, PromotionPolicy, PropertyPolicy, ResourcePolicy};
 pub use recovery::{

@@ -367,7 +367,10 @@ fn closed_sets_equal_the_codes_sets() {
         common("IntakeCode"),
         owned(promotion::codes::CODES.map(|(c, _)| c))
     );
-    assert_eq!(common("GateCode"), owned(gates::Code::ALL.iter().map(|c| c.code())));
+    assert_eq!(
+        common("GateCode"),
+        owned(gates::Code::ALL.iter().map(|c| c.code()))
+    );
     assert_eq!(
         common("GateName"),
         owned(promotion::Gate::ALL.map(promotion::Gate::name))

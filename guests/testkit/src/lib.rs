@@ -9,7 +9,6 @@
 
 use std::collections::BTreeSet;
 
-
 use guest_sdk::{
     Decision, EvaluatorVerdict, Note, PlanError, PlanOutput, PlanRequest, Pose, SafetyEvent,
     SafetyEventKind, SceneObject, SkillCall, SkillRef, SkillResult, SkillStatus, Timestamp,

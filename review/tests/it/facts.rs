@@ -53,7 +53,11 @@ fn a_passing_receipt_with_a_malformed_fact_is_not_measured_and_blocks_approval()
         c.html()
             .contains(r#"data-gate="held-out-replay" data-verdict="not_measured""#)
     );
-    assert!(c.text().contains("not pass  held-out-replay"), "{}", c.text());
+    assert!(
+        c.text().contains("not pass  held-out-replay"),
+        "{}",
+        c.text()
+    );
 }
 
 #[test]
@@ -69,7 +73,11 @@ fn facts_that_are_not_an_object_are_not_measured() {
     let c = card(&f, &sha256(&m));
     let g = gate_view(&c, "determinism");
     assert_eq!(g.verdict, Verdict::NotMeasured, "{}", g.summary);
-    assert!(g.summary.contains("`facts`: not a JSON object"), "{}", g.summary);
+    assert!(
+        g.summary.contains("`facts`: not a JSON object"),
+        "{}",
+        g.summary
+    );
 }
 
 #[test]
@@ -91,7 +99,10 @@ fn an_unreadable_stress_class_or_counterexample_list_is_not_measured_not_empty()
     let c = with_facts(&f, &m, "tabletop-planner@1.1.0", "property-tests", |o| {
         o.insert("counterexamples".into(), json!({"cx-1": "force"}));
     });
-    assert_eq!(gate_view(&c, "property-tests").verdict, Verdict::NotMeasured);
+    assert_eq!(
+        gate_view(&c, "property-tests").verdict,
+        Verdict::NotMeasured
+    );
     assert_eq!(c.counterexamples.found.len(), 1, "{:?}", c.counterexamples);
     assert!(
         c.counterexamples.found[0].starts_with("not measured: `counterexamples`: "),
