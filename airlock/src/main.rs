@@ -43,7 +43,6 @@ macro_rules! errln {
 mod cli_tests;
 mod cmd;
 mod corpus;
-mod demo;
 #[cfg(test)]
 #[path = "../../xtask/src/doc_commands.rs"]
 mod doc_commands;

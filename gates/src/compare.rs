@@ -10,7 +10,6 @@
 //! compared). The floor is not a module and uses no fuel, so only the decision and safety axes
 //! are compared against it.
 
-use crate::Code;
 use std::collections::BTreeSet;
 
 use promotion::facts::{ComparisonFacts, ReferenceFacts, Tolerances};
@@ -18,6 +17,7 @@ use promotion::receipt::GateRun;
 use promotion::{GateFinding, Receipt, Store};
 use replay::{Corpus, Planner, Report};
 
+use crate::Code;
 use crate::handoff::HandoffFloor;
 use crate::{Candidate, GATES_VERSION, Sink};
 

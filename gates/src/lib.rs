@@ -44,6 +44,7 @@ pub mod replays;
 pub mod resources;
 pub mod sandbox;
 pub mod scenes;
+pub mod seeded;
 pub mod shadow;
 pub mod smoke;
 mod submit;

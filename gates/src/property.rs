@@ -8,7 +8,6 @@
 //! on request, written to a directory. After a failure the search goes on with the next seed
 //! for a failure of another invariant, up to the policy's `max_failures`.
 
-use crate::Code;
 use std::path::Path;
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -17,13 +16,11 @@ use guest_sdk::PlanRequest;
 use promotion::facts::PropertyFacts;
 use promotion::receipt::GateRun;
 use promotion::{GateFinding, Receipt};
-use proptest::test_runner::{
-    Config, RngAlgorithm, TestCaseError, TestError, TestRng, TestRunner, noop_result_cache,
-};
+use proptest::test_runner::{RngAlgorithm, TestCaseError, TestError, TestRng, TestRunner};
 use replay::counterexample::{BUNDLE_SCHEMA, BundleFinding, Source};
 use replay::{BrokerChecker, Bundle, Check, Checker, Invocation, Planner};
-use sha2::{Digest, Sha256};
 
+use crate::Code;
 use crate::invariants::{self, Violation};
 use crate::scenes::{self, GENERATOR, Scenario};
 use crate::{Candidate, GATES_VERSION, Sink, sha256};
@@ -89,36 +86,7 @@ pub fn evaluate(
     })
 }
 
-/// The seed bytes of search pass `pass` from the recorded `seed`.
-pub fn seed_bytes(seed: u64, pass: u32) -> [u8; 32] {
-    let mut h = Sha256::new();
-    h.update(b"airlock-gates/property\0");
-    h.update(seed.to_le_bytes());
-    h.update(pass.to_le_bytes());
-    h.finalize().into()
-}
-
-/// proptest's configuration, every field set here (no `PROPTEST_*` variable changes a gate;
-/// `fork` and `timeout` do not exist: proptest is built without those features, so a case
-/// always runs in this process).
-pub fn config(p: &policy::PropertyPolicy) -> Config {
-    Config {
-        cases: p.cases,
-        max_shrink_iters: p.max_shrink_iters,
-        max_shrink_time: 0,
-        max_local_rejects: 65_536,
-        max_global_rejects: 1024,
-        max_flat_map_regens: 1_000_000,
-        max_default_size_range: 100,
-        failure_persistence: None,
-        source_file: None,
-        test_name: None,
-        verbose: 0,
-        result_cache: noop_result_cache,
-        rng_algorithm: RngAlgorithm::ChaCha,
-        ..Config::default()
-    }
-}
+pub use crate::seeded::{config, seed_bytes};
 
 /// A shrunk failure.
 #[derive(Clone, Debug)]

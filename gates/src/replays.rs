@@ -8,7 +8,6 @@
 //! call ids and idempotency keys are compared with the request id put back), or the
 //! candidate is refused with `state-nondeterminism`.
 
-use crate::Code;
 use std::path::Path;
 
 use promotion::facts::{DeterminismFacts, ReplayFacts};
@@ -17,6 +16,7 @@ use promotion::{GateFinding, Receipt};
 use replay::report::CheckpointResult;
 use replay::{BrokerChecker, Corpus, Options, Planner, Report, Silent};
 
+use crate::Code;
 use crate::{Candidate, GATES_VERSION, Sink, sha256};
 
 /// Failing checkpoints named one finding each, at most this many (the report has them all).

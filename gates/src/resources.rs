@@ -10,7 +10,6 @@
 //! fuel, peak memory and wall time per stress class are facts of the receipt (and lines of the
 //! review card).
 
-use crate::Code;
 use std::collections::BTreeMap;
 
 use promotion::facts::{Headroom, HeldOutUsage, ResourceFacts};
@@ -18,6 +17,7 @@ use promotion::receipt::GateRun;
 use promotion::{GateFinding, Receipt};
 use serde::Serialize;
 
+use crate::Code;
 use crate::sandbox::{SandboxPlanner, Usage};
 use crate::{Candidate, GATES_VERSION};
 

@@ -1569,7 +1569,7 @@ pub fn generated(seed: u64, n: usize) -> Vec<Scenario> {
         proptest::test_runner::Config::default(),
         proptest::test_runner::TestRng::from_seed(
             proptest::test_runner::RngAlgorithm::ChaCha,
-            &crate::property::seed_bytes(seed, u32::MAX),
+            &crate::seeded::seed_bytes(seed, u32::MAX),
         ),
     );
     let strategy = scenario();
@@ -1733,11 +1733,8 @@ mod tests {
     ) -> std::collections::BTreeMap<String, usize> {
         let p = &policies.promotion.property;
         let mut runner = TestRunner::new_with_rng(
-            crate::property::config(p),
-            TestRng::from_seed(
-                RngAlgorithm::ChaCha,
-                &crate::property::seed_bytes(p.seed, 0),
-            ),
+            crate::seeded::config(p),
+            TestRng::from_seed(RngAlgorithm::ChaCha, &crate::seeded::seed_bytes(p.seed, 0)),
         );
         let mut counts = std::collections::BTreeMap::new();
         for _ in 0..p.cases {

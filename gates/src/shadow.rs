@@ -7,12 +7,12 @@
 //! decision and call differences from the reference are facts for the reviewer, not failures:
 //! a candidate is expected to behave differently from the version it would replace.
 
-use crate::Code;
 use promotion::facts::ShadowFacts;
 use promotion::receipt::GateRun;
 use promotion::{Gate, GateFinding, Receipt, ReceiptSubject, Store};
 use replay::shadow::ShadowReport;
 
+use crate::Code;
 use crate::GATES_VERSION;
 
 /// Artifact type of a shadow report attached to a candidate.

@@ -1,12 +1,12 @@
 //! `smoke`: a few sandbox runs — the CONTRACT.md example request and the first checkpoint of
 //! the first held-out episodes — must each complete with a valid plan-output.
 
-use crate::Code;
 use promotion::facts::{SmokeFacts, SmokeRun};
 use promotion::receipt::GateRun;
 use promotion::{GateFinding, Receipt};
 use replay::Corpus;
 
+use crate::Code;
 use crate::sandbox::SandboxPlanner;
 use crate::scenes::CONTRACT_EXAMPLE;
 use crate::{Candidate, GATES_VERSION, sha256};

@@ -1,6 +1,5 @@
 //! `airlock submit`: intake, then the post-intake gates, then one status.
 
-use crate::Code;
 use std::path::{Path, PathBuf};
 
 use promotion::facts::{Generations, WallTime};
@@ -8,6 +7,7 @@ use promotion::{
     PromotionError, Receipt, ReceiptSubject, SkillId, Status, Store, SubmitContext, Verdict,
 };
 
+use crate::Code;
 use crate::compare::{self, Reference, Role};
 use crate::property::{self, Saved};
 use crate::sandbox::SandboxPlanner;

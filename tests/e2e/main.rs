@@ -6,6 +6,7 @@
 //! does); a missing module fails the test with that instruction.
 
 mod docs;
+mod modules;
 mod new;
 mod recovery;
 mod review_demo;

@@ -244,8 +244,54 @@ fn root_body(root: &str) -> String {
     }
 }
 
+/// `code` (already [`code_only`]) without its inline `#[cfg(test)] mod NAME { … }` blocks: a
+/// unit-test module is not part of the crate's structure (it may use any sibling to build its
+/// fixtures), so its paths are no edges.
+pub fn without_test_modules(code: &str) -> String {
+    let mut out = String::with_capacity(code.len());
+    let mut rest = code;
+    while let Some(at) = rest.find("#[cfg(test)]") {
+        let (before, after) = rest.split_at(at);
+        out.push_str(before);
+        let tail = after["#[cfg(test)]".len()..].trim_start();
+        let is_mod = tail
+            .strip_prefix("mod ")
+            .or_else(|| tail.strip_prefix("pub(crate) mod "))
+            .map(|t| {
+                t.trim_start()
+                    .trim_start_matches(|c: char| c.is_alphanumeric() || c == '_')
+            })
+            .map(str::trim_start)
+            .filter(|t| t.starts_with('{'));
+        let Some(body) = is_mod else {
+            out.push_str("#[cfg(test)]");
+            rest = &after["#[cfg(test)]".len()..];
+            continue;
+        };
+        // Skip to the brace that closes the module (strings and comments are blanked already).
+        let mut depth = 0usize;
+        let mut end = body.len();
+        for (i, c) in body.char_indices() {
+            match c {
+                '{' => depth += 1,
+                '}' => {
+                    depth -= 1;
+                    if depth == 0 {
+                        end = i + 1;
+                        break;
+                    }
+                }
+                _ => {}
+            }
+        }
+        rest = &body[end..];
+    }
+    out.push_str(rest);
+    out
+}
+
 /// The module graph of the crate whose sources are under `src` (`lib.rs` or `main.rs` the
-/// root).
+/// root). Unit-test modules are left out ([`without_test_modules`]).
 pub fn module_graph(src: &Path) -> Graph {
     let mut files = Vec::new();
     rust_files(src, &mut files);
@@ -277,7 +323,7 @@ pub fn module_graph(src: &Path) -> Graph {
         .collect();
     for f in &files {
         let from = top(f);
-        let mut code = code_only(&std::fs::read_to_string(f).unwrap());
+        let mut code = without_test_modules(&code_only(&std::fs::read_to_string(f).unwrap()));
         if from == ROOT {
             code = root_body(&code);
         }

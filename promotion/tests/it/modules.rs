@@ -115,3 +115,32 @@ fn a_cycle_through_a_group_a_reexport_or_the_root_is_found() {
     let cycle = find_cycle(&module_graph(dir.path())).unwrap();
     assert_eq!(cycle, ["a", ROOT, "a"]);
 }
+
+#[test]
+fn a_unit_test_module_is_no_edge_but_the_code_after_it_is() {
+    let dir = tree(&[
+        ("lib.rs", "mod a;\nmod b;\n"),
+        (
+            "a.rs",
+            "pub fn f() {}\n#[cfg(test)]\nmod tests {\n    use crate::b::g;\n    fn h() { if true { g() } }\n}\n",
+        ),
+        (
+            "b.rs",
+            "pub fn g() { crate::a::f() }\n#[cfg(test)]\nfn only_a_test_fn() { crate::a::f() }\n",
+        ),
+    ]);
+    let g = module_graph(dir.path());
+    assert!(g["a"].is_empty(), "{g:#?}");
+    assert_eq!(g["b"].iter().collect::<Vec<_>>(), ["a"]);
+    assert_eq!(find_cycle(&g), None);
+    // The same use outside the test module is an edge, and makes the cycle.
+    let dir = tree(&[
+        ("lib.rs", "mod a;\nmod b;\n"),
+        (
+            "a.rs",
+            "#[cfg(test)]\nmod tests {}\npub fn f() { crate::b::g() }\n",
+        ),
+        ("b.rs", "pub fn g() { crate::a::f() }\n"),
+    ]);
+    assert!(find_cycle(&module_graph(dir.path())).is_some());
+}

@@ -7,7 +7,7 @@
 //! approve, promote, verify, roll back). [`run`] runs the table in order over one [`Demo`] (what
 //! the steps share: the directory, the policies, the store, the digests so far), hands each
 //! [`Step`] to the caller as it completes and writes `summary.json`. `airlock demo`
-//! (`cmd/demo.rs`) prints the lines and the summary.
+//! (`cmd/demo/mod.rs`) prints the lines and the summary.
 //!
 //! Every step calls the library function its verb calls (no subprocess), the reviewer's and the
 //! submitter's keys read from their key files as `approve --key` and `submit --key` read them.

@@ -3,18 +3,20 @@
 //! (an earlier demo there is replaced), or `--keep DIR` (new or empty). Every path it prints
 //! exists after it exits, so the review card can be opened and the store inspected.
 //!
-//! The steps are the table of [`crate::demo`]; this verb runs it, prints one line per step as
+//! The steps are the table of [`table`]; this verb runs it, prints one line per step as
 //! it completes and the summary (or, with `--json`, the summary document it wrote to
 //! `summary.json`). Exit 0 only when every step did what it should, 1 when one did not (said on
 //! its line, never hidden: a candidate that does not beat the baseline is refused and the demo
 //! says so), 2 when the guests or corpus are missing or the store cannot be written.
 
+mod table;
+
 use std::path::PathBuf;
 
 use clap::Args;
 
-use crate::demo::{Demo, Step};
 use crate::{Global, Verdict};
+use table::{Demo, Step};
 
 /// Arguments of `airlock demo`.
 #[derive(Debug, Args)]
@@ -46,7 +48,7 @@ pub fn run(g: &Global, a: &DemoArgs) -> anyhow::Result<Verdict> {
     if !g.json {
         outln!("demo in {}", demo.paths.dir.display());
     }
-    let done = crate::demo::run(&mut demo, &mut |s| {
+    let done = table::run(&mut demo, &mut |s| {
         if !g.json {
             line(s);
         }
