@@ -36,7 +36,7 @@ mod file;
 pub use file::{ModuleFile, read_module, read_module_with};
 
 use policy::{Imports, RunnerPolicy};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use wasmparser::{
     Encoding, ExternalKind, KnownCustom, Parser, Payload, TypeRef, Validator, WasmFeatures,
 };
@@ -216,7 +216,7 @@ impl Finding {
 }
 
 /// One memory as declared (or imported).
-#[derive(Clone, Debug, PartialEq, Eq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct MemoryFact {
     /// Initial size, pages.
     pub initial_pages: u64,
@@ -231,7 +231,7 @@ pub struct MemoryFact {
 }
 
 /// One table as declared (or imported).
-#[derive(Clone, Debug, PartialEq, Eq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct TableFact {
     /// Element type, e.g. `funcref`.
     pub element_type: String,
@@ -244,7 +244,7 @@ pub struct TableFact {
 }
 
 /// What the analysis measured. Values are what the module declares, not what it would use.
-#[derive(Clone, Debug, Default, PartialEq, Eq, Serialize)]
+#[derive(Clone, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Facts {
     /// `sha256:` of the module bytes.
     pub module_digest: String,
@@ -280,7 +280,7 @@ pub struct Facts {
 
 /// Limits checked by the analysis. [`Limits::from_policy`] takes the runner policy's values and
 /// adds ceilings the policy does not (yet) name.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Limits {
     /// Largest module, bytes (policy `module_bytes`).
     pub module_bytes: u64,

@@ -144,8 +144,12 @@ pub enum GateFacts {
     BaselineComparison(ComparisonFacts),
     /// `shadow`.
     Shadow(ShadowFacts),
-    /// An intake gate (its facts are the analysis' and the source gates' own documents) or a
-    /// gate this airlock does not know: no typed vocabulary here.
+    /// `static-analysis`.
+    StaticAnalysis(StaticAnalysisFacts),
+    /// `reproducible-build` (the fact the card reads: the toolchain).
+    ReproducibleBuild(BuildFacts),
+    /// Another intake gate (its facts are the source gates' own documents, shown as recorded)
+    /// or a gate this airlock does not know: no typed vocabulary here.
     Untyped,
 }
 
@@ -169,6 +173,8 @@ pub fn read(gate: &str, facts: &Value) -> Decoded<GateFacts> {
         Some(Gate::PropertyTests) => with(facts, GateFacts::PropertyTests),
         Some(Gate::BaselineComparison) => with(facts, GateFacts::BaselineComparison),
         Some(Gate::Shadow) => with(facts, GateFacts::Shadow),
+        Some(Gate::StaticAnalysis) => with(facts, GateFacts::StaticAnalysis),
+        Some(Gate::ReproducibleBuild) => with(facts, GateFacts::ReproducibleBuild),
         _ => Decoded {
             facts: GateFacts::Untyped,
             malformed: Vec::new(),
@@ -196,6 +202,45 @@ pub struct Generations {
     pub calibrations: Vec<String>,
     /// The evaluator id of every result in every checkpoint's history (`insertion-eval@4`).
     pub evaluators: Vec<String>,
+}
+
+/// `static-analysis`: the module as it declares itself and the limits it was held to.
+#[derive(Clone, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct StaticAnalysisFacts {
+    /// What the analysis measured (imports, exports, memories, producers, …).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub analysis: Option<analysis::Facts>,
+    /// The limits the module was checked against.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub limits: Option<analysis::Limits>,
+}
+
+/// `reproducible-build`: the fact that names the build, as the card reads it (the build
+/// gate's other facts — flags, timeout, the jail's description — are shown as recorded).
+#[derive(Clone, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct BuildFacts {
+    /// The pinned toolchain the submission was built with: `rustc -vV` as key → value
+    /// (`release`, `commit-hash`, `host`, …).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub toolchain: Option<BTreeMap<String, String>>,
+}
+
+impl BuildFacts {
+    /// The toolchain on one line, `rustc RELEASE (COMMIT, HOST)` with what `rustc -vV` said
+    /// (`?` for a missing key); `None` when the build recorded no toolchain.
+    pub fn toolchain_line(&self) -> Option<String> {
+        let t = self.toolchain.as_ref()?;
+        let get = |k: &str| t.get(k).map_or("?", String::as_str);
+        let commit = get("commit-hash");
+        Some(format!(
+            "rustc {} ({}, {})",
+            get("release"),
+            commit.get(..9).unwrap_or(commit),
+            get("host")
+        ))
+    }
 }
 
 /// `smoke`: a few sandbox runs that must complete with a valid output.
@@ -1075,8 +1120,17 @@ mod tests {
             assert!(d.is_malformed("wall_ms"), "{g}: wall_ms is not typed");
         }
         assert_ne!(read("shadow", &json!({})).facts, GateFacts::Untyped);
+        // The intake gates the card reads are typed; the others are shown as recorded.
         assert_eq!(
             read("static-analysis", &json!({"x": 1})).facts,
+            GateFacts::StaticAnalysis(StaticAnalysisFacts::default())
+        );
+        assert!(read("static-analysis", &json!({"analysis": 3})).is_malformed("analysis"));
+        assert!(
+            read("reproducible-build", &json!({"toolchain": "1.95"})).is_malformed("toolchain")
+        );
+        assert_eq!(
+            read("source-tree", &json!({"x": 1})).facts,
             GateFacts::Untyped
         );
     }

@@ -139,7 +139,15 @@ fn analysis_receipt(
     for f in &a.findings {
         g.finding(GateFinding::reject(f.code.as_str(), f.message.clone()));
     }
-    g.fact("analysis", &a.facts).fact("limits", a.limits);
+    let facts = crate::facts::StaticAnalysisFacts {
+        analysis: Some(a.facts.clone()),
+        limits: Some(a.limits),
+    };
+    if let Ok(serde_json::Value::Object(m)) = serde_json::to_value(&facts) {
+        for (k, v) in m {
+            g.fact(&k, v);
+        }
+    }
     g.finish(subject, actor)
 }
 

@@ -6,8 +6,8 @@ use promotion::Gate;
 use promotion::approval::{self, Approval, ReviewError};
 use promotion::attest::{self, KIND_ATTESTATION};
 use promotion::facts::{
-    self, ComparisonFacts, GateFacts, PropertyFacts, ReferenceFacts, ReplayFacts, ResourceFacts,
-    SavedCounterexample,
+    self, BuildFacts, ComparisonFacts, GateFacts, PropertyFacts, ReferenceFacts, ReplayFacts,
+    ResourceFacts, SavedCounterexample, StaticAnalysisFacts,
 };
 use promotion::registry::{self, PLANNER_SCHEMA_VERSION};
 use promotion::store::CandidateEntry;
@@ -136,7 +136,7 @@ fn gate_view(r: &attest::StoredReceipt, signed: bool) -> GateView {
     } else {
         receipt.verdict.worst(Verdict::NotMeasured)
     };
-    let mut summary = summary(&receipt.gate.name, &receipt.facts, &typed.facts, verdict);
+    let mut summary = summary(&receipt.facts, &typed.facts, verdict);
     if !typed.malformed.is_empty() {
         let what: Vec<String> = typed.malformed.iter().map(ToString::to_string).collect();
         summary = format!(
@@ -200,28 +200,34 @@ fn identity(
         .cloned();
     let toolchain = receipts
         .iter()
-        .find_map(|r| r.receipt.facts.get("toolchain").and_then(Value::as_str))
-        .map(str::to_owned);
+        .filter(|r| r.receipt.gate.name == Gate::ReproducibleBuild.name())
+        .find_map(|r| {
+            facts::decode::<BuildFacts>(&r.receipt.facts)
+                .facts
+                .toolchain_line()
+        });
     let analysis = receipts
         .iter()
         .rev()
         .find(|r| r.receipt.gate.name == Gate::StaticAnalysis.name())
-        .and_then(|r| r.receipt.facts.get("analysis"));
-    let producers = analysis
-        .and_then(|a| a.get("producers"))
-        .and_then(Value::as_object)
-        .map(|m| {
-            m.iter()
-                .map(|(field, v)| {
-                    let names: Vec<String> = v
-                        .as_array()
-                        .map(|a| a.iter().map(text_of).collect())
-                        .unwrap_or_else(|| vec![text_of(v)]);
-                    format!("{field}: {}", names.join(", "))
-                })
-                .collect()
-        })
-        .unwrap_or_default();
+        .map(|r| facts::decode::<StaticAnalysisFacts>(&r.receipt.facts));
+    let producers = match &analysis {
+        Some(d) if d.is_malformed("analysis") => {
+            vec!["not measured: the `analysis` fact is malformed".to_owned()]
+        }
+        Some(d) => d
+            .facts
+            .analysis
+            .as_ref()
+            .map(|a| {
+                a.producers
+                    .iter()
+                    .map(|(field, names)| format!("{field}: {}", names.join(", ")))
+                    .collect()
+            })
+            .unwrap_or_default(),
+        None => Vec::new(),
+    };
     Ok(Identity {
         skill: format!("{}@{}", c.skill_name, c.skill_version),
         module_digest: c.module_digest.clone(),
@@ -234,8 +240,9 @@ fn identity(
         toolchain,
         producers,
         module_bytes: analysis
-            .and_then(|a| a.get("module_bytes"))
-            .and_then(Value::as_u64),
+            .as_ref()
+            .and_then(|d| d.facts.analysis.as_ref())
+            .map(|a| a.module_bytes),
         pipeline_key: pipeline.map(attest::key_hex),
     })
 }
@@ -293,10 +300,6 @@ fn worst_case(r: &promotion::Receipt) -> Vec<crate::WorstCase> {
         .collect()
 }
 
-fn u(facts: &Value, key: &str) -> Option<u64> {
-    facts.get(key).and_then(Value::as_u64)
-}
-
 /// `a, b`, or `none`.
 fn list_or_none(items: &[String]) -> String {
     if items.is_empty() {
@@ -324,7 +327,7 @@ fn reference_line(r: &ReferenceFacts) -> String {
 
 /// One line on what a gate measured, from its typed facts (`raw` for the intake gates and the
 /// fallback listing).
-fn summary(gate: &str, raw: &Value, typed: &GateFacts, verdict: Verdict) -> String {
+fn summary(raw: &Value, typed: &GateFacts, verdict: Verdict) -> String {
     let measured = match typed {
         GateFacts::Replay(f) => match (f.passed, f.checkpoints) {
             (Some(p), Some(n)) => Some(format!(
@@ -348,18 +351,14 @@ fn summary(gate: &str, raw: &Value, typed: &GateFacts, verdict: Verdict) -> Stri
                 .collect::<Vec<_>>()
                 .join(" | ")
         }),
-        GateFacts::Untyped if Gate::parse(gate) == Some(Gate::StaticAnalysis) => {
-            raw.get("analysis").map(|a| {
-                format!(
-                    "{} bytes, {} imports, {} defined functions",
-                    u(a, "module_bytes").map_or("?".to_owned(), |n| n.to_string()),
-                    a.get("imports")
-                        .and_then(Value::as_array)
-                        .map_or(0, |i| i.len()),
-                    u(a, "defined_functions").map_or("?".to_owned(), |n| n.to_string()),
-                )
-            })
-        }
+        GateFacts::StaticAnalysis(f) => f.analysis.as_ref().map(|a| {
+            format!(
+                "{} bytes, {} imports, {} defined functions",
+                a.module_bytes,
+                a.imports.len(),
+                a.defined_functions
+            )
+        }),
         _ => None,
     };
     let measured = measured.unwrap_or_else(|| {

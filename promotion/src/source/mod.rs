@@ -290,7 +290,10 @@ pub fn intake_crate(
             });
         }
     };
-    g.fact("toolchain", &jail.toolchain.version);
+    let build = crate::facts::BuildFacts {
+        toolchain: Some(jail.toolchain.version.clone()),
+    };
+    g.fact("toolchain", &build.toolchain);
     g.fact("jail", jail.describe());
     let copy_b = c.work.copy_b();
     let mut scratch = GateRun::start(crate::Gate::SourceTree.name(), SOURCE_GATES_VERSION);

@@ -126,3 +126,77 @@ fn an_older_receipt_without_a_fact_renders_it_not_measured() {
     assert_eq!(c.counterexamples.failures, None);
     assert!(c.text().contains("64 cases, - failures"), "{}", c.text());
 }
+
+/// The intake gates' facts are typed too: the build's toolchain (`rustc -vV` as a map, which
+/// the card used to look for as a string and so never showed) and the analysis' producers and
+/// size reach the identity section; a malformed analysis fact is said, not shown as empty.
+#[test]
+fn the_build_toolchain_and_the_analysis_facts_reach_the_identity() {
+    let f = fx();
+    let module = b"\0asm\x01\0\0\0 built from source".to_vec();
+    let id = "tabletop-planner@1.0.0";
+    let analysis = json!({"analysis": {
+        "module_digest": sha256(&module), "module_bytes": 4242, "imports": ["wasi::fd_read"],
+        "exports": ["_start"], "imported_functions": 1, "defined_functions": 7,
+        "largest_function_body_bytes": 100, "memories": [], "tables": [], "data_segments": 0,
+        "data_bytes": 0, "start_function": null, "custom_sections": ["producers"],
+        "producers": {"language": ["Rust"], "processed-by": ["rustc 1.95.0"]},
+        "refused_features_used": []
+    }});
+    let build = json!({"toolchain": {
+        "release": "1.95.0", "commit-hash": "59807616e1fa2540724bfbac14d7976d7e4a3860",
+        "host": "x86_64-unknown-linux-gnu", "binary": "rustc"
+    }});
+    record(
+        &f,
+        &module,
+        id,
+        &[
+            gate(&module, id, "static-analysis", analysis, None),
+            gate(&module, id, "reproducible-build", build, None),
+        ],
+        &[],
+    );
+    let c = card(&f, &sha256(&module));
+    assert_eq!(
+        c.identity.toolchain.as_deref(),
+        Some("rustc 1.95.0 (59807616e, x86_64-unknown-linux-gnu)")
+    );
+    assert_eq!(c.identity.module_bytes, Some(4242));
+    assert_eq!(
+        c.identity.producers,
+        ["language: Rust", "processed-by: rustc 1.95.0"]
+    );
+    assert!(
+        gate_view(&c, "static-analysis")
+            .summary
+            .contains("4242 bytes, 1 imports, 7 defined functions"),
+        "{}",
+        gate_view(&c, "static-analysis").summary
+    );
+
+    let module = b"\0asm\x01\0\0\0 malformed analysis".to_vec();
+    record(
+        &f,
+        &module,
+        id,
+        &[gate(
+            &module,
+            id,
+            "static-analysis",
+            json!({"analysis": "big"}),
+            None,
+        )],
+        &[],
+    );
+    let c = card(&f, &sha256(&module));
+    assert_eq!(
+        c.identity.producers,
+        ["not measured: the `analysis` fact is malformed"]
+    );
+    assert_eq!(c.identity.module_bytes, None);
+    assert_eq!(
+        gate_view(&c, "static-analysis").verdict,
+        Verdict::NotMeasured
+    );
+}
