@@ -288,15 +288,7 @@ fn worst_case(r: &promotion::Receipt) -> Vec<crate::WorstCase> {
         .stress
         .unwrap_or_default()
         .into_iter()
-        .map(|(class, w)| crate::WorstCase {
-            class,
-            runs: w.runs,
-            incomplete: w.incomplete,
-            fuel_max: w.fuel_max,
-            peak_memory_max: w.peak_memory_max,
-            wall_us_max: w.wall_us_max,
-            bytes_max: w.bytes_max,
-        })
+        .map(|(class, worst)| crate::WorstCase { class, worst })
         .collect()
 }
 

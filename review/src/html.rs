@@ -411,12 +411,12 @@ fn worst_case(h: &mut String, worst: &[WorstCase]) {
             h,
             "<tr><th>{}</th><td>{}</td><td>{}</td><td class=\"mono\">{}</td><td class=\"mono\">{}</td><td class=\"mono\">{}</td><td class=\"mono\">{}</td></tr>",
             escape(&w.class),
-            w.runs,
-            w.incomplete,
-            w.fuel_max,
-            w.peak_memory_max,
-            w.wall_us_max,
-            w.bytes_max
+            w.worst.runs,
+            w.worst.incomplete,
+            w.worst.fuel_max,
+            w.worst.peak_memory_max,
+            w.worst.wall_us_max,
+            w.worst.bytes_max
         );
     }
     h.push_str("</table>\n");

@@ -116,18 +116,10 @@ pub struct ReviewCard {
 pub struct WorstCase {
     /// The stress class.
     pub class: String,
-    /// Runs of the class.
-    pub runs: u64,
-    /// Runs that did not complete (any is a refusal).
-    pub incomplete: u64,
-    /// Largest fuel use.
-    pub fuel_max: u64,
-    /// Largest peak memory, bytes.
-    pub peak_memory_max: u64,
-    /// Longest wall time, microseconds.
-    pub wall_us_max: u64,
-    /// Largest request, bytes.
-    pub bytes_max: u64,
+    /// Its worst case, as the receipt records it (runs, runs that did not complete — any is a
+    /// refusal —, largest fuel, peak memory, wall time and request).
+    #[serde(flatten)]
+    pub worst: promotion::facts::StressWorst,
 }
 
 /// A named value, rendered as text.

@@ -232,16 +232,16 @@ fn worst_case(s: &mut String, worst: &[WorstCase]) {
             s,
             "worst case {:<16} {} runs{} · fuel ≤ {} · memory ≤ {} B · wall ≤ {} µs · request ≤ {} B",
             w.class,
-            w.runs,
-            if w.incomplete > 0 {
-                format!(" ({} DID NOT COMPLETE)", w.incomplete)
+            w.worst.runs,
+            if w.worst.incomplete > 0 {
+                format!(" ({} DID NOT COMPLETE)", w.worst.incomplete)
             } else {
                 String::new()
             },
-            w.fuel_max,
-            w.peak_memory_max,
-            w.wall_us_max,
-            w.bytes_max
+            w.worst.fuel_max,
+            w.worst.peak_memory_max,
+            w.worst.wall_us_max,
+            w.worst.bytes_max
         );
     }
 }

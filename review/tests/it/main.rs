@@ -331,7 +331,10 @@ fn full_card_compares_candidate_baseline_and_promoted_on_the_same_episodes() {
     // The resource gate's worst case per stress class, on every view.
     assert_eq!(c.worst_case.len(), 1);
     assert_eq!(
-        (c.worst_case[0].class.as_str(), c.worst_case[0].fuel_max),
+        (
+            c.worst_case[0].class.as_str(),
+            c.worst_case[0].worst.fuel_max
+        ),
         ("most-objects", 4321)
     );
     assert!(

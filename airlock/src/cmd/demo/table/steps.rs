@@ -279,32 +279,38 @@ fn refused_gates(s: &gates::Submission) -> Vec<String> {
 /// 1.0.0: the baseline FSM. No baseline module: the gates compare it against the hand-off
 /// floor.
 fn submit_baseline(d: &mut Demo<'_>, l: &mut Lines<'_>) -> anyhow::Result<()> {
-    let id = format!("{DEMO_SKILL}@1.0.0");
-    let module = d.guests.join("baseline_fsm.wasm");
-    let s = submit(d, &module, &id, None)?;
-    l.done(
-        s.status.as_str(),
-        s.status == promotion::Status::AwaitingReview,
-        format!(
-            "{id} {} ({} gates){}",
-            s.digest.as_deref().unwrap_or("-"),
-            s.gates.len(),
-            first_refusal(&s)
-                .map(|r| format!("; {r}"))
-                .unwrap_or_default()
-        ),
-    );
-    d.baseline_digest = s.digest.unwrap_or_default();
+    d.baseline_digest = submit_line(d, l, "1.0.0", "baseline_fsm.wasm", None, "")?;
     d.store = Some(promotion::Store::open(&d.paths.store)?);
     Ok(())
 }
 
 /// 1.1.0: the candidate, against the FSM.
 fn submit_candidate(d: &mut Demo<'_>, l: &mut Lines<'_>) -> anyhow::Result<()> {
-    let id = format!("{DEMO_SKILL}@1.1.0");
-    let module = d.guests.join("candidate_planner.wasm");
-    let baseline = d.guests.join("baseline_fsm.wasm");
-    let s = submit(d, &module, &id, Some(&baseline))?;
+    d.candidate_digest = submit_line(
+        d,
+        l,
+        "1.1.0",
+        "candidate_planner.wasm",
+        Some("baseline_fsm.wasm"),
+        "refused: ",
+    )?;
+    Ok(())
+}
+
+/// Submits bundled guest `wasm` as `version` of the demo skill (against guest `baseline` when
+/// given), writes its line (the first refusal after `refusal_prefix`) and returns its digest.
+fn submit_line(
+    d: &mut Demo<'_>,
+    l: &mut Lines<'_>,
+    version: &str,
+    wasm: &str,
+    baseline: Option<&str>,
+    refusal_prefix: &str,
+) -> anyhow::Result<String> {
+    let id = format!("{DEMO_SKILL}@{version}");
+    let module = d.guests.join(wasm);
+    let baseline = baseline.map(|b| d.guests.join(b));
+    let s = submit(d, &module, &id, baseline.as_deref())?;
     l.done(
         s.status.as_str(),
         s.status == promotion::Status::AwaitingReview,
@@ -313,12 +319,11 @@ fn submit_candidate(d: &mut Demo<'_>, l: &mut Lines<'_>) -> anyhow::Result<()> {
             s.digest.as_deref().unwrap_or("-"),
             s.gates.len(),
             first_refusal(&s)
-                .map(|r| format!("; refused: {r}"))
+                .map(|r| format!("; {refusal_prefix}{r}"))
                 .unwrap_or_default()
         ),
     );
-    d.candidate_digest = s.digest.unwrap_or_default();
-    Ok(())
+    Ok(s.digest.unwrap_or_default())
 }
 
 /// The demo reviewer's approval of `digest` at `stage`, signed with the reviewer's key file as
