@@ -51,34 +51,34 @@ fn gates_snapshot() {
     insta::assert_json_snapshot!("gates", list);
 }
 
+/// The names of a closed set, each checked to be what serde writes for it.
+fn names<T: serde::Serialize>(all: &[T], name: fn(&T) -> &'static str) -> Vec<&'static str> {
+    all.iter()
+        .map(|v| {
+            assert_eq!(
+                serde_json::to_value(v).unwrap(),
+                name(v),
+                "serialized as its name"
+            );
+            name(v)
+        })
+        .collect()
+}
+
 #[test]
 fn candidate_statuses_snapshot() {
-    let list: Vec<_> = CandidateStatus::ALL.iter().map(|s| s.as_str()).collect();
+    let list = names(CandidateStatus::ALL.as_slice(), |s| s.as_str());
     insta::assert_json_snapshot!("candidate_statuses", list);
 }
 
 #[test]
 fn stage_statuses_snapshot() {
-    let list: Vec<_> = StageStatus::ALL
-        .iter()
-        .map(|s| {
-            let json = serde_json::to_value(s).unwrap();
-            assert_eq!(json, s.as_str(), "serialized as its name");
-            json
-        })
-        .collect();
+    let list = names(StageStatus::ALL.as_slice(), |s| s.as_str());
     insta::assert_json_snapshot!("stage_statuses", list);
 }
 
 #[test]
 fn version_statuses_snapshot() {
-    let list: Vec<_> = VersionStatus::ALL
-        .iter()
-        .map(|s| {
-            let json = serde_json::to_value(s).unwrap();
-            assert_eq!(json, s.as_str(), "serialized as its name");
-            json
-        })
-        .collect();
+    let list = names(VersionStatus::ALL.as_slice(), |s| s.as_str());
     insta::assert_json_snapshot!("version_statuses", list);
 }
