@@ -377,18 +377,7 @@ mod tests {
     const KEY_R: &str = "5cd89d210611c8c28b700497d41bad735eb3f76f6df34df5704bb0fa32f23f77";
 
     fn with_authority(extra: &str) -> Result<Policies, crate::PolicyError> {
-        let sources: Vec<(&str, String)> = Policies::builtin_sources()
-            .iter()
-            .map(|(n, t)| {
-                let t = if *n == "authority.toml" {
-                    format!("{t}\n{extra}")
-                } else {
-                    (*t).to_owned()
-                };
-                (*n, t)
-            })
-            .collect();
-        Policies::from_sources("test", &sources)
+        Policies::builtin_edited("authority.toml", |t| format!("{t}\n{extra}"))
     }
 
     #[test]
@@ -494,20 +483,7 @@ mod tests {
                 "max_approval_hours = 168",
                 &format!("max_approval_hours = {bad}"),
             );
-            let sources: Vec<(&str, String)> = Policies::builtin_sources()
-                .iter()
-                .map(|(n, t)| {
-                    (
-                        *n,
-                        if *n == "authority.toml" {
-                            edited.clone()
-                        } else {
-                            (*t).to_owned()
-                        },
-                    )
-                })
-                .collect();
-            let e = Policies::from_sources("test", &sources)
+            let e = Policies::builtin_edited("authority.toml", |_| edited.clone())
                 .unwrap_err()
                 .to_string();
             assert!(

@@ -127,6 +127,19 @@ impl Policies {
         &BUILTIN
     }
 
+    /// The built-in policies with `file`'s text edited by `edit` (for the validation tests).
+    #[cfg(test)]
+    pub(crate) fn builtin_edited(
+        file: &str,
+        edit: impl Fn(&str) -> String,
+    ) -> Result<Self, PolicyError> {
+        let sources: Vec<(&str, String)> = BUILTIN
+            .iter()
+            .map(|(n, t)| (*n, if *n == file { edit(t) } else { (*t).to_owned() }))
+            .collect();
+        Self::from_sources("test", &sources)
+    }
+
     /// Reads and validates every policy file in `dir`.
     pub fn load(dir: &std::path::Path) -> Result<Self, PolicyError> {
         let mut sources = Vec::with_capacity(FILES.len());
@@ -227,13 +240,7 @@ mod tests {
     use super::*;
 
     fn builtin_with(name: &str, text: &str) -> Result<Policies, PolicyError> {
-        let mut sources: Vec<(&str, String)> = BUILTIN.map(|(n, t)| (n, t.to_owned())).to_vec();
-        for s in &mut sources {
-            if s.0 == name {
-                s.1 = text.to_owned();
-            }
-        }
-        Policies::from_sources("test", &sources)
+        Policies::builtin_edited(name, |_| text.to_owned())
     }
 
     #[test]

@@ -1043,18 +1043,9 @@ mod version_tests {
     use crate::Policies;
 
     fn with_version(v: &str) -> Result<Policies, crate::PolicyError> {
-        let sources: Vec<(&str, String)> = Policies::builtin_sources()
-            .iter()
-            .map(|(n, t)| {
-                let t = if *n == "recovery.toml" {
-                    t.replacen("version = \"1.0.0\"", &format!("version = \"{v}\""), 1)
-                } else {
-                    (*t).to_owned()
-                };
-                (*n, t)
-            })
-            .collect();
-        Policies::from_sources("test", &sources)
+        Policies::builtin_edited("recovery.toml", |t| {
+            t.replacen("version = \"1.0.0\"", &format!("version = \"{v}\""), 1)
+        })
     }
 
     #[test]

@@ -417,11 +417,7 @@ mod tests {
 
     /// The built-in policies with `file`'s text edited by `edit`.
     fn with(file: &str, edit: impl Fn(&str) -> String) -> Result<Policies, crate::PolicyError> {
-        let sources: Vec<(&str, String)> = Policies::builtin_sources()
-            .iter()
-            .map(|(n, t)| (*n, if *n == file { edit(t) } else { (*t).to_owned() }))
-            .collect();
-        Policies::from_sources("test", &sources)
+        Policies::builtin_edited(file, edit)
     }
 
     #[test]

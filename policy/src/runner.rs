@@ -284,19 +284,10 @@ mod tests {
     use crate::Policies;
 
     fn with_runner(edit: &str, to: &str) -> Result<Policies, crate::PolicyError> {
-        let sources: Vec<(&str, String)> = Policies::builtin_sources()
-            .iter()
-            .map(|(n, t)| {
-                let t = if *n == "runner.toml" {
-                    assert!(t.contains(edit), "runner.toml changed: {edit}");
-                    t.replace(edit, to)
-                } else {
-                    (*t).to_owned()
-                };
-                (*n, t)
-            })
-            .collect();
-        Policies::from_sources("test", &sources)
+        Policies::builtin_edited("runner.toml", |t| {
+            assert!(t.contains(edit), "runner.toml changed: {edit}");
+            t.replace(edit, to)
+        })
     }
 
     #[test]
