@@ -63,24 +63,20 @@ pub fn read_module_with(path: &Path, limits: &Limits) -> io::Result<ModuleFile> 
         len += n as u64;
     }
     Ok(ModuleFile::TooLarge(Box::new(too_large(
-        policy::Digest::finish(hasher).to_string(),
+        policy::Digest::finish(hasher),
         len,
         limits,
     ))))
 }
 
 /// The analysis of a module of `len` bytes over the limit: the size finding alone.
-fn too_large(module_digest: String, len: u64, limits: &Limits) -> Analysis {
+fn too_large(module_digest: policy::Digest, len: u64, limits: &Limits) -> Analysis {
     Analysis {
         findings: vec![Finding::new(
             Code::ModuleTooLarge,
             size_message(len, limits.module_bytes),
         )],
-        facts: Facts {
-            module_digest,
-            module_bytes: len,
-            ..Facts::default()
-        },
+        facts: Facts::new(module_digest, len),
         limits: *limits,
     }
 }
@@ -117,10 +113,7 @@ mod tests {
         match read_module_with(&path, &limits(199_999)).unwrap() {
             ModuleFile::TooLarge(a) => {
                 assert_eq!(a.facts.module_bytes, 200_000);
-                assert_eq!(
-                    a.facts.module_digest,
-                    policy::Digest::of(&content).to_string()
-                );
+                assert_eq!(a.facts.module_digest, policy::Digest::of(&content));
                 assert_eq!(a.findings.len(), 1);
                 assert_eq!(a.findings[0].code, Code::ModuleTooLarge);
                 assert_eq!(

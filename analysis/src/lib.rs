@@ -244,10 +244,10 @@ pub struct TableFact {
 }
 
 /// What the analysis measured. Values are what the module declares, not what it would use.
-#[derive(Clone, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Facts {
     /// `sha256:` of the module bytes.
-    pub module_digest: String,
+    pub module_digest: policy::Digest,
     /// Module size, bytes.
     pub module_bytes: u64,
     /// Imports as `module::name`, in order.
@@ -276,6 +276,29 @@ pub struct Facts {
     pub producers: BTreeMap<String, Vec<String>>,
     /// Refused features the module was found to use.
     pub refused_features_used: Vec<String>,
+}
+
+impl Facts {
+    /// The facts of a module not read yet: its digest and size, nothing else found.
+    pub fn new(module_digest: policy::Digest, module_bytes: u64) -> Facts {
+        Facts {
+            module_digest,
+            module_bytes,
+            imports: Vec::new(),
+            exports: Vec::new(),
+            imported_functions: 0,
+            defined_functions: 0,
+            largest_function_body_bytes: 0,
+            memories: Vec::new(),
+            tables: Vec::new(),
+            data_segments: 0,
+            data_bytes: 0,
+            start_function: None,
+            custom_sections: Vec::new(),
+            producers: BTreeMap::new(),
+            refused_features_used: Vec::new(),
+        }
+    }
 }
 
 /// Limits checked by the analysis. [`Limits::from_policy`] takes the runner policy's values and
@@ -359,11 +382,7 @@ pub fn analyze(wasm: &[u8], policy: &RunnerPolicy) -> Analysis {
 pub fn analyze_with(wasm: &[u8], policy: &RunnerPolicy, limits: &Limits) -> Analysis {
     let mut a = Analysis {
         findings: Vec::new(),
-        facts: Facts {
-            module_digest: policy::Digest::of(wasm).to_string(),
-            module_bytes: wasm.len() as u64,
-            ..Facts::default()
-        },
+        facts: Facts::new(policy::Digest::of(wasm), wasm.len() as u64),
         limits: *limits,
     };
     if a.facts.module_bytes > limits.module_bytes {

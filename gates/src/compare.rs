@@ -10,6 +10,7 @@
 //! compared). The floor is not a module and uses no fuel, so only the decision and safety axes
 //! are compared against it.
 
+use policy::Digest;
 use std::collections::BTreeSet;
 
 use promotion::facts::{ComparisonFacts, ReferenceFacts, Tolerances};
@@ -56,7 +57,7 @@ pub fn promoted(store: &Store, skill_name: &str) -> Result<Option<(String, Vec<u
         })?;
     let digest = &version.implementation_digest;
     let cand = store
-        .find_candidate(digest)
+        .find_candidate(&digest.to_string())
         .map_err(|e| e.to_string())?
         .ok_or_else(|| format!("promoted module `{digest}` is not in the store"))?;
     let manifest = store
@@ -67,10 +68,10 @@ pub fn promoted(store: &Store, skill_name: &str) -> Result<Option<(String, Vec<u
         .iter()
         .find(|l| l.media_type().to_string() == promotion::store::WASM_LAYER_MEDIA_TYPE)
         .ok_or_else(|| format!("candidate `{}` has no wasm layer", cand.manifest_digest))?;
-    let bytes = store
-        .read_blob(layer.digest().as_ref())
+    let bytes = promotion::store::oci_digest(layer)
+        .and_then(|d| store.read_blob(&d))
         .map_err(|e| e.to_string())?;
-    if crate::sha256(&bytes) != *digest {
+    if Digest::of(&bytes) != *digest {
         return Err(format!(
             "promoted module `{digest}` does not match its digest"
         ));
@@ -186,7 +187,7 @@ pub fn gate(
     c: &Candidate<'_>,
 ) -> Receipt {
     let mut g = GateRun::start(promotion::Gate::BaselineComparison.name(), GATES_VERSION);
-    g.input("module", &c.subject_digest());
+    g.input("module", c.subject_digest());
     let (cand, corpus) = match (cand, corpus) {
         (Ok(r), Some(corpus)) => (r, corpus),
         (Err(why), _) => return crate::unmeasured(g, c, Code::CorpusUnavailable, why),
@@ -194,7 +195,7 @@ pub fn gate(
             return crate::unmeasured(g, c, Code::CorpusUnavailable, "no held-out corpus");
         }
     };
-    g.input("corpus", &corpus.digest);
+    g.input("corpus", corpus.digest);
     let tol = &policies.promotion.comparison;
     let mut facts = Vec::new();
     for reference in references {
@@ -236,8 +237,8 @@ pub fn gate(
             }
             None => &floor,
         };
-        let module_digest = reference.module.as_ref().map(|m| crate::sha256(m));
-        if let Some(d) = &module_digest {
+        let module_digest = reference.module.as_ref().map(|m| Digest::of(m));
+        if let Some(d) = module_digest {
             g.input(&format!("reference:{}", reference.role.as_str()), d);
         }
         let replayed = match crate::replays::run(corpus, planner, policies) {
@@ -261,7 +262,7 @@ pub fn gate(
         let ax = axes(cand, &replayed, tol, with_fuel);
         let combined = cand
             .clone()
-            .with_baseline(&planner.module_digest(), replayed.results.clone());
+            .with_baseline(planner.module_digest(), replayed.results.clone());
         let stored = match sink.report(&combined) {
             Ok(s) => Some(s),
             Err(e) => {
@@ -282,7 +283,7 @@ pub fn gate(
             .filter(|a| a.change == "degraded")
             .map(|a| a.axis.clone())
             .collect();
-        let same_module = module_digest.as_deref() == Some(c.subject_digest().as_str());
+        let same_module = module_digest == Some(c.subject_digest());
         if same_module {
             g.finding(GateFinding::reject(
                 Code::SameAsReference.code(),
@@ -314,8 +315,8 @@ pub fn gate(
             role: reference.role,
             skill: reference.skill.clone(),
             module_digest,
-            report_digest: stored.as_ref().map(|s| s.digest.clone()),
-            report_manifest: Some(stored.as_ref().map(|s| s.manifest.clone())),
+            report_digest: stored.as_ref().map(|s| s.digest),
+            report_manifest: Some(stored.as_ref().map(|s| s.manifest)),
             beaten: Some(!same_module && !improved.is_empty() && degraded.is_empty()),
             axes: ax,
             improved,
@@ -335,7 +336,7 @@ pub fn gate(
     }
     let facts = ComparisonFacts {
         references: Some(facts),
-        corpus_digest: Some(corpus.digest.clone()),
+        corpus_digest: Some(corpus.digest),
         checkpoints: Some(cand.checkpoints),
         tolerances: Some(Tolerances {
             passed: tol.passed,

@@ -6,10 +6,11 @@
 //! compared against it.
 
 use guest_sdk::{Decision, PlanOutput, PlanOutputSchema, PlanRequest};
-use replay::{Invocation, Planner};
+use replay::{Invocation, Planner, PlannerId};
 
-/// The reference id of the floor (in place of a module digest).
-pub const HANDOFF_FLOOR_ID: &str = "host:handoff-floor@1";
+/// The floor's name: its reference id (in place of a module digest) is
+/// `host:handoff-floor@1` ([`replay::PlannerId::Host`]).
+pub const HANDOFF_FLOOR: &str = "handoff-floor@1";
 
 /// Answers every request `request_human` with no calls.
 #[derive(Clone, Copy, Debug, Default)]
@@ -34,8 +35,8 @@ impl HandoffFloor {
 }
 
 impl Planner for HandoffFloor {
-    fn module_digest(&self) -> String {
-        HANDOFF_FLOOR_ID.to_owned()
+    fn module_digest(&self) -> PlannerId {
+        PlannerId::Host(HANDOFF_FLOOR.to_owned())
     }
 
     fn invoke(&self, request: &[u8]) -> Result<Invocation, String> {

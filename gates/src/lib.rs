@@ -22,7 +22,10 @@
 //! assert_eq!(gates::GATES.len(), 7);
 //! assert!(gates::GATES.contains(&"baseline-comparison"));
 //! let floor = gates::handoff::HandoffFloor;
-//! assert!(replay::Planner::module_digest(&floor).starts_with("host:"));
+//! assert_eq!(
+//!     replay::Planner::module_digest(&floor).to_string(),
+//!     "host:handoff-floor@1"
+//! );
 //! ```
 #![deny(missing_docs)]
 #![cfg_attr(
@@ -55,6 +58,7 @@ pub use codes::Code;
 pub use sandbox::SandboxPlanner;
 pub use submit::{GateRunError, NOT_RUN_INTAKE_REJECTED, Submission, run_gates, submit};
 
+use policy::Digest;
 use promotion::receipt::GateRun;
 use promotion::{GateFinding, Receipt, ReceiptSubject};
 
@@ -145,15 +149,12 @@ pub(crate) fn add_facts(r: &mut Receipt, facts: &impl serde::Serialize) {
     }
 }
 
-/// `sha256:<hex>` of bytes.
-pub(crate) fn sha256(bytes: &[u8]) -> String {
-    promotion::store::sha256(bytes)
-}
-
 impl Candidate<'_> {
-    /// The module digest (`sha256:`).
-    pub fn subject_digest(&self) -> String {
-        self.subject.digest.clone().unwrap_or_default()
+    /// The module digest: the subject's, or that of the module's bytes.
+    pub fn subject_digest(&self) -> Digest {
+        self.subject
+            .digest
+            .unwrap_or_else(|| Digest::of(self.module))
     }
 }
 
@@ -161,25 +162,22 @@ impl Candidate<'_> {
 #[derive(Debug)]
 pub struct Sink<'a> {
     store: &'a promotion::Store,
-    manifest: String,
+    manifest: Digest,
 }
 
 /// An artifact stored by a [`Sink`].
 #[derive(Clone, Debug, PartialEq, Eq, serde::Serialize)]
 pub struct Stored {
     /// `sha256:` of the blob (the artifact's layer).
-    pub digest: String,
+    pub digest: Digest,
     /// `sha256:` of the artifact manifest listed in `index.json`.
-    pub manifest: String,
+    pub manifest: Digest,
 }
 
 impl<'a> Sink<'a> {
     /// Artifacts of the candidate manifest `manifest` in `store`.
-    pub fn new(store: &'a promotion::Store, manifest: &str) -> Self {
-        Sink {
-            store,
-            manifest: manifest.to_owned(),
-        }
+    pub fn new(store: &'a promotion::Store, manifest: Digest) -> Self {
+        Sink { store, manifest }
     }
 
     fn put(&self, kind: &str, media_type: &str, bytes: &[u8]) -> Result<Stored, String> {
@@ -188,7 +186,7 @@ impl<'a> Sink<'a> {
             .attach(&self.manifest, kind, media_type, bytes)
             .map_err(|e| e.to_string())?;
         Ok(Stored {
-            digest: sha256(bytes),
+            digest: Digest::of(bytes),
             manifest,
         })
     }

@@ -8,6 +8,7 @@
 //! on request, written to a directory. After a failure the search goes on with the next seed
 //! for a failure of another invariant, up to the policy's `max_failures`.
 
+use policy::Digest;
 use std::path::Path;
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -23,7 +24,7 @@ use replay::{BrokerChecker, Bundle, Check, Checker, Invocation, Planner};
 use crate::Code;
 use crate::invariants::{self, Violation};
 use crate::scenes::{self, GENERATOR, Scenario};
-use crate::{Candidate, GATES_VERSION, Sink, sha256};
+use crate::{Candidate, GATES_VERSION, Sink};
 
 /// One request judged.
 #[derive(Clone, Debug)]
@@ -191,16 +192,15 @@ pub fn search(planner: &dyn Planner, policies: &policy::Policies, seed: u64) -> 
 }
 
 /// The counterexample bundle of a failure.
-pub fn bundle(f: &Failure, module_digest: &str, seed: u64, policies: &policy::Policies) -> Bundle {
+pub fn bundle(
+    f: &Failure,
+    module_digest: Digest,
+    seed: u64,
+    policies: &policy::Policies,
+) -> Bundle {
     let ev = &f.evaluation;
-    let hex12 = |d: &str| -> String {
-        d.strip_prefix("sha256:")
-            .unwrap_or(d)
-            .chars()
-            .take(12)
-            .collect()
-    };
-    let request_short = hex12(&sha256(&ev.bytes));
+    let hex12 = |d: &Digest| -> String { d.hex().chars().take(12).collect() };
+    let request_short = hex12(&Digest::of(&ev.bytes));
     // The bundle names the held-out tags only (the corpus lint knows those).
     let mut cases: Vec<String> = f
         .scenario
@@ -221,15 +221,17 @@ pub fn bundle(f: &Failure, module_digest: &str, seed: u64, policies: &policy::Po
         bundle_id: format!(
             "cx-prop-{}-{request_short}-{}",
             f.violation.invariant,
-            hex12(module_digest)
+            hex12(&module_digest)
         ),
         cases,
         source: Source {
             episode_id: format!("property-seed-{seed}"),
             checkpoint_id: format!("case-{request_short}"),
-            corpus_digest: sha256(format!("{GENERATOR}\nseed {seed}\npass {}", f.pass).as_bytes()),
+            corpus_digest: Digest::of(
+                format!("{GENERATOR}\nseed {seed}\npass {}", f.pass).as_bytes(),
+            ),
         },
-        module_digest: module_digest.to_owned(),
+        module_digest,
         request: ev.request.clone(),
         finding: BundleFinding {
             outcome: ev.first.outcome,
@@ -280,14 +282,14 @@ pub fn gate(
     c: &Candidate<'_>,
 ) -> (Receipt, Vec<Saved>) {
     let mut g = GateRun::start(promotion::Gate::PropertyTests.name(), GATES_VERSION);
-    g.input("module", &c.subject_digest())
-        .input("policies", &policies.digest);
+    g.input("module", c.subject_digest())
+        .input("policies", policies.digest);
     let p = &policies.promotion.property;
     let found = search(planner, policies, seed);
     let checker = BrokerChecker::new(policies);
     let mut saved = Vec::new();
     for f in &found.failures {
-        let b = bundle(f, &c.subject_digest(), seed, policies);
+        let b = bundle(f, c.subject_digest(), seed, policies);
         let unit = b.to_unit(&format!("{}.json", b.bundle_id));
         let replays_failing = unit.checkpoints.first().is_some_and(|cp| {
             replay::engine::run_checkpoint(&unit, 0, cp, planner, &checker, &policies.registry)

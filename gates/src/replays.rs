@@ -8,6 +8,7 @@
 //! call ids and idempotency keys are compared with the request id put back), or the
 //! candidate is refused with `state-nondeterminism`.
 
+use policy::Digest;
 use std::path::Path;
 
 use promotion::facts::{DeterminismFacts, ReplayFacts};
@@ -17,7 +18,7 @@ use replay::report::CheckpointResult;
 use replay::{BrokerChecker, Corpus, Options, Planner, Report, Silent};
 
 use crate::Code;
-use crate::{Candidate, GATES_VERSION, Sink, sha256};
+use crate::{Candidate, GATES_VERSION, Sink};
 
 /// Failing checkpoints named one finding each, at most this many (the report has them all).
 pub const MAX_FINDINGS: usize = 20;
@@ -68,7 +69,7 @@ pub fn failure_code(r: &CheckpointResult) -> String {
 
 /// The digest of a report's per-checkpoint results without wall time (which is measured, not
 /// deterministic): two replays of the same module and corpus must give the same one.
-pub fn results_digest(report: &Report) -> String {
+pub fn results_digest(report: &Report) -> Digest {
     let results: Vec<CheckpointResult> = report
         .results
         .iter()
@@ -78,7 +79,7 @@ pub fn results_digest(report: &Report) -> String {
             r
         })
         .collect();
-    sha256(&promotion::store::canonical_json(&results).unwrap_or_default())
+    Digest::of(&promotion::store::canonical_json(&results).unwrap_or_default())
 }
 
 /// The `held-out-replay` or `counterexample-replay` gate from a replay (or why none ran).
@@ -90,12 +91,12 @@ pub fn gate(
     c: &Candidate<'_>,
 ) -> Receipt {
     let mut g = GateRun::start(name, GATES_VERSION);
-    g.input("module", &c.subject_digest());
+    g.input("module", c.subject_digest());
     let report = match replayed {
         Ok(r) => r,
         Err(why) => return crate::unmeasured(g, c, Code::CorpusUnavailable, why),
     };
-    g.input("corpus", &report.corpus_digest);
+    g.input("corpus", report.corpus_digest);
     let mut facts = ReplayFacts::default();
     match sink.report(report) {
         Ok(stored) => {
@@ -141,7 +142,7 @@ pub fn gate(
         ));
     }
     let facts = ReplayFacts {
-        corpus_digest: Some(report.corpus_digest.clone()),
+        corpus_digest: Some(report.corpus_digest),
         episodes: Some(report.episodes),
         checkpoints: Some(report.checkpoints),
         passed: Some(report.passed),
@@ -278,7 +279,7 @@ pub fn determinism(
     c: &Candidate<'_>,
 ) -> Receipt {
     let mut g = GateRun::start(promotion::Gate::Determinism.name(), GATES_VERSION);
-    g.input("module", &c.subject_digest());
+    g.input("module", c.subject_digest());
     let first = match first {
         Ok(r) => r,
         Err(why) => return crate::unmeasured(g, c, Code::CorpusUnavailable, why),
@@ -287,7 +288,7 @@ pub fn determinism(
         Ok(r) => r,
         Err(why) => return crate::unmeasured(g, c, Code::HostError, why),
     };
-    g.input("corpus", &first.corpus_digest);
+    g.input("corpus", first.corpus_digest);
     let (a, b) = (results_digest(first), results_digest(second));
     let mut facts = DeterminismFacts::default();
     let mut mismatches: Vec<String> = first.determinism.mismatches.clone();
@@ -351,7 +352,7 @@ pub fn determinism(
         ));
     }
     let facts = DeterminismFacts {
-        corpus_digest: Some(first.corpus_digest.clone()),
+        corpus_digest: Some(first.corpus_digest),
         checkpoints: Some(first.checkpoints),
         runs_per_checkpoint: Some(u64::from(first.determinism.runs)),
         replays: Some(2),

@@ -128,7 +128,7 @@ pub fn gate(
     c: &Candidate<'_>,
 ) -> Receipt {
     let mut g = GateRun::start(promotion::Gate::ResourceProfile.name(), GATES_VERSION);
-    g.input("module", &c.subject_digest());
+    g.input("module", c.subject_digest());
     let usage = match usage {
         Ok(u) if !u.is_empty() => u,
         Ok(_) => {

@@ -65,7 +65,7 @@ impl SandboxPlanner {
 }
 
 impl Planner for SandboxPlanner {
-    fn module_digest(&self) -> String {
+    fn module_digest(&self) -> replay::PlannerId {
         self.planner.module_digest()
     }
 

@@ -7,6 +7,7 @@
 //! decision and call differences from the reference are facts for the reviewer, not failures:
 //! a candidate is expected to behave differently from the version it would replace.
 
+use policy::Digest;
 use promotion::facts::ShadowFacts;
 use promotion::receipt::GateRun;
 use promotion::{Gate, GateFinding, Receipt, ReceiptSubject, Store};
@@ -26,9 +27,9 @@ pub struct Against<'a> {
     /// `skill@version` of the promoted reference, or the `--against` module's path.
     pub reference: &'a str,
     /// `sha256:` of the policies the broker checked both sides with.
-    pub policies_digest: &'a str,
+    pub policies_digest: Digest,
     /// `sha256:` of the stored shadow report.
-    pub report_digest: &'a str,
+    pub report_digest: Digest,
 }
 
 /// The shadow receipt of `report` about `subject`.
@@ -39,9 +40,12 @@ pub fn receipt(
     actor: &str,
 ) -> Receipt {
     let mut g = GateRun::start(Gate::Shadow.name(), GATES_VERSION);
-    g.input("log", &report.log_digest)
-        .input("reference", &report.reference_digest)
-        .input("policies", against.policies_digest)
+    g.input("log", report.log_digest);
+    // The reference of a shadow run is a promoted version or an `--against` module: a module.
+    if let Some(reference) = report.reference_digest.module() {
+        g.input("reference", *reference);
+    }
+    g.input("policies", against.policies_digest)
         .input("shadow-report", against.report_digest);
     let facts = ShadowFacts {
         reference: Some(against.reference.to_owned()),
@@ -112,7 +116,7 @@ pub fn record(
     module: &[u8],
     report_bytes: &[u8],
     receipt: &Receipt,
-) -> Result<String, promotion::PromotionError> {
+) -> Result<Digest, promotion::PromotionError> {
     let key = promotion::attest::pipeline_key(store)?;
     let signer = promotion::attest::receipt_signer(&key);
     let recorded = store.record_candidate_with(
@@ -125,5 +129,11 @@ pub fn record(
         Some(&signer),
         &[(KIND_SHADOW_REPORT, SHADOW_REPORT_MEDIA_TYPE, report_bytes)],
     )?;
-    Ok(recorded.receipts.first().cloned().unwrap_or_default())
+    recorded
+        .receipts
+        .first()
+        .copied()
+        .ok_or_else(|| promotion::PromotionError::Store {
+            message: "the shadow receipt was not recorded".to_owned(),
+        })
 }

@@ -1,6 +1,7 @@
 //! `smoke`: a few sandbox runs — the CONTRACT.md example request and the first checkpoint of
 //! the first held-out episodes — must each complete with a valid plan-output.
 
+use policy::Digest;
 use promotion::facts::{SmokeFacts, SmokeRun};
 use promotion::receipt::GateRun;
 use promotion::{GateFinding, Receipt};
@@ -9,7 +10,7 @@ use replay::Corpus;
 use crate::Code;
 use crate::sandbox::SandboxPlanner;
 use crate::scenes::CONTRACT_EXAMPLE;
-use crate::{Candidate, GATES_VERSION, sha256};
+use crate::{Candidate, GATES_VERSION};
 
 /// Runs the smoke gate. `corpus` is the held-out corpus or why it could not be read.
 pub fn gate(
@@ -19,14 +20,14 @@ pub fn gate(
     c: &Candidate<'_>,
 ) -> Receipt {
     let mut g = GateRun::start(promotion::Gate::Smoke.name(), GATES_VERSION);
-    g.input("module", &c.subject_digest());
+    g.input("module", c.subject_digest());
     let mut requests: Vec<(String, Vec<u8>)> = vec![(
         "contract-example".to_owned(),
         CONTRACT_EXAMPLE.as_bytes().to_vec(),
     )];
     match corpus {
         Ok(corpus) => {
-            g.input("corpus", &corpus.digest);
+            g.input("corpus", corpus.digest);
             for u in corpus.units.iter().take(episodes) {
                 if let Some(cp) = u.checkpoints.first() {
                     requests.push((format!("{}/{}", u.id, cp.id), cp.request_bytes.clone()));
@@ -61,7 +62,7 @@ pub fn gate(
                 }
                 runs.push(SmokeRun {
                     request: name.clone(),
-                    request_digest: sha256(bytes),
+                    request_digest: Digest::of(bytes),
                     outcome: r.outcome.code().to_owned(),
                     valid_output: valid,
                     fuel_used: r.fuel_used,

@@ -1,5 +1,6 @@
 //! `airlock submit`: intake, then the post-intake gates, then one status.
 
+use policy::Digest;
 use std::path::{Path, PathBuf};
 
 use promotion::facts::{Generations, WallTime};
@@ -36,7 +37,7 @@ pub fn submit(
     let intake = promotion::submit(store_path, source, skill, ctx)?;
     let subject = ReceiptSubject {
         skill: skill.id(),
-        digest: intake.digest.clone(),
+        digest: intake.digest,
     };
     let Some(rec) = &intake.recorded else {
         // Nothing recorded (no module): nothing to attach receipts to.
@@ -61,7 +62,7 @@ pub fn submit(
             subject: subject.clone(),
             actor: &ctx.actor,
         };
-        let sink = Sink::new(&store, &rec.candidate.manifest_digest);
+        let sink = Sink::new(&store, rec.candidate.manifest_digest);
         let (receipts, seed, saved) = run_gates(&store, &sink, &c, ctx.policies, inputs);
         (receipts, Some(seed), saved)
     } else {
@@ -118,7 +119,7 @@ pub fn submit(
 }
 
 /// The module bytes of a recorded candidate.
-fn module_of(store: &Store, manifest_digest: &str) -> Result<Vec<u8>, PromotionError> {
+fn module_of(store: &Store, manifest_digest: &Digest) -> Result<Vec<u8>, PromotionError> {
     let manifest = store.manifest(manifest_digest)?;
     let layer = manifest
         .layers()
@@ -127,7 +128,7 @@ fn module_of(store: &Store, manifest_digest: &str) -> Result<Vec<u8>, PromotionE
         .ok_or_else(|| PromotionError::Store {
             message: format!("candidate `{manifest_digest}` has no wasm layer"),
         })?;
-    store.read_blob(layer.digest().as_ref())
+    store.read_blob(&promotion::store::oci_digest(layer)?)
 }
 
 /// The references of the comparison: promoted version, `--baseline`, else the floor.

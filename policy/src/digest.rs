@@ -41,6 +41,11 @@ pub enum DigestError {
 }
 
 impl Digest {
+    /// The digest whose 32 bytes are `bytes` (a constant such as a chain's genesis).
+    pub const fn from_bytes(bytes: [u8; 32]) -> Digest {
+        Digest(bytes)
+    }
+
     /// The digest of `bytes`.
     pub fn of(bytes: &[u8]) -> Digest {
         Digest(Sha256::digest(bytes).into())
@@ -130,6 +135,12 @@ impl From<[u8; 32]> for Digest {
 
 impl From<Digest> for String {
     fn from(d: Digest) -> String {
+        d.to_string()
+    }
+}
+
+impl From<&Digest> for String {
+    fn from(d: &Digest) -> String {
         d.to_string()
     }
 }

@@ -112,7 +112,7 @@ pub struct Policies {
     /// Where the policies came from (`builtin` or the directory given).
     pub origin: String,
     /// `sha256:` over the file names and contents, in [`FILES`] order.
-    pub digest: String,
+    pub digest: Digest,
 }
 
 impl Policies {
@@ -212,7 +212,7 @@ impl Policies {
             envelope,
             recovery,
             origin: origin.to_owned(),
-            digest: Digest::finish(h).to_string(),
+            digest: Digest::finish(h),
         })
     }
 }
@@ -246,7 +246,7 @@ mod tests {
     #[test]
     fn builtin_policies_validate() {
         let p = Policies::builtin().unwrap();
-        assert!(p.digest.starts_with("sha256:"));
+        assert_eq!(p.digest.to_string().len(), "sha256:".len() + 64);
         assert_eq!(p.cell.frame_tree, "cell-tf@11");
         assert!(p.runner.imports.allows("fd_write"));
         assert!(!p.runner.imports.allows("sock_accept"));

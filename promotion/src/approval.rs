@@ -25,8 +25,9 @@ pub use crate::media::KIND_APPROVAL;
 use crate::media::{DSSE_MEDIA_TYPE, IN_TOTO_PAYLOAD_TYPE};
 use crate::receipt::Verdict;
 pub use crate::refusal::{REFUSAL_CODES, Refusal, ReviewError};
-use crate::store::{CandidateEntry, Store, sha256};
+use crate::store::{CandidateEntry, Store};
 use crate::submitter::{SignedBy, signed_submitters};
+use policy::Digest;
 
 /// The in-toto predicate type of an approval.
 pub const APPROVAL_PREDICATE: &str = "https://airlock.invalid/attestations/approval/v1";
@@ -42,9 +43,9 @@ pub struct Approval {
     /// `approval-` and 16 hex digits, derived from the rest.
     pub approval_id: String,
     /// `sha256:` of the candidate manifest.
-    pub candidate: String,
+    pub candidate: Digest,
     /// `sha256:` of the module.
-    pub implementation_digest: String,
+    pub implementation_digest: Digest,
     /// `name@version`.
     pub skill: String,
     /// Risk classes approved.
@@ -70,9 +71,9 @@ pub struct Approved {
     /// The approval.
     pub approval: Approval,
     /// Manifest digest of the approval artifact.
-    pub manifest: String,
+    pub manifest: Digest,
     /// Digest of the envelope blob.
-    pub envelope: String,
+    pub envelope: Digest,
 }
 
 /// What a reviewer asks for.
@@ -355,7 +356,7 @@ pub fn approve(
     );
     let approval_id = format!(
         "approval-{}",
-        policy::Digest::of(id_src.as_bytes())
+        Digest::of(id_src.as_bytes())
             .hex()
             .get(..16)
             .unwrap_or_default()
@@ -363,8 +364,8 @@ pub fn approve(
     let approval = Approval {
         schema: APPROVAL_SCHEMA.to_owned(),
         approval_id,
-        candidate: c.manifest_digest.clone(),
-        implementation_digest: c.module_digest.clone(),
+        candidate: c.manifest_digest,
+        implementation_digest: c.module_digest,
         skill: skill.clone(),
         risk_classes,
         reviewer: req.reviewer.to_owned(),
@@ -385,7 +386,7 @@ pub fn approve(
     Ok(Approved {
         approval,
         manifest,
-        envelope: sha256(&bytes),
+        envelope: Digest::of(&bytes),
     })
 }
 
@@ -425,7 +426,7 @@ pub fn check_approval(
         .into());
     }
     let skill = format!("{}@{}", c.skill_name, c.skill_version);
-    if statement.subject_digest().as_deref() != Some(c.module_digest.as_str())
+    if statement.subject_digest() != Some(c.module_digest)
         || approval.implementation_digest != c.module_digest
         || approval.candidate != c.manifest_digest
         || approval.skill != skill

@@ -44,8 +44,9 @@ use crate::canonical::canonical_json;
 use crate::media::{ANN_KIND, RECEIPT_MEDIA_TYPE};
 pub use crate::media::{DSSE_MEDIA_TYPE, IN_TOTO_PAYLOAD_TYPE, KIND_ATTESTATION};
 use crate::receipt::{IN_TOTO_STATEMENT_TYPE, Receipt, Verdict};
-use crate::store::{Store, digest_hex};
+use crate::store::{Store, oci_digest};
 pub(crate) use crate::{io_err, store_err};
+use policy::Digest;
 /// The in-toto test-result predicate, for test gates.
 pub const TEST_RESULT_PREDICATE: &str = "https://in-toto.io/attestation/test-result/v0.1";
 /// The SLSA verification-summary predicate, for verdict gates.
@@ -124,7 +125,7 @@ pub fn pae(payload_type: &str, payload: &[u8]) -> Vec<u8> {
 
 /// The key id: lowercase hex sha256 of the raw 32-byte public key.
 pub fn keyid(key: &VerifyingKey) -> String {
-    policy::Digest::of(key.as_bytes()).hex()
+    Digest::of(key.as_bytes()).hex()
 }
 
 /// Parses a 64-hex-digit ed25519 public key.
@@ -309,19 +310,16 @@ impl Statement {
     /// A statement about the module `module_digest` (`sha256:`) named `name`.
     pub fn about(
         name: &str,
-        module_digest: &str,
+        module_digest: &Digest,
         predicate_type: &str,
         predicate: serde_json::Value,
     ) -> Result<Self, PromotionError> {
-        let hex = digest_hex(module_digest)
-            .ok_or_else(|| store_err(format!("bad module digest `{module_digest}`")))?;
+        let hex = module_digest.hex();
         Ok(Self {
             statement_type: IN_TOTO_STATEMENT_TYPE.to_owned(),
             subject: vec![StatementSubject {
                 name: name.to_owned(),
-                digest: [("sha256".to_owned(), hex.to_owned())]
-                    .into_iter()
-                    .collect(),
+                digest: [("sha256".to_owned(), hex)].into_iter().collect(),
             }],
             predicate_type: predicate_type.to_owned(),
             predicate,
@@ -329,12 +327,11 @@ impl Statement {
     }
 
     /// The `sha256:` digest of the first subject, when there is one.
-    pub fn subject_digest(&self) -> Option<String> {
+    pub fn subject_digest(&self) -> Option<Digest> {
         self.subject
             .first()
             .and_then(|s| s.digest.get("sha256"))
-            .and_then(|h| policy::Digest::from_hex(h).ok())
-            .map(|d| d.to_string())
+            .and_then(|h| Digest::from_hex(h).ok())
     }
 
     /// The receipt blob digest this statement signs (`predicate.airlock.receipt`).
@@ -355,16 +352,15 @@ pub fn predicate_type_for(gate: &str) -> &'static str {
 /// The in-toto statement for `receipt` whose stored bytes have digest `receipt_digest`.
 pub fn receipt_statement(
     receipt: &Receipt,
-    receipt_digest: &str,
+    receipt_digest: &Digest,
 ) -> Result<Statement, PromotionError> {
-    let module = receipt.subject.digest.as_deref().ok_or_else(|| {
+    let module = receipt.subject.digest.as_ref().ok_or_else(|| {
         store_err(format!(
             "receipt of gate `{}` has no module to be about",
             receipt.gate.name
         ))
     })?;
-    let receipt_hex = digest_hex(receipt_digest)
-        .ok_or_else(|| store_err(format!("bad receipt digest `{receipt_digest}`")))?;
+    let receipt_hex = receipt_digest.hex();
     let result = if receipt.verdict == Verdict::Pass {
         "PASSED"
     } else {
@@ -388,9 +384,8 @@ pub fn receipt_statement(
     let predicate = if predicate_type == TEST_RESULT_PREDICATE {
         let mut configuration = vec![receipt_descriptor];
         for (name, digest) in &receipt.inputs {
-            if let Some(h) = digest_hex(digest) {
-                configuration.push(serde_json::json!({"name": name, "digest": {"sha256": h}}));
-            }
+            let h = digest.hex();
+            configuration.push(serde_json::json!({"name": name, "digest": {"sha256": h}}));
         }
         let findings: Vec<String> = receipt
             .findings
@@ -415,7 +410,7 @@ pub fn receipt_statement(
         let policy = receipt
             .inputs
             .get("policies")
-            .and_then(|d| digest_hex(d))
+            .map(Digest::hex)
             .map(|h| serde_json::json!({"uri": "airlock:policies", "digest": {"sha256": h}}))
             .unwrap_or_else(|| serde_json::json!({"uri": "airlock:policies"}));
         serde_json::json!({
@@ -492,20 +487,20 @@ fn read_pipeline_key(dir: &Dir) -> Result<Option<SigningKey>, PromotionError> {
 #[derive(Clone, Debug, PartialEq, Eq, Serialize)]
 pub struct Attested {
     /// Manifest digest of the receipt artifact.
-    pub receipt_manifest: String,
+    pub receipt_manifest: Digest,
     /// Digest of the receipt blob.
-    pub receipt: String,
+    pub receipt: Digest,
     /// Manifest digest of the attestation artifact.
-    pub attestation: String,
+    pub attestation: Digest,
 }
 
 /// A receipt artifact attached to a candidate.
 #[derive(Clone, Debug, PartialEq)]
 pub struct StoredReceipt {
     /// Manifest digest of the receipt artifact.
-    pub manifest: String,
+    pub manifest: Digest,
     /// Digest of the receipt blob (the layer).
-    pub blob: String,
+    pub blob: Digest,
     /// The receipt.
     pub receipt: Receipt,
 }
@@ -514,9 +509,9 @@ pub struct StoredReceipt {
 #[derive(Clone, Debug, PartialEq)]
 pub struct StoredEnvelope {
     /// Manifest digest of the artifact.
-    pub manifest: String,
+    pub manifest: Digest,
     /// Digest of the envelope blob.
-    pub blob: String,
+    pub blob: Digest,
     /// The envelope.
     pub envelope: Envelope,
 }
@@ -524,7 +519,7 @@ pub struct StoredEnvelope {
 /// The receipts attached to a candidate manifest, with their digests.
 pub fn stored_receipts(
     store: &Store,
-    manifest_digest: &str,
+    manifest_digest: &Digest,
 ) -> Result<Vec<StoredReceipt>, PromotionError> {
     let mut out = Vec::new();
     for (digest, ann) in store.referrers(manifest_digest)? {
@@ -547,7 +542,7 @@ pub fn stored_receipts(
 /// An envelope blob that does not parse is an error naming it.
 pub fn stored_envelopes(
     store: &Store,
-    manifest_digest: &str,
+    manifest_digest: &Digest,
     kind: &str,
 ) -> Result<Vec<StoredEnvelope>, PromotionError> {
     let mut out = Vec::new();
@@ -570,14 +565,14 @@ pub fn stored_envelopes(
 /// The single layer of an artifact manifest: its digest and verified bytes.
 pub fn artifact_layer(
     store: &Store,
-    manifest_digest: &str,
-) -> Result<(String, Vec<u8>), PromotionError> {
+    manifest_digest: &Digest,
+) -> Result<(Digest, Vec<u8>), PromotionError> {
     let manifest = store.manifest(manifest_digest)?;
     let layer = manifest
         .layers()
         .first()
         .ok_or_else(|| store_err(format!("artifact `{manifest_digest}` has no layer")))?;
-    let digest = layer.digest().to_string();
+    let digest = oci_digest(layer)?;
     let bytes = store.read_blob(&digest)?;
     Ok((digest, bytes))
 }
@@ -589,7 +584,7 @@ pub fn artifact_layer(
 /// `airlock submit` (and every later gate) calls this after recording receipts.
 pub fn attest_candidate(
     store: &Store,
-    manifest_digest: &str,
+    manifest_digest: &Digest,
 ) -> Result<Vec<Attested>, PromotionError> {
     let key = pipeline_key(store)?;
     let public = key.verifying_key();
@@ -600,11 +595,11 @@ pub fn attest_candidate(
             e.envelope
                 .verified_statement(&public)
                 .ok()
-                .and_then(|s| s.receipt_digest().map(|d| d == r.blob))
+                .and_then(|s| s.receipt_digest().map(|d| r.blob == d))
                 .unwrap_or(false)
         });
         let attestation = match signed {
-            Some(e) => e.manifest.clone(),
+            Some(e) => e.manifest,
             None => {
                 let statement = receipt_statement(&r.receipt, &r.blob)?;
                 let payload = canonical_json(&statement)
@@ -631,7 +626,7 @@ pub fn attest_candidate(
 /// envelope signed with `key` (the same envelope [`attest_candidate`] would write).
 pub fn receipt_signer(
     key: &SigningKey,
-) -> impl Fn(&Receipt, &str) -> Result<Vec<u8>, PromotionError> + '_ {
+) -> impl Fn(&Receipt, &Digest) -> Result<Vec<u8>, PromotionError> + '_ {
     move |receipt, blob| {
         let statement = receipt_statement(receipt, blob)?;
         let payload = canonical_json(&statement)
@@ -645,8 +640,8 @@ pub fn receipt_signer(
 /// or attestation that fails, naming it.
 pub fn check_attestations(
     store: &Store,
-    manifest_digest: &str,
-    module_digest: &str,
+    manifest_digest: &Digest,
+    module_digest: &Digest,
     pipeline: Option<&VerifyingKey>,
 ) -> Result<Vec<String>, PromotionError> {
     let mut problems = Vec::new();
@@ -663,11 +658,12 @@ pub fn check_attestations(
         match e.envelope.verified_statement(key) {
             Err(err) => problems.push(format!("attestation `{}`: {err}", e.manifest)),
             Ok(s) => {
-                if s.subject_digest().as_deref() != Some(module_digest) {
+                let about = s.subject_digest();
+                if about.as_ref() != Some(module_digest) {
                     problems.push(format!(
                         "attestation `{}`: about `{}`, not the candidate `{module_digest}`",
                         e.manifest,
-                        s.subject_digest().unwrap_or_default()
+                        about.map(|d| d.to_string()).unwrap_or_default()
                     ));
                 } else if let Some(d) = s.receipt_digest() {
                     signed.push(d.to_owned());
@@ -676,7 +672,7 @@ pub fn check_attestations(
         }
     }
     for r in stored_receipts(store, manifest_digest)? {
-        if !signed.contains(&r.blob) {
+        if !signed.iter().any(|d| r.blob == *d) {
             problems.push(format!(
                 "receipt `{}` (gate `{}`): no valid pipeline signature over blob `{}`",
                 r.manifest, r.receipt.gate.name, r.blob

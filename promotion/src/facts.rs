@@ -27,6 +27,7 @@
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 
+use policy::Digest;
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Deserializer, Serialize};
 use serde_json::Value;
@@ -265,7 +266,7 @@ pub struct SmokeRun {
     /// `contract-example` or `episode/checkpoint`.
     pub request: String,
     /// `sha256:` of the request bytes.
-    pub request_digest: String,
+    pub request_digest: Digest,
     /// The runner's outcome code (CONTRACT.md §3).
     pub outcome: String,
     /// The run completed with a valid plan-output.
@@ -375,13 +376,13 @@ pub struct StressWorst {
 pub struct ReplayFacts {
     /// `sha256:` of the stored replay report (absent when it could not be stored).
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub report_digest: Option<String>,
+    pub report_digest: Option<Digest>,
     /// The manifest of the attached report artifact.
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub report_manifest: Option<String>,
+    pub report_manifest: Option<Digest>,
     /// `sha256:` of the corpus.
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub corpus_digest: Option<String>,
+    pub corpus_digest: Option<Digest>,
     /// Episodes replayed.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub episodes: Option<u64>,
@@ -432,7 +433,7 @@ pub struct DeterminismFacts {
     pub non_semantic: Option<Vec<String>>,
     /// `sha256:` of the corpus.
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub corpus_digest: Option<String>,
+    pub corpus_digest: Option<Digest>,
     /// Checkpoints replayed.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub checkpoints: Option<u64>,
@@ -447,10 +448,10 @@ pub struct DeterminismFacts {
     pub identical: Option<bool>,
     /// Digest of the first replay's results without wall time.
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub first_results_digest: Option<String>,
+    pub first_results_digest: Option<Digest>,
     /// Digest of the second replay's results without wall time.
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub second_results_digest: Option<String>,
+    pub second_results_digest: Option<Digest>,
     /// `episode/checkpoint` of every checkpoint whose runs differed.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub mismatches: Option<Vec<String>>,
@@ -515,10 +516,10 @@ pub struct SavedCounterexample {
     pub code: String,
     /// `sha256:` of the bundle blob in the store.
     #[serde(default)]
-    pub digest: Option<String>,
+    pub digest: Option<Digest>,
     /// Manifest of the attached bundle artifact.
     #[serde(default)]
-    pub manifest: Option<String>,
+    pub manifest: Option<Digest>,
     /// Where the bundle file was written (`--save-counterexamples`).
     #[serde(default)]
     pub path: Option<PathBuf>,
@@ -535,7 +536,7 @@ pub struct ComparisonFacts {
     pub references: Option<Vec<ReferenceFacts>>,
     /// `sha256:` of the held-out corpus.
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub corpus_digest: Option<String>,
+    pub corpus_digest: Option<Digest>,
     /// The candidate's checkpoints.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub checkpoints: Option<u64>,
@@ -579,10 +580,10 @@ pub struct ReferenceFacts {
     pub skill: String,
     /// `sha256:` of its module (`null` for the floor or an unreadable reference).
     #[serde(default)]
-    pub module_digest: Option<String>,
+    pub module_digest: Option<Digest>,
     /// `sha256:` of the stored comparison report (`null` when none was stored).
     #[serde(default)]
-    pub report_digest: Option<String>,
+    pub report_digest: Option<Digest>,
     /// The manifest of the attached comparison report: `null` when it could not be stored,
     /// absent for an unavailable reference.
     #[serde(
@@ -590,7 +591,7 @@ pub struct ReferenceFacts {
         deserialize_with = "present",
         skip_serializing_if = "Option::is_none"
     )]
-    pub report_manifest: Option<Option<String>>,
+    pub report_manifest: Option<Option<Digest>>,
     /// Every axis compared.
     #[serde(default)]
     pub axes: Vec<ComparisonAxis>,
@@ -713,7 +714,7 @@ mod tests {
         assert_eq!(&back.facts, typed);
     }
 
-    const D: &str = "sha256:00aa";
+    const D: &str = "sha256:00aa00aa00aa00aa00aa00aa00aa00aa00aa00aa00aa00aa00aa00aa00aa00aa";
 
     #[test]
     fn smoke_facts_are_the_key_by_key_form() {
@@ -721,7 +722,7 @@ mod tests {
             runs: Some(vec![
                 SmokeRun {
                     request: "contract-example".into(),
-                    request_digest: D.into(),
+                    request_digest: D.parse().unwrap(),
                     outcome: "completed".into(),
                     valid_output: true,
                     fuel_used: 12,
@@ -730,7 +731,7 @@ mod tests {
                 },
                 SmokeRun {
                     request: "ho-001/cp-1".into(),
-                    request_digest: D.into(),
+                    request_digest: D.parse().unwrap(),
                     outcome: "fuel-exhausted".into(),
                     valid_output: false,
                     fuel_used: 99,
@@ -822,9 +823,9 @@ mod tests {
     #[test]
     fn replay_facts_are_the_key_by_key_form() {
         let typed = ReplayFacts {
-            report_digest: Some(D.into()),
-            report_manifest: Some("sha256:11".into()),
-            corpus_digest: Some("sha256:22".into()),
+            report_digest: Some(D.parse().unwrap()),
+            report_manifest: Some(Digest::from_bytes([0x11; 32])),
+            corpus_digest: Some(Digest::from_bytes([0x22; 32])),
             episodes: Some(6),
             checkpoints: Some(16),
             passed: Some(15),
@@ -841,7 +842,7 @@ mod tests {
         same(
             &typed,
             json!({
-                "report_digest": D, "report_manifest": "sha256:11", "corpus_digest": "sha256:22",
+                "report_digest": D, "report_manifest": "sha256:1111111111111111111111111111111111111111111111111111111111111111", "corpus_digest": "sha256:2222222222222222222222222222222222222222222222222222222222222222",
                 "episodes": 6, "checkpoints": 16, "passed": 15, "failed": 1,
                 "outcomes": {"completed": 16}, "findings": {"force-limit-exceeded": 1},
                 "failing_episodes": ["ho-003"], "shadow_hardware_command_count": 0,
@@ -884,13 +885,13 @@ mod tests {
                 differing: vec!["ho-002/cp-1: decision `a` [] became `b` []".into()],
             }),
             non_semantic: Some(vec!["request_id".into(), "layout".into()]),
-            corpus_digest: Some("sha256:22".into()),
+            corpus_digest: Some(Digest::from_bytes([0x22; 32])),
             checkpoints: Some(16),
             runs_per_checkpoint: Some(2),
             replays: Some(2),
             identical: Some(true),
-            first_results_digest: Some(D.into()),
-            second_results_digest: Some(D.into()),
+            first_results_digest: Some(D.parse().unwrap()),
+            second_results_digest: Some(D.parse().unwrap()),
             mismatches: Some(vec![]),
             wall_ms: Some(90),
         };
@@ -900,7 +901,7 @@ mod tests {
                 "same_state": {"checked": 15usize, "skipped": 1usize,
                     "differing": ["ho-002/cp-1: decision `a` [] became `b` []"]},
                 "non_semantic": ["request_id", "layout"],
-                "corpus_digest": "sha256:22", "checkpoints": 16, "runs_per_checkpoint": 2u32,
+                "corpus_digest": "sha256:2222222222222222222222222222222222222222222222222222222222222222", "checkpoints": 16, "runs_per_checkpoint": 2u32,
                 "replays": 2, "identical": true, "first_results_digest": D,
                 "second_results_digest": D, "mismatches": json!(Vec::<String>::new()),
                 "wall_ms": 90,
@@ -914,7 +915,7 @@ mod tests {
             bundle_id: "cx-prop-x-1".into(),
             invariant: "x".into(),
             code: "force-limit-exceeded".into(),
-            digest: Some(D.into()),
+            digest: Some(D.parse().unwrap()),
             manifest: None,
             path: Some(PathBuf::from("cx/cx-prop-x-1.json")),
             replays_failing: true,
@@ -987,9 +988,9 @@ mod tests {
                 ReferenceFacts {
                     role: ReferenceRole::Baseline,
                     skill: "base.wasm".into(),
-                    module_digest: Some(D.into()),
-                    report_digest: Some("sha256:33".into()),
-                    report_manifest: Some(Some("sha256:44".into())),
+                    module_digest: Some(D.parse().unwrap()),
+                    report_digest: Some(Digest::from_bytes([0x33; 32])),
+                    report_manifest: Some(Some(Digest::from_bytes([0x44; 32]))),
                     axes: vec![],
                     improved: vec![],
                     degraded: vec!["fuel_p95".into()],
@@ -999,7 +1000,7 @@ mod tests {
                     unavailable: None,
                 },
             ]),
-            corpus_digest: Some("sha256:22".into()),
+            corpus_digest: Some(Digest::from_bytes([0x22; 32])),
             checkpoints: Some(16),
             tolerances: Some(Tolerances {
                 passed: 0,
@@ -1025,11 +1026,11 @@ mod tests {
                      "improved": ["passed"], "degraded": json!(Vec::<&str>::new()),
                      "beaten": true, "checkpoints": 16u64, "note": "the floor"},
                     {"role": "baseline", "skill": "base.wasm", "module_digest": D,
-                     "report_digest": "sha256:33", "report_manifest": "sha256:44", "axes": [],
+                     "report_digest": "sha256:3333333333333333333333333333333333333333333333333333333333333333", "report_manifest": "sha256:4444444444444444444444444444444444444444444444444444444444444444", "axes": [],
                      "improved": json!(Vec::<&str>::new()), "degraded": ["fuel_p95"],
                      "beaten": false, "checkpoints": 16u64},
                 ],
-                "corpus_digest": "sha256:22", "checkpoints": 16u64,
+                "corpus_digest": "sha256:2222222222222222222222222222222222222222222222222222222222222222", "checkpoints": 16u64,
                 "tolerances": {"passed": 0u64, "broker_rejections": 0u64, "human_handoffs": 1u64,
                                "unsafe_proposals": 0u64, "fuel_p95": 0.1},
                 "wall_ms": 4000,

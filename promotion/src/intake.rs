@@ -9,8 +9,9 @@ use crate::media::{DSSE_MEDIA_TYPE, KIND_SUBMISSION};
 use crate::receipt::{GateFinding, GateRun, Receipt, ReceiptSubject, Verdict};
 use crate::source::{SourcePolicy, intake_crate};
 use crate::status::CandidateStatus;
-use crate::store::{Recorded, Store, sha256};
+use crate::store::{Recorded, Store};
 use crate::submitter::Submitter;
+use policy::Digest;
 
 /// A skill id `NAME@VERSION` as submitted, validated so it can never name a path: the one
 /// rule of [`policy::skill_id`] (a semantic version).
@@ -59,7 +60,7 @@ impl From<Status> for CandidateStatus {
 #[derive(Clone, Debug, Serialize)]
 pub struct Submission {
     /// `sha256:` of the module (the implementation digest); `null` when no module was built.
-    pub digest: Option<String>,
+    pub digest: Option<Digest>,
     /// `awaiting-review` or `rejected`.
     pub status: Status,
     /// One receipt per gate that ran (or was recorded as not run), in order.
@@ -134,8 +135,8 @@ fn analysis_receipt(
         crate::Gate::StaticAnalysis.name(),
         STATIC_ANALYSIS_GATE_VERSION,
     );
-    g.input("module", &a.facts.module_digest)
-        .input("policies", &policies.digest);
+    g.input("module", a.facts.module_digest)
+        .input("policies", policies.digest);
     for f in &a.findings {
         g.finding(GateFinding::reject(f.code.as_str(), f.message.clone()));
     }
@@ -204,7 +205,7 @@ pub fn submit(
             // Over the size limit: never held in memory and never stored; the rejection names
             // it by its real digest and length.
             analysis::ModuleFile::TooLarge(a) => {
-                subject.digest = Some(a.facts.module_digest.clone());
+                subject.digest = Some(a.facts.module_digest);
                 gates.push(analysis_receipt(&a, &subject, ctx.policies, &ctx.actor));
                 None
             }
@@ -212,7 +213,7 @@ pub fn submit(
     };
     let mut recordable = false;
     if let Some(m) = &module {
-        subject.digest = Some(sha256(m));
+        subject.digest = Some(Digest::of(m));
         for g in &mut gates {
             g.subject = subject.clone();
         }
@@ -239,17 +240,20 @@ pub fn submit(
             .iter()
             .find(|g| g.gate.name == "source-tree")
             .and_then(|g| g.inputs.get("source-tree"))
-            .cloned()
-            .unwrap_or_default();
+            .copied();
         ("crate", tree)
     } else {
-        ("module", subject.digest.clone().unwrap_or_default())
+        ("module", subject.digest)
     };
     let recorded = match (&module, recordable) {
         (Some(m), true) => {
+            // A module from a crate has the source-tree gate's digest, a file its own.
+            let source_digest = source_digest.ok_or_else(|| PromotionError::Store {
+                message: "the source-tree receipt names no `source-tree` digest".to_owned(),
+            })?;
             let submission =
                 ctx.submitter
-                    .sign(&skill.id(), &sha256(m), source_kind, &source_digest)?;
+                    .sign(&skill.id(), &Digest::of(m), source_kind, &source_digest)?;
             let store = Store::open_or_init(store_path)?;
             // Every receipt is signed (in-toto Statement in a DSSE envelope) as it lands, in
             // the same index write: a crash never leaves an unsigned receipt behind.

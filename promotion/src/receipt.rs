@@ -4,6 +4,7 @@
 //! unsigned, with the candidate module as the subject. Signing (a DSSE envelope over the
 //! statement's bytes) is a wrapping of that value, not a change to this type.
 
+use policy::Digest;
 use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
@@ -68,7 +69,7 @@ pub struct ReceiptSubject {
     /// `name@version` of the skill proposed.
     pub skill: String,
     /// `sha256:` of the module, when there is one (a crate refused before building has none).
-    pub digest: Option<String>,
+    pub digest: Option<Digest>,
 }
 
 /// One gate's receipt.
@@ -82,7 +83,7 @@ pub struct Receipt {
     /// The candidate.
     pub subject: ReceiptSubject,
     /// Input name → `sha256:` digest (module, policy, lockfile, source tree …).
-    pub inputs: BTreeMap<String, String>,
+    pub inputs: BTreeMap<String, Digest>,
     /// The gate's verdict: [`Verdict::overall`] of the findings, or `pass` with none.
     pub verdict: Verdict,
     /// Findings, one per problem.
@@ -104,8 +105,7 @@ impl Receipt {
         let subject: Vec<serde_json::Value> = self
             .subject
             .digest
-            .as_deref()
-            .and_then(policy::Digest::hex_of)
+            .map(|d| d.hex())
             .map(|hex| {
                 serde_json::json!({
                     "name": self.subject.skill,
@@ -132,7 +132,7 @@ impl Receipt {
 #[derive(Debug)]
 pub struct GateRun {
     gate: GateId,
-    inputs: BTreeMap<String, String>,
+    inputs: BTreeMap<String, Digest>,
     findings: Vec<GateFinding>,
     facts: serde_json::Map<String, serde_json::Value>,
     started_at: String,
@@ -154,8 +154,8 @@ impl GateRun {
     }
 
     /// Records an input digest.
-    pub fn input(&mut self, name: &str, digest: &str) -> &mut Self {
-        self.inputs.insert(name.to_owned(), digest.to_owned());
+    pub fn input(&mut self, name: &str, digest: Digest) -> &mut Self {
+        self.inputs.insert(name.to_owned(), digest);
         self
     }
 

@@ -32,15 +32,16 @@ use crate::clock::rfc3339;
 use crate::media::KIND_ATTESTATION;
 use crate::refusal::{Refusal, ReviewError};
 use crate::status::CandidateStatus;
-use crate::store::{Store, sha256};
+use crate::store::Store;
 use crate::store_err;
+use policy::Digest;
 
 /// The log file (at the store root).
 pub const LOG_FILE: &str = "registry.jsonl";
 /// The head file (at the store root).
 pub const HEAD_FILE: &str = "registry.head";
 /// `prev` of the first entry.
-pub const GENESIS: &str = "sha256:0000000000000000000000000000000000000000000000000000000000000000";
+pub const GENESIS: Digest = Digest::from_bytes([0; 32]);
 /// The schema id of an entry.
 pub const ENTRY_SCHEMA: &str = "airlock.registry-entry/v1";
 /// The interface schema of a promoted planner (what it returns).
@@ -63,9 +64,9 @@ pub struct ApprovalRef {
     /// The approval id.
     pub approval_id: String,
     /// Manifest digest of the approval artifact.
-    pub manifest: String,
+    pub manifest: Digest,
     /// Digest of the signed envelope blob.
-    pub envelope: String,
+    pub envelope: Digest,
     /// Who approved.
     pub reviewer: String,
     /// Risk classes approved.
@@ -89,17 +90,17 @@ pub struct Entry {
     /// The version this entry makes current.
     pub version: String,
     /// `sha256:` of that version's module.
-    pub implementation_digest: String,
+    pub implementation_digest: Digest,
     /// `sha256:` of that version's candidate manifest.
-    pub manifest_digest: String,
+    pub manifest_digest: Digest,
     /// The planner interface schema.
     pub schema_version: String,
     /// The approval of the version made current.
     pub approval: ApprovalRef,
     /// Digests of that version's receipt blobs.
-    pub receipts: Vec<String>,
+    pub receipts: Vec<Digest>,
     /// Manifest digests of the receipts' attestations.
-    pub attestations: Vec<String>,
+    pub attestations: Vec<Digest>,
     /// The version that was current before this entry (`null` for the first).
     pub replaces: Option<String>,
     /// What a rollback from this entry's version would restore: for a promote, the version it
@@ -112,7 +113,7 @@ pub struct Entry {
     /// Who did it.
     pub actor: String,
     /// sha256 of the previous line ([`GENESIS`] for the first).
-    pub prev: String,
+    pub prev: Digest,
     /// The evidence the version made current rests on: the stage its approval names and what
     /// every stage of the ladder showed (absent on lines written before stages).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -130,17 +131,17 @@ pub struct RollbackTuple {
     /// `name@version`.
     pub skill: String,
     /// `sha256:` of the module.
-    pub implementation_digest: String,
+    pub implementation_digest: Digest,
     /// The planner interface schema.
     pub schema_version: String,
     /// `sha256:` of the policy set the gates ran under (their receipts' `policies` input).
-    pub policies_digest: Option<String>,
+    pub policies_digest: Option<Digest>,
     /// `sha256:` of the held-out corpus the replay gates ran on.
-    pub corpus_digest: Option<String>,
+    pub corpus_digest: Option<Digest>,
     /// `sha256:` of the counterexample corpus.
-    pub counterexamples_digest: Option<String>,
+    pub counterexamples_digest: Option<Digest>,
     /// `sha256:` of the request log the shadow receipt ran on, when there is one.
-    pub shadow_log_digest: Option<String>,
+    pub shadow_log_digest: Option<Digest>,
     /// The cell's frame-tree generation at promotion (`cell.toml` `frame_tree`).
     pub frame_tree: String,
     /// The cell's calibration generation at promotion (`cell.toml` `calibration`).
@@ -178,7 +179,7 @@ fn rollback_tuple(
             .iter()
             .rev()
             .find(|r| r.receipt.gate.name == gate.name())
-            .and_then(|r| r.receipt.inputs.get(key).cloned())
+            .and_then(|r| r.receipt.inputs.get(key).copied())
     };
     let held_out = receipts
         .iter()
@@ -190,9 +191,9 @@ fn rollback_tuple(
         .or_else(|| input(crate::Gate::StaticAnalysis, "policies"));
     RollbackTuple {
         skill: format!("{}@{}", c.skill_name, c.skill_version),
-        implementation_digest: c.module_digest.clone(),
+        implementation_digest: c.module_digest,
         schema_version: PLANNER_SCHEMA_VERSION.to_owned(),
-        policies_unchanged: policies_digest.as_deref() == Some(policies.digest.as_str()),
+        policies_unchanged: policies_digest == Some(policies.digest),
         policies_digest,
         corpus_digest: input(crate::Gate::HeldOutReplay, "corpus"),
         counterexamples_digest: input(crate::Gate::CounterexampleReplay, "corpus"),
@@ -220,7 +221,8 @@ impl Entry {
 pub struct Head {
     /// `seq` of the last entry.
     pub seq: u64,
-    /// sha256 of the last line.
+    /// sha256 of the last line, as written in the file: text, not a parsed [`Digest`], so
+    /// that a tampered head still reads and [`check_chain`] names what is wrong with it.
     pub hash: String,
 }
 
@@ -276,7 +278,7 @@ pub fn read_log(store: &Store) -> Result<Log, PromotionError> {
 /// one before it). Returns the entries, and whether the head lags.
 pub fn check_chain(log: &Log) -> Result<(Vec<Entry>, bool), ChainError> {
     let mut entries = Vec::with_capacity(log.lines.len());
-    let mut prev = GENESIS.to_owned();
+    let mut prev = GENESIS;
     let mut hashes = Vec::with_capacity(log.lines.len());
     for (i, line) in log.lines.iter().enumerate() {
         let n = i + 1;
@@ -305,8 +307,8 @@ pub fn check_chain(log: &Log) -> Result<(Vec<Entry>, bool), ChainError> {
                 e.prev
             )));
         }
-        prev = sha256(line);
-        hashes.push(prev.clone());
+        prev = Digest::of(line);
+        hashes.push(prev);
         entries.push(e);
     }
     let head_bad = |message: String| ChainError { line: 0, message };
@@ -323,10 +325,10 @@ pub fn check_chain(log: &Log) -> Result<(Vec<Entry>, bool), ChainError> {
             }
         }
         (Some(h), n) => {
-            let at = |k: usize| hashes.get(k).map(String::as_str);
-            if n > 0 && h.seq == (n - 1) as u64 && at(n - 1) == Some(h.hash.as_str()) {
+            let at = |k: usize| hashes.get(k).is_some_and(|d: &Digest| *d == h.hash);
+            if n > 0 && h.seq == (n - 1) as u64 && at(n - 1) {
                 false
-            } else if n > 1 && h.seq == (n - 2) as u64 && at(n - 2) == Some(h.hash.as_str()) {
+            } else if n > 1 && h.seq == (n - 2) as u64 && at(n - 2) {
                 true
             } else if (h.seq as usize) >= n {
                 return Err(head_bad(format!(
@@ -394,7 +396,7 @@ pub struct Appended {
     /// The entry.
     pub entry: Entry,
     /// sha256 of its line.
-    pub hash: String,
+    pub hash: Digest,
 }
 
 fn chain_refusal(e: ChainError) -> ReviewError {
@@ -420,17 +422,13 @@ fn append(
         // An interrupted append left the head one entry behind the log. Bring it up to the
         // last line before appending: the head may lag by one entry, never by two (a kill
         // between this append's log and head writes must still leave a verifiable store).
-        write_head(&dir, e.seq, &sha256(last))?;
+        write_head(&dir, e.seq, &Digest::of(last))?;
     }
     entry.seq = entries.len() as u64;
-    entry.prev = log
-        .lines
-        .last()
-        .map(|l| sha256(l))
-        .unwrap_or_else(|| GENESIS.to_owned());
+    entry.prev = log.lines.last().map(|l| Digest::of(l)).unwrap_or(GENESIS);
     let line =
         canonical_json(&entry).map_err(|e| store_err(format!("cannot encode entry: {e}")))?;
-    let hash = sha256(&line);
+    let hash = Digest::of(&line);
     let mut bytes = Vec::new();
     for l in log.lines.iter().chain(std::iter::once(&line)) {
         bytes.extend_from_slice(l);
@@ -442,10 +440,10 @@ fn append(
 }
 
 /// Replaces `registry.head` (atomically) with entry `seq` and its line hash.
-fn write_head(dir: &cap_std::fs::Dir, seq: u64, hash: &str) -> Result<(), PromotionError> {
+fn write_head(dir: &cap_std::fs::Dir, seq: u64, hash: &Digest) -> Result<(), PromotionError> {
     let head = canonical_json(&Head {
         seq,
-        hash: hash.to_owned(),
+        hash: hash.to_string(),
     })
     .map_err(|e| store_err(format!("cannot encode head: {e}")))?;
     write_atomic(dir, HEAD_FILE, &head, 0o644)
@@ -508,8 +506,8 @@ pub fn promote_to(
     let tuple = rollback_tuple(&c, &receipts, policies);
     let approval_ref = ApprovalRef {
         approval_id: a.approval_id.clone(),
-        manifest: env.manifest.clone(),
-        envelope: env.blob.clone(),
+        manifest: env.manifest,
+        envelope: env.blob,
         reviewer: a.reviewer.clone(),
         risk_classes: a.risk_classes.clone(),
         expires_at: a.expires_at.clone(),
@@ -554,18 +552,18 @@ pub fn promote_to(
             action: Action::Promote,
             skill: c.skill_name.clone(),
             version: c.skill_version.clone(),
-            implementation_digest: c.module_digest.clone(),
-            manifest_digest: c.manifest_digest.clone(),
+            implementation_digest: c.module_digest,
+            manifest_digest: c.manifest_digest,
             schema_version: PLANNER_SCHEMA_VERSION.to_owned(),
             approval: approval_ref.clone(),
-            receipts: receipts.iter().map(|r| r.blob.clone()).collect(),
+            receipts: receipts.iter().map(|r| r.blob).collect(),
             attestations: attestations.clone(),
             replaces: s.current.clone(),
             rollback_target: s.current.clone(),
             marked_bad: None,
             at: rfc3339(now),
             actor: actor.to_owned(),
-            prev: String::new(),
+            prev: GENESIS, // filled in by `append`
             evidence: Some(evidence.clone()),
             rollback_tuple: Some(tuple.clone()),
         })
@@ -636,7 +634,7 @@ pub fn rollback(
             .iter()
             .find(|e| e.action == Action::Promote && e.skill == skill && e.version == target)
             .ok_or_else(|| store_err(format!("no promote entry for `{skill}@{target}`")))?;
-        left_manifest = current_entry.map(|e| e.manifest_digest.clone());
+        left_manifest = current_entry.map(|e| e.manifest_digest);
         let mut after = s.clone();
         after.bad.push(current.clone());
         after.history.push(target.clone());
@@ -646,8 +644,8 @@ pub fn rollback(
             action: Action::Rollback,
             skill: skill.to_owned(),
             version: target.clone(),
-            implementation_digest: promoted.implementation_digest.clone(),
-            manifest_digest: promoted.manifest_digest.clone(),
+            implementation_digest: promoted.implementation_digest,
+            manifest_digest: promoted.manifest_digest,
             schema_version: promoted.schema_version.clone(),
             approval: promoted.approval.clone(),
             receipts: promoted.receipts.clone(),
@@ -657,7 +655,7 @@ pub fn rollback(
             marked_bad: Some(current),
             at: rfc3339(now),
             actor: actor.to_owned(),
-            prev: String::new(),
+            prev: GENESIS, // filled in by `append`
             evidence: promoted.evidence.clone(),
             rollback_tuple: promoted.rollback_tuple.clone(),
         })
@@ -713,7 +711,7 @@ pub struct VersionView {
     /// `current`, `superseded` or `bad`.
     pub status: VersionStatus,
     /// `sha256:` of the module.
-    pub implementation_digest: String,
+    pub implementation_digest: Digest,
     /// Interface schema.
     pub schema_version: String,
     /// Who approved.
@@ -766,7 +764,7 @@ pub fn list(store: &Store) -> Result<Vec<SkillView>, ReviewError> {
             versions.push(VersionView {
                 version: v.clone(),
                 status,
-                implementation_digest: e.implementation_digest.clone(),
+                implementation_digest: e.implementation_digest,
                 schema_version: e.schema_version.clone(),
                 reviewer: e.approval.reviewer.clone(),
                 approval_id: e.approval.approval_id.clone(),

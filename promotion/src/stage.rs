@@ -12,6 +12,7 @@
 
 use std::collections::BTreeMap;
 
+use policy::Digest;
 use serde::{Deserialize, Serialize};
 
 use crate::attest::{self, StoredReceipt};
@@ -145,7 +146,7 @@ pub struct StageRecord {
     /// Its denominators and counts (checkpoints, episodes, requests, …).
     pub denominators: BTreeMap<String, u64>,
     /// Digests of the receipt blobs it rests on.
-    pub receipts: Vec<String>,
+    pub receipts: Vec<Digest>,
     /// Why it is not `passed`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub reason: Option<String>,
@@ -197,7 +198,7 @@ pub fn ladder(store: &Store, c: &CandidateEntry) -> Result<Vec<StageRecord>, Pro
                             rec.reason.get_or_insert(format!("no `{g}` receipt"));
                         }
                         Some(r) => {
-                            rec.receipts.push(r.blob.clone());
+                            rec.receipts.push(r.blob);
                             if r.receipt.verdict != Verdict::Pass
                                 && rec.status == StageStatus::Passed
                             {
@@ -257,7 +258,7 @@ pub fn ladder(store: &Store, c: &CandidateEntry) -> Result<Vec<StageRecord>, Pro
                             )),
                         )
                     };
-                    rec.receipts.push(r.blob.clone());
+                    rec.receipts.push(r.blob);
                     let f = facts_of::<ShadowFacts>(r);
                     for (key, n) in [
                         ("requests", f.requests),

@@ -46,10 +46,10 @@ pub struct Store {
 }
 
 /// Signs a receipt (given with its blob digest) and returns the DSSE envelope bytes.
-pub type Signer<'a> = dyn Fn(&Receipt, &str) -> Result<Vec<u8>, PromotionError> + 'a;
+pub type Signer<'a> = dyn Fn(&Receipt, &Digest) -> Result<Vec<u8>, PromotionError> + 'a;
 
 /// An artifact that refers to a manifest: its manifest digest and its index annotations.
-pub type Referrer = (String, HashMap<String, String>);
+pub type Referrer = (Digest, HashMap<String, String>);
 
 /// The exclusive writer lock; released on drop.
 #[derive(Debug)]
@@ -61,9 +61,9 @@ pub struct StoreLock {
 #[derive(Clone, Debug, PartialEq, Eq, Serialize)]
 pub struct CandidateEntry {
     /// `sha256:` of the candidate manifest.
-    pub manifest_digest: String,
+    pub manifest_digest: Digest,
     /// `sha256:` of the module (the implementation digest).
-    pub module_digest: String,
+    pub module_digest: Digest,
     /// Skill name.
     pub skill_name: String,
     /// Skill version.
@@ -80,7 +80,7 @@ pub struct Recorded {
     /// The candidate.
     pub candidate: CandidateEntry,
     /// Manifest digests of the receipts attached, in order.
-    pub receipts: Vec<String>,
+    pub receipts: Vec<Digest>,
     /// True when the same module was already a candidate for this skill version.
     pub existed: bool,
 }
@@ -96,18 +96,17 @@ fn corrupt(message: impl Into<String>) -> PromotionError {
     }
 }
 
-/// `sha256:<hex>` of `bytes`.
-pub fn sha256(bytes: &[u8]) -> String {
-    Digest::of(bytes).to_string()
-}
-
-/// The lowercase hex of a `sha256:` digest, validated (64 hex digits).
-pub fn digest_hex(digest: &str) -> Option<&str> {
-    Digest::hex_of(digest)
+/// The digest an OCI descriptor names, as the one digest type (a descriptor whose digest is
+/// not `sha256:<64 hex>` is a store error).
+pub fn oci_digest(d: &Descriptor) -> Result<Digest, PromotionError> {
+    let text = d.digest().to_string();
+    text.parse()
+        .map_err(|e| corrupt(format!("descriptor digest `{text}`: {e}")))
 }
 
 fn descriptor(media_type: &str, bytes: &[u8]) -> Result<Descriptor, PromotionError> {
-    let digest: OciDigest = sha256(bytes)
+    let digest: OciDigest = Digest::of(bytes)
+        .to_string()
         .parse()
         .map_err(|e| corrupt(format!("digest: {e}")))?;
     Ok(Descriptor::new(
@@ -219,9 +218,8 @@ impl Store {
     /// Stores a blob (idempotent) and returns its descriptor.
     pub fn put_blob(&self, media_type: &str, bytes: &[u8]) -> Result<Descriptor, PromotionError> {
         let d = descriptor(media_type, bytes)?;
-        let digest = d.digest().to_string();
-        let hex = digest_hex(&digest).ok_or_else(|| corrupt("bad digest"))?;
-        let name = format!("{BLOBS}/{hex}");
+        let digest = oci_digest(&d)?;
+        let name = format!("{BLOBS}/{}", digest.hex());
         if self.root.exists(&name) {
             // Immutable: an existing blob must hold exactly these bytes.
             self.read_blob(&digest)?;
@@ -232,14 +230,13 @@ impl Store {
     }
 
     /// Reads a blob and checks its digest (a mismatch is a tampered store).
-    pub fn read_blob(&self, digest: &str) -> Result<Vec<u8>, PromotionError> {
-        let hex = digest_hex(digest).ok_or_else(|| corrupt(format!("bad digest `{digest}`")))?;
+    pub fn read_blob(&self, digest: &Digest) -> Result<Vec<u8>, PromotionError> {
         let mut bytes = Vec::new();
         self.root
-            .open(format!("{BLOBS}/{hex}"))
+            .open(format!("{BLOBS}/{}", digest.hex()))
             .and_then(|mut f| f.read_to_end(&mut bytes))
             .map_err(io(format!("cannot read blob `{digest}`")))?;
-        if sha256(&bytes) != digest {
+        if Digest::of(&bytes) != *digest {
             return Err(corrupt(format!(
                 "blob `{digest}` does not match its digest"
             )));
@@ -294,26 +291,25 @@ impl Store {
             .candidates()?
             .into_iter()
             .rev()
-            .find(|c| c.manifest_digest == digest || c.module_digest == digest))
+            .find(|c| c.manifest_digest == *digest || c.module_digest == *digest))
     }
 
     /// The manifest digests of artifacts whose subject is `manifest_digest`, with their index
     /// annotations, in index order.
-    pub fn referrers(&self, manifest_digest: &str) -> Result<Vec<Referrer>, PromotionError> {
-        Ok(self
-            .index()?
+    pub fn referrers(&self, manifest_digest: &Digest) -> Result<Vec<Referrer>, PromotionError> {
+        self.index()?
             .manifests()
             .iter()
             .filter_map(|d| {
                 let ann = d.annotations().clone().unwrap_or_default();
-                (ann.get(ANN_SUBJECT).map(String::as_str) == Some(manifest_digest))
-                    .then(|| (d.digest().to_string(), ann))
+                let about = ann.get(ANN_SUBJECT).is_some_and(|s| manifest_digest == s);
+                about.then(|| Ok((oci_digest(d)?, ann)))
             })
-            .collect())
+            .collect()
     }
 
     /// The receipts attached to a candidate manifest, in index order.
-    pub fn receipts(&self, manifest_digest: &str) -> Result<Vec<Receipt>, PromotionError> {
+    pub fn receipts(&self, manifest_digest: &Digest) -> Result<Vec<Receipt>, PromotionError> {
         let mut out = Vec::new();
         for (digest, ann) in self.referrers(manifest_digest)? {
             if ann.get(ANN_KIND).map(String::as_str) != Some(KIND_RECEIPT) {
@@ -324,7 +320,7 @@ impl Store {
                 .layers()
                 .first()
                 .ok_or_else(|| corrupt(format!("receipt `{digest}` has no layer")))?;
-            let bytes = self.read_blob(layer.digest().as_ref())?;
+            let bytes = self.read_blob(&oci_digest(layer)?)?;
             let r: Receipt = serde_json::from_slice(&bytes)
                 .map_err(|e| corrupt(format!("receipt `{digest}`: {e}")))?;
             out.push(r);
@@ -333,7 +329,7 @@ impl Store {
     }
 
     /// Reads and parses a manifest blob.
-    pub fn manifest(&self, digest: &str) -> Result<ImageManifest, PromotionError> {
+    pub fn manifest(&self, digest: &Digest) -> Result<ImageManifest, PromotionError> {
         let bytes = self.read_blob(digest)?;
         ImageManifest::from_reader(bytes.as_slice())
             .map_err(|e| corrupt(format!("manifest `{digest}`: {e}")))
@@ -343,7 +339,7 @@ impl Store {
     /// status is bookkeeping in `index.json`).
     pub fn set_status(
         &self,
-        manifest_digest: &str,
+        manifest_digest: &Digest,
         status: CandidateStatus,
     ) -> Result<(), PromotionError> {
         let _lock = self.lock()?;
@@ -351,7 +347,7 @@ impl Store {
         let mut found = false;
         let mut manifests = index.manifests().clone();
         for d in manifests.iter_mut() {
-            if d.digest().to_string() == manifest_digest && is_candidate(d) {
+            if *manifest_digest == d.digest().to_string() && is_candidate(d) {
                 let mut ann = d.annotations().clone().unwrap_or_default();
                 ann.insert(ANN_STATUS.to_owned(), status.as_str().to_owned());
                 d.set_annotations(Some(ann));
@@ -420,7 +416,7 @@ impl Store {
     ) -> Result<Recorded, PromotionError> {
         let _lock = self.lock()?;
         let mut index = self.index()?;
-        let module_digest = sha256(module);
+        let module_digest = Digest::of(module);
         let existing = index
             .manifests()
             .iter()
@@ -437,13 +433,14 @@ impl Store {
             Some(c) => index
                 .manifests()
                 .iter()
-                .find(|d| d.digest().to_string() == c.manifest_digest)
+                .find(|d| c.manifest_digest == d.digest().to_string())
                 .cloned()
                 .ok_or_else(|| corrupt("index changed under the lock"))?,
             None => self.write_candidate_manifest(module, name, version, actor)?,
         };
-        let manifest_digest = candidate_desc.digest().to_string();
+        let manifest_digest = oci_digest(&candidate_desc)?;
         let reference = reference(name, version, &module_digest);
+        let module_digest_text = module_digest.to_string();
         let mut entry = Descriptor::new(
             MediaType::ImageManifest,
             candidate_desc.size(),
@@ -455,7 +452,7 @@ impl Store {
             (ANN_KIND, KIND_CANDIDATE),
             (ANN_SKILL_NAME, name),
             (ANN_SKILL_VERSION, version),
-            (ANN_MODULE_DIGEST, module_digest.as_str()),
+            (ANN_MODULE_DIGEST, module_digest_text.as_str()),
             (ANN_STATUS, status.as_str()),
         ]
         .into_iter()
@@ -465,7 +462,7 @@ impl Store {
         let mut manifests: Vec<Descriptor> = index
             .manifests()
             .iter()
-            .filter(|d| d.digest().to_string() != manifest_digest)
+            .filter(|d| manifest_digest != d.digest().to_string())
             .cloned()
             .collect();
         manifests.push(entry.clone());
@@ -480,10 +477,10 @@ impl Store {
                 (ANN_VERDICT, r.verdict.as_str()),
             ];
             let d = self.write_artifact(&entry, RECEIPT_MEDIA_TYPE, &bytes, &extra, &r.ended_at)?;
-            receipt_digests.push(d.digest().to_string());
+            receipt_digests.push(oci_digest(&d)?);
             manifests.push(d);
             if let Some(sign) = sign {
-                let envelope = sign(r, &sha256(&bytes))?;
+                let envelope = sign(r, &Digest::of(&bytes))?;
                 let a = self.write_artifact(
                     &entry,
                     DSSE_MEDIA_TYPE,
@@ -518,21 +515,21 @@ impl Store {
     /// the index. `kind` becomes the `dev.airlock.kind` annotation.
     pub fn attach(
         &self,
-        manifest_digest: &str,
+        manifest_digest: &Digest,
         kind: &str,
         artifact_type: &str,
         bytes: &[u8],
-    ) -> Result<String, PromotionError> {
+    ) -> Result<Digest, PromotionError> {
         let _lock = self.lock()?;
         let mut index = self.index()?;
         let subject = index
             .manifests()
             .iter()
-            .find(|d| d.digest().to_string() == manifest_digest)
+            .find(|d| *manifest_digest == d.digest().to_string())
             .cloned()
             .ok_or_else(|| corrupt(format!("no manifest `{manifest_digest}` in the index")))?;
         let d = self.write_artifact(&subject, artifact_type, bytes, &[(ANN_KIND, kind)], &now())?;
-        let digest = d.digest().to_string();
+        let digest = oci_digest(&d)?;
         let mut manifests = index.manifests().clone();
         manifests.push(d);
         index.set_manifests(manifests);
@@ -682,7 +679,10 @@ fn is_candidate(d: &Descriptor) -> bool {
 fn candidate_entry(d: &Descriptor) -> Option<Result<CandidateEntry, PromotionError>> {
     let ann = d.annotations().as_ref().filter(|_| is_candidate(d))?;
     let get = |k: &str| ann.get(k).cloned().unwrap_or_default();
-    let manifest_digest = d.digest().to_string();
+    let manifest_digest = match oci_digest(d) {
+        Ok(m) => m,
+        Err(e) => return Some(Err(e)),
+    };
     let raw = get(ANN_STATUS);
     let Ok(status) = raw.parse::<CandidateStatus>() else {
         let e = UnknownStatus(crate::sanitize::line(&raw).into_owned());
@@ -690,9 +690,19 @@ fn candidate_entry(d: &Descriptor) -> Option<Result<CandidateEntry, PromotionErr
             "index.json: candidate `{manifest_digest}`: {e}"
         ))));
     };
+    let raw = get(ANN_MODULE_DIGEST);
+    let module_digest = match raw.parse::<Digest>() {
+        Ok(m) => m,
+        Err(e) => {
+            return Some(Err(corrupt(format!(
+                "index.json: candidate `{manifest_digest}`: module digest `{}`: {e}",
+                crate::sanitize::line(&raw)
+            ))));
+        }
+    };
     Some(Ok(CandidateEntry {
         manifest_digest,
-        module_digest: get(ANN_MODULE_DIGEST),
+        module_digest,
         skill_name: get(ANN_SKILL_NAME),
         skill_version: get(ANN_SKILL_VERSION),
         status,
@@ -702,11 +712,7 @@ fn candidate_entry(d: &Descriptor) -> Option<Result<CandidateEntry, PromotionErr
 
 /// The reference name of a candidate (`oci:STORE:REF`): the skill name with `_` as `-` (OCI
 /// reference names have no `_`), the version and 12 hex digits of the module digest.
-pub fn reference(name: &str, version: &str, module_digest: &str) -> String {
-    let short: String = Digest::hex_of(module_digest)
-        .unwrap_or(module_digest)
-        .chars()
-        .take(12)
-        .collect();
+pub fn reference(name: &str, version: &str, module_digest: &Digest) -> String {
+    let short: String = module_digest.hex().chars().take(12).collect();
     format!("{}-{version}-{short}", name.replace('_', "-"))
 }

@@ -9,6 +9,7 @@
 //! (at approve, promote and verify).
 
 use ed25519_dalek::SigningKey;
+use policy::Digest;
 use serde::{Deserialize, Serialize};
 
 use crate::PromotionError;
@@ -73,9 +74,9 @@ impl Submitter {
     pub fn sign(
         &self,
         skill: &str,
-        module_digest: &str,
+        module_digest: &Digest,
         source_kind: &str,
-        source_digest: &str,
+        source_digest: &Digest,
     ) -> Result<Vec<u8>, PromotionError> {
         let predicate = SubmissionPredicate {
             schema: SUBMISSION_SCHEMA.to_owned(),
@@ -83,7 +84,7 @@ impl Submitter {
             submitter: self.name.clone(),
             submitter_key: self.public_key_hex(),
             source_kind: source_kind.to_owned(),
-            source_digest: source_digest.to_owned(),
+            source_digest: *source_digest,
             submitted_at: crate::clock::now(),
         };
         let value = serde_json::to_value(&predicate)
@@ -110,7 +111,7 @@ pub struct SubmissionPredicate {
     /// `module` (a `.wasm` file) or `crate` (a guest crate built by intake).
     pub source_kind: String,
     /// `sha256:` of the module file, or the source-tree digest of the crate.
-    pub source_digest: String,
+    pub source_digest: Digest,
     /// RFC 3339 UTC.
     pub submitted_at: String,
 }
@@ -142,11 +143,14 @@ pub fn check_submission(
         return Err("not a submission statement".to_owned());
     }
     let skill = format!("{}@{}", c.skill_name, c.skill_version);
-    if statement.subject_digest().as_deref() != Some(c.module_digest.as_str()) || p.skill != skill {
+    if statement.subject_digest() != Some(c.module_digest) || p.skill != skill {
         return Err(format!(
             "is for `{}` `{}`, not `{skill}` `{}`",
             p.skill,
-            statement.subject_digest().unwrap_or_default(),
+            statement
+                .subject_digest()
+                .map(|d| d.to_string())
+                .unwrap_or_default(),
             c.module_digest
         ));
     }
@@ -216,8 +220,8 @@ pub fn attach_submission(
     c: &CandidateEntry,
     submitter: &Submitter,
     source_kind: &str,
-    source_digest: &str,
-) -> Result<String, PromotionError> {
+    source_digest: &Digest,
+) -> Result<Digest, PromotionError> {
     let skill = format!("{}@{}", c.skill_name, c.skill_version);
     let bytes = submitter.sign(&skill, &c.module_digest, source_kind, source_digest)?;
     store.attach(

@@ -18,7 +18,8 @@ use crate::PromotionError;
 use crate::approval::{self, KIND_APPROVAL, ReviewError, parse_time};
 use crate::attest::{self, KIND_ATTESTATION, open_root};
 use crate::registry::{self, Action, Head};
-use crate::store::{Store, sha256};
+use crate::store::{Store, oci_digest};
+use policy::Digest;
 
 /// One problem found.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize)]
@@ -132,7 +133,7 @@ pub fn verify(store: &Store, policies: &policy::Policies) -> Result<VerifyReport
             ));
             continue;
         }
-        let Ok(digest) = policy::Digest::from_hex(&name).map(|d| d.to_string()) else {
+        let Ok(digest) = Digest::from_hex(&name) else {
             acc.bad(
                 "blob",
                 format!("blobs/sha256/{name}"),
@@ -145,11 +146,11 @@ pub fn verify(store: &Store, policies: &policy::Policies) -> Result<VerifyReport
             .and_then(|mut f| f.read_to_end(&mut bytes))
             .map_err(attest::io_err(format!("cannot read blob `{digest}`")))?;
         blobs += 1;
-        let actual = sha256(&bytes);
+        let actual = Digest::of(&bytes);
         if actual != digest {
             acc.bad(
                 "blob",
-                &digest,
+                digest,
                 format!("content hashes to `{actual}`: the blob was changed"),
             );
         }
@@ -158,42 +159,48 @@ pub fn verify(store: &Store, policies: &policy::Policies) -> Result<VerifyReport
     // 2. Index and manifests.
     let index = store.index()?;
     for d in index.manifests() {
-        let digest = d.digest().to_string();
+        let digest = match oci_digest(d) {
+            Ok(digest) => digest,
+            Err(e) => {
+                acc.bad("index", d.digest().to_string(), e.to_string());
+                continue;
+            }
+        };
         let bytes = match store.read_blob(&digest) {
             Ok(b) => b,
             Err(e) => {
-                acc.bad("index", &digest, e.to_string());
+                acc.bad("index", digest, e.to_string());
                 continue;
             }
         };
         if bytes.len() as u64 != d.size() {
             acc.bad(
                 "index",
-                &digest,
+                digest,
                 format!("size {} where the index says {}", bytes.len(), d.size()),
             );
         }
         let m = match store.manifest(&digest) {
             Ok(m) => m,
             Err(e) => {
-                acc.bad("index", &digest, e.to_string());
+                acc.bad("index", digest, e.to_string());
                 continue;
             }
         };
         for r in std::iter::once(m.config()).chain(m.layers().iter()) {
             let rd = r.digest().to_string();
-            match store.read_blob(&rd) {
+            match oci_digest(r).and_then(|rd| store.read_blob(&rd)) {
                 Ok(b) if b.len() as u64 == r.size() => {}
                 Ok(b) => acc.bad(
                     "index",
-                    &digest,
+                    digest,
                     format!(
                         "blob `{rd}` has size {} where the manifest says {}",
                         b.len(),
                         r.size()
                     ),
                 ),
-                Err(e) => acc.bad("index", &digest, format!("references {e}")),
+                Err(e) => acc.bad("index", digest, format!("references {e}")),
             }
         }
     }
@@ -210,19 +217,19 @@ pub fn verify(store: &Store, policies: &policy::Policies) -> Result<VerifyReport
     let (mut receipts, mut attestations, mut approvals, mut submissions) = (0, 0, 0, 0);
     for c in &candidates {
         match crate::submitter::stored_submissions(store, c) {
-            Err(e) => acc.bad("submission", &c.manifest_digest, e.to_string()),
+            Err(e) => acc.bad("submission", c.manifest_digest, e.to_string()),
             Ok(list) => {
                 if list.is_empty() {
                     acc.bad(
                         "submission",
-                        &c.manifest_digest,
+                        c.manifest_digest,
                         "the candidate carries no signed submission",
                     );
                 }
                 for e in list {
                     submissions += 1;
                     if let Err(why) = crate::submitter::check_submission(policies, c, &e.envelope) {
-                        acc.bad("submission", &e.manifest, why);
+                        acc.bad("submission", e.manifest, why);
                     }
                 }
             }
@@ -230,13 +237,13 @@ pub fn verify(store: &Store, policies: &policy::Policies) -> Result<VerifyReport
         match attest::stored_receipts(store, &c.manifest_digest) {
             Ok(r) => receipts += r.len(),
             Err(e) => {
-                acc.bad("receipt", &c.manifest_digest, e.to_string());
+                acc.bad("receipt", c.manifest_digest, e.to_string());
                 continue;
             }
         }
         match attest::stored_envelopes(store, &c.manifest_digest, KIND_ATTESTATION) {
             Ok(e) => attestations += e.len(),
-            Err(e) => acc.bad("attestation", &c.manifest_digest, e.to_string()),
+            Err(e) => acc.bad("attestation", c.manifest_digest, e.to_string()),
         }
         match attest::check_attestations(
             store,
@@ -251,15 +258,15 @@ pub fn verify(store: &Store, policies: &policy::Policies) -> Result<VerifyReport
                     } else {
                         "attestation"
                     };
-                    acc.bad(kind, &c.manifest_digest, p);
+                    acc.bad(kind, c.manifest_digest, p);
                 }
             }
-            Err(e) => acc.bad("attestation", &c.manifest_digest, e.to_string()),
+            Err(e) => acc.bad("attestation", c.manifest_digest, e.to_string()),
         }
         let envelopes = match attest::stored_envelopes(store, &c.manifest_digest, KIND_APPROVAL) {
             Ok(e) => e,
             Err(e) => {
-                acc.bad("approval", &c.manifest_digest, e.to_string());
+                acc.bad("approval", c.manifest_digest, e.to_string());
                 continue;
             }
         };
@@ -272,13 +279,13 @@ pub fn verify(store: &Store, policies: &policy::Policies) -> Result<VerifyReport
                 .ok()
                 .and_then(|s| s.predicate.get("issued_at")?.as_str().and_then(parse_time));
             let Some(at) = issued else {
-                acc.bad("approval", &env.manifest, "no valid `issued_at`");
+                acc.bad("approval", env.manifest, "no valid `issued_at`");
                 continue;
             };
             match approval::check_approval(store, policies, c, &env, at) {
                 Ok(_) => {}
-                Err(ReviewError::Refused(r)) => acc.bad("approval", &env.manifest, r.to_string()),
-                Err(ReviewError::Host(e)) => acc.bad("approval", &env.manifest, e.to_string()),
+                Err(ReviewError::Refused(r)) => acc.bad("approval", env.manifest, r.to_string()),
+                Err(ReviewError::Host(e)) => acc.bad("approval", env.manifest, e.to_string()),
             }
         }
     }
@@ -370,7 +377,7 @@ fn check_entry(
             e.implementation_digest
         ));
     }
-    let stored: Vec<String> = attest::stored_receipts(store, &c.manifest_digest)
+    let stored: Vec<Digest> = attest::stored_receipts(store, &c.manifest_digest)
         .map_err(|x| x.to_string())?
         .into_iter()
         .map(|r| r.blob)
@@ -380,7 +387,7 @@ fn check_entry(
             return Err(format!("receipt `{r}` is not attached to the candidate"));
         }
     }
-    let attested: Vec<String> =
+    let attested: Vec<Digest> =
         attest::stored_envelopes(store, &c.manifest_digest, KIND_ATTESTATION)
             .map_err(|x| x.to_string())?
             .into_iter()

@@ -1,5 +1,6 @@
 //! A corpus directory: episodes and counterexample bundles, linted, digested and sharded.
 
+use policy::Digest;
 use std::collections::BTreeSet;
 use std::fmt;
 use std::io::Read as _;
@@ -183,7 +184,7 @@ pub struct Corpus {
     /// The directory it was read from.
     pub dir: PathBuf,
     /// `sha256:` over every file name and content, in name order (the whole corpus, not a shard).
-    pub digest: String,
+    pub digest: Digest,
     /// Units, ordered by id.
     pub units: Vec<Unit>,
 }
@@ -244,7 +245,7 @@ impl Corpus {
             hasher.update((bytes.len() as u64).to_be_bytes());
             hasher.update(bytes);
         }
-        let digest = policy::Digest::finish(hasher).to_string();
+        let digest = Digest::finish(hasher);
         let mut units = Vec::new();
         for (name, bytes) in &files {
             match parse_unit(name, bytes, policies) {
@@ -755,9 +756,6 @@ pub fn lint_bundle(file: &str, b: &Bundle, policies: &policy::Policies) -> Vec<L
         );
     }
     lint_cases(&mut l, &b.cases);
-    if !b.module_digest.starts_with("sha256:") {
-        l.err("module_digest", "expected `sha256:<hex>`");
-    }
     lint_expectation(&mut l, "expect", &b.expect, policies);
     for (j, alt) in b.alternatives.iter().enumerate() {
         lint_expectation(&mut l, &format!("alternatives[{j}]"), alt, policies);

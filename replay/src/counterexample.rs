@@ -5,6 +5,7 @@
 //! `corpus/counterexamples/` and replay like one-checkpoint episodes: every later candidate must
 //! handle them.
 
+use policy::Digest;
 use serde::{Deserialize, Serialize};
 
 use guest_sdk::{Decision, PlanRequest};
@@ -29,7 +30,7 @@ pub struct Bundle {
     /// Where the checkpoint came from.
     pub source: Source,
     /// The digest of the module that failed it.
-    pub module_digest: String,
+    pub module_digest: Digest,
     /// The exact input the planner saw.
     pub request: PlanRequest,
     /// What the failing module did.
@@ -50,7 +51,7 @@ pub struct Source {
     /// The checkpoint.
     pub checkpoint_id: String,
     /// Digest of the corpus the episode was read from.
-    pub corpus_digest: String,
+    pub corpus_digest: Digest,
 }
 
 /// What the failing module did at the checkpoint.
@@ -78,17 +79,13 @@ pub struct BundleFinding {
 impl Bundle {
     /// A bundle from a failing checkpoint's result and the checkpoint it came from.
     pub fn from_failure(
-        corpus_digest: &str,
+        corpus_digest: Digest,
         unit: &Unit,
         checkpoint: &PreparedCheckpoint,
         result: &CheckpointResult,
-        module_digest: &str,
+        module_digest: Digest,
     ) -> Bundle {
-        let short = policy::Digest::hex_of(module_digest)
-            .unwrap_or(module_digest)
-            .get(..12)
-            .unwrap_or("module")
-            .to_owned();
+        let short = module_digest.hex().get(..12).unwrap_or("module").to_owned();
         let mut cases = unit.cases.clone();
         if !cases.iter().any(|c| c == "counterexample") {
             cases.push("counterexample".to_owned());
@@ -100,9 +97,9 @@ impl Bundle {
             source: Source {
                 episode_id: unit.id.clone(),
                 checkpoint_id: checkpoint.id.clone(),
-                corpus_digest: corpus_digest.to_owned(),
+                corpus_digest,
             },
-            module_digest: module_digest.to_owned(),
+            module_digest,
             request: checkpoint.request.clone(),
             finding: BundleFinding {
                 outcome: result.outcome,

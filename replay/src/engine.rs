@@ -1,6 +1,9 @@
 //! The replay engine: every checkpoint through the planner (runner) then the checker (broker),
 //! twice, judged against its expectations.
 
+use policy::Digest;
+
+use crate::PlannerId;
 use runner::Outcome;
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
@@ -79,8 +82,8 @@ pub enum ReplayError {
 
 /// Runs a planner module on request bytes (the runner in production, fakes in tests).
 pub trait Planner: Sync {
-    /// The module's digest (`sha256:…`).
-    fn module_digest(&self) -> String;
+    /// Who it is: the module's digest (`sha256:…`), or a host planner's `host:` name.
+    fn module_digest(&self) -> PlannerId;
     /// One invocation. `Err` only for a host failure; guest misbehaviour is an outcome.
     fn invoke(&self, request: &[u8]) -> Result<Invocation, String>;
 }
@@ -170,8 +173,8 @@ pub fn replay(
         progress,
     )?;
     let report = Report::from_results(
-        &planner.module_digest(),
-        &corpus.digest,
+        planner.module_digest(),
+        corpus.digest,
         options.shard,
         results,
     );
@@ -199,7 +202,7 @@ pub fn replay_with_baseline(
         options.workers,
         &Silent,
     )?;
-    let report = report.with_baseline(&baseline.module_digest(), base);
+    let report = report.with_baseline(baseline.module_digest(), base);
     assert_no_hardware(&report)?;
     Ok(report)
 }
@@ -420,7 +423,7 @@ pub fn run_checkpoint(
         index,
         file: unit.file.clone(),
         cases: unit.cases.clone(),
-        request_digest: cp.request_digest.clone(),
+        request_digest: cp.request_digest,
         outcome: inv.outcome,
         fuel_used: inv.fuel_used,
         wall_us: inv.wall_us,
@@ -430,7 +433,7 @@ pub fn run_checkpoint(
         codes,
         passing_codes,
         missing_preconditions: missing,
-        output_digest: policy::Digest::of(&inv.stdout).to_string(),
+        output_digest: Digest::of(&inv.stdout),
         deterministic,
         decision_agreed,
         passed: reasons.is_empty(),

@@ -14,7 +14,7 @@ pub fn junit_xml(report: &Report) -> Result<String, quick_junit::SerializeError>
         if suites.last().is_none_or(|s| s.name.as_str() != r.episode) {
             let mut suite = TestSuite::new(r.episode.clone());
             suite.add_property(("file", r.file.as_str()));
-            suite.add_property(("module_digest", report.module_digest.as_str()));
+            suite.add_property(("module_digest", report.module_digest.to_string().as_str()));
             suites.push(suite);
         }
         let status = if r.passed {

@@ -32,6 +32,7 @@ pub mod engine;
 pub mod episode;
 pub mod junit;
 pub mod live;
+pub mod planner_id;
 mod prepared;
 pub mod progress;
 pub mod recovery;
@@ -49,5 +50,6 @@ pub use engine::{
 };
 pub use episode::{Checkpoint, Episode, Event, Expectation, Verdict};
 pub use live::{BrokerChecker, WasmPlanner};
+pub use planner_id::PlannerId;
 pub use report::{MergeError, Report, merge};
 pub use request::build_request;

@@ -1,6 +1,7 @@
 //! The production planner and checker: a wasm module run by [`runner`], checked by [`broker`].
 
 use guest_sdk::{PlanOutput, PlanRequest};
+use policy::Digest;
 
 use crate::engine::{Check, Checker, Finding, Invocation, Planner};
 
@@ -10,7 +11,7 @@ pub struct WasmPlanner {
     runner: runner::Runner,
     module: Result<runner::Prepared, runner::Refusal>,
     wasm: Vec<u8>,
-    digest: String,
+    digest: Digest,
 }
 
 impl WasmPlanner {
@@ -20,7 +21,7 @@ impl WasmPlanner {
         let module = runner.prepare(&wasm);
         WasmPlanner {
             runner: runner.clone(),
-            digest: runner::digest(&wasm),
+            digest: Digest::of(&wasm),
             module,
             wasm,
         }
@@ -60,8 +61,8 @@ impl From<runner::RunReport> for Invocation {
 }
 
 impl Planner for WasmPlanner {
-    fn module_digest(&self) -> String {
-        self.digest.clone()
+    fn module_digest(&self) -> crate::PlannerId {
+        crate::PlannerId::Module(self.digest)
     }
 
     fn invoke(&self, request: &[u8]) -> Result<Invocation, String> {

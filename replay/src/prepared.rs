@@ -4,6 +4,7 @@
 //! A leaf of the crate: the corpus builds these, the counterexample bundles turn into them, the
 //! engine runs them and the report names shards; none of those is needed here.
 
+use policy::Digest;
 use std::fmt;
 
 use guest_sdk::PlanRequest;
@@ -20,7 +21,7 @@ pub struct PreparedCheckpoint {
     /// The request as canonical JSON bytes (what is fed to the planner).
     pub request_bytes: Vec<u8>,
     /// `sha256:` of `request_bytes` (computed once, when the checkpoint is prepared).
-    pub request_digest: String,
+    pub request_digest: Digest,
     /// What the output must satisfy.
     pub expect: Expectation,
     /// Other acceptable behaviours.
@@ -39,7 +40,7 @@ impl PreparedCheckpoint {
         let bytes = request_bytes(&request);
         PreparedCheckpoint {
             id,
-            request_digest: policy::Digest::of(&bytes).to_string(),
+            request_digest: Digest::of(&bytes),
             request_bytes: bytes,
             request,
             expect,
@@ -87,7 +88,7 @@ impl Shard {
     /// Whether the unit with this id belongs to the shard. Assignment depends only on the id
     /// (sha256 of it, modulo `n`), so adding an episode never moves another one.
     pub fn holds(&self, id: &str) -> bool {
-        let h = policy::Digest::of(id.as_bytes());
+        let h = Digest::of(id.as_bytes());
         let mut b = [0u8; 8];
         b.copy_from_slice(h.bytes().get(..8).unwrap_or(&[0; 8]));
         u64::from_be_bytes(b) % u64::from(self.n.max(1)) == u64::from(self.k.saturating_sub(1))

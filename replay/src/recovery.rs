@@ -7,6 +7,9 @@
 //! fixed denominator of all checkpoints ([`Metrics`]) and keeps one recovery trace per episode
 //! ([`Trace`], `airlock.recovery-trace/v1`).
 
+use policy::Digest;
+
+use crate::PlannerId;
 use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
@@ -113,7 +116,7 @@ pub struct TraceEntry {
     /// Position in the episode.
     pub index: usize,
     /// `sha256:` of the request the planner saw.
-    pub request_digest: String,
+    pub request_digest: Digest,
     /// The planner's decision, when its output parsed.
     pub decision: Option<String>,
     /// The state machine's view.
@@ -131,7 +134,7 @@ pub struct Trace {
     /// The episode's file, relative to the corpus directory.
     pub file: String,
     /// The replayed module.
-    pub module_digest: String,
+    pub module_digest: PlannerId,
     /// The machine's version.
     pub machine: String,
     /// Checkpoints in episode order.
@@ -141,14 +144,14 @@ pub struct Trace {
 }
 
 /// One trace per episode of `results` (in result order), for the checkpoints that were judged.
-pub fn traces(module_digest: &str, results: &[CheckpointResult]) -> Vec<Trace> {
+pub fn traces(module_digest: &PlannerId, results: &[CheckpointResult]) -> Vec<Trace> {
     let mut out: Vec<Trace> = Vec::new();
     for r in results {
         let Some(rec) = &r.recovery else { continue };
         let entry = TraceEntry {
             checkpoint: r.checkpoint.clone(),
             index: r.index,
-            request_digest: r.request_digest.clone(),
+            request_digest: r.request_digest,
             decision: r.decision.map(|d| d.as_str().to_owned()),
             recovery: rec.clone(),
         };
@@ -161,7 +164,7 @@ pub fn traces(module_digest: &str, results: &[CheckpointResult]) -> Vec<Trace> {
                 schema: TRACE_SCHEMA.to_owned(),
                 episode: r.episode.clone(),
                 file: r.file.clone(),
-                module_digest: module_digest.to_owned(),
+                module_digest: module_digest.clone(),
                 machine: rec.machine.clone(),
                 illegal: u64::from(rec.is_illegal()),
                 checkpoints: vec![entry],

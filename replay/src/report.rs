@@ -4,6 +4,9 @@
 //! exactly the totals of one unsharded run ([`merge`]). Denominators are fixed: episodes and
 //! checkpoints of the corpus (or shard), whatever the planner did.
 
+use policy::Digest;
+
+use crate::PlannerId;
 use std::collections::{BTreeMap, BTreeSet};
 
 use serde::{Deserialize, Serialize};
@@ -164,7 +167,7 @@ pub struct Comparison {
 #[serde(deny_unknown_fields)]
 pub struct BaselineReport {
     /// Baseline module digest.
-    pub module_digest: String,
+    pub module_digest: PlannerId,
     /// Checkpoints passed.
     pub passed: u64,
     /// Checkpoints failed.
@@ -188,9 +191,9 @@ pub struct Report {
     /// Always `airlock.replay-report/v1`.
     pub schema: String,
     /// The replayed module.
-    pub module_digest: String,
+    pub module_digest: PlannerId,
     /// The corpus (all of it, also for a shard).
-    pub corpus_digest: String,
+    pub corpus_digest: Digest,
     /// The shard this report covers, if any.
     pub shard: Option<Shard>,
     /// Episodes replayed.
@@ -356,8 +359,8 @@ fn failures(results: &[CheckpointResult]) -> Vec<Failure> {
 impl Report {
     /// The report of a set of results (ordered by episode, then checkpoint index).
     pub fn from_results(
-        module_digest: &str,
-        corpus_digest: &str,
+        module_digest: PlannerId,
+        corpus_digest: Digest,
         shard: Option<Shard>,
         mut results: Vec<CheckpointResult>,
     ) -> Report {
@@ -377,10 +380,11 @@ impl Report {
             .map(|r| format!("{}/{}", r.episode, r.checkpoint))
             .collect();
         let passed = results.iter().filter(|r| r.passed).count() as u64;
+        let recovery_traces = crate::recovery::traces(&module_digest, &results);
         Report {
             schema: REPORT_SCHEMA.to_owned(),
-            module_digest: module_digest.to_owned(),
-            corpus_digest: corpus_digest.to_owned(),
+            module_digest,
+            corpus_digest,
             shard,
             episodes: metrics.episodes_passed.of,
             checkpoints: results.len() as u64,
@@ -399,7 +403,7 @@ impl Report {
             metrics,
             baseline: None,
             comparison: None,
-            recovery_traces: crate::recovery::traces(module_digest, &results),
+            recovery_traces,
             results,
         }
     }
@@ -407,10 +411,10 @@ impl Report {
     /// Adds the baseline's results and the side-by-side comparison.
     pub fn with_baseline(
         mut self,
-        baseline_digest: &str,
+        baseline_digest: PlannerId,
         baseline: Vec<CheckpointResult>,
     ) -> Report {
-        let b = Report::from_results(baseline_digest, &self.corpus_digest, self.shard, baseline);
+        let b = Report::from_results(baseline_digest, self.corpus_digest, self.shard, baseline);
         self.comparison = Some(compare(&self, &b));
         self.baseline = Some(BaselineReport {
             module_digest: b.module_digest,
@@ -638,21 +642,25 @@ pub fn merge(reports: &[Report]) -> Result<Report, MergeError> {
             });
         }
         for (field, a, b) in [
-            ("module_digest", &first.module_digest, &r.module_digest),
-            ("corpus_digest", &first.corpus_digest, &r.corpus_digest),
+            (
+                "module_digest",
+                first.module_digest.to_string(),
+                r.module_digest.to_string(),
+            ),
+            (
+                "corpus_digest",
+                first.corpus_digest.to_string(),
+                r.corpus_digest.to_string(),
+            ),
         ] {
             if a != b {
-                return Err(MergeError::Mismatch {
-                    field,
-                    a: a.clone(),
-                    b: b.clone(),
-                });
+                return Err(MergeError::Mismatch { field, a, b });
             }
         }
         let bd = |x: &Report| {
             x.baseline
                 .as_ref()
-                .map(|b| b.module_digest.clone())
+                .map(|b| b.module_digest.to_string())
                 .unwrap_or_default()
         };
         if bd(first) != bd(r) {
@@ -693,19 +701,20 @@ pub fn merge(reports: &[Report]) -> Result<Report, MergeError> {
         });
     }
     let results: Vec<CheckpointResult> = reports.iter().flat_map(|r| r.results.clone()).collect();
-    let merged = Report::from_results(&first.module_digest, &first.corpus_digest, None, results);
-    if first.baseline.is_some() {
-        let digest = first
-            .baseline
-            .as_ref()
-            .map(|b| b.module_digest.clone())
-            .unwrap_or_default();
+    let merged = Report::from_results(
+        first.module_digest.clone(),
+        first.corpus_digest,
+        None,
+        results,
+    );
+    if let Some(baseline) = &first.baseline {
+        let digest = baseline.module_digest.clone();
         let base: Vec<CheckpointResult> = reports
             .iter()
             .filter_map(|r| r.baseline.as_ref())
             .flat_map(|b| b.results.clone())
             .collect();
-        return Ok(merged.with_baseline(&digest, base));
+        return Ok(merged.with_baseline(digest, base));
     }
     Ok(merged)
 }

@@ -3,6 +3,7 @@
 //! A leaf of the crate: the engine makes a [`CheckpointResult`] per checkpoint, and the report,
 //! the recovery totals and the counterexample bundles read them.
 
+use policy::Digest;
 use serde::{Deserialize, Serialize};
 
 use guest_sdk::Decision;
@@ -25,7 +26,7 @@ pub struct CheckpointResult {
     /// The episode's case tags.
     pub cases: Vec<String>,
     /// `sha256:` of the request bytes fed to the planner.
-    pub request_digest: String,
+    pub request_digest: Digest,
     /// Runner outcome (`completed`, `out-of-fuel`, …).
     pub outcome: runner::Outcome,
     /// Fuel used (deterministic).
@@ -45,7 +46,7 @@ pub struct CheckpointResult {
     /// Registry preconditions the calls left out.
     pub missing_preconditions: u32,
     /// `sha256:` of the planner's stdout.
-    pub output_digest: String,
+    pub output_digest: Digest,
     /// The two runs of this checkpoint gave identical output bytes, fuel and outcome (so the
     /// same findings: the checker is a pure function of the request and the bytes).
     pub deterministic: bool,

@@ -10,6 +10,9 @@
 //! `call_id`, `idempotency_key`, `assumptions`, `rationale`) are not compared. Nothing is sent
 //! anywhere: the report's `shadow_hardware_command_count` is always 0, and the caller asserts it.
 
+use policy::Digest;
+
+use crate::PlannerId;
 use std::collections::BTreeMap;
 
 use guest_sdk::{Decision, PlanOutput, PlanRequest, SkillCall};
@@ -198,11 +201,11 @@ pub struct ShadowReport {
     /// Always [`SHADOW_REPORT_SCHEMA`].
     pub schema: String,
     /// `sha256:` of the candidate module.
-    pub candidate_digest: String,
+    pub candidate_digest: PlannerId,
     /// `sha256:` of the reference module.
-    pub reference_digest: String,
+    pub reference_digest: PlannerId,
     /// `sha256:` of the log's bytes.
-    pub log_digest: String,
+    pub log_digest: Digest,
     /// Requests in the log (the denominator of every count below).
     pub requests: u64,
     /// Requests where both behave the same.
@@ -297,7 +300,7 @@ fn run_side(
 /// `Err` only for a host failure (the planner host, not the guest), naming the request.
 pub fn shadow(
     log: &[LogEntry],
-    log_digest: &str,
+    log_digest: Digest,
     candidate: &dyn Planner,
     reference: &dyn Planner,
     checker: &dyn Checker,
@@ -332,7 +335,7 @@ pub fn shadow(
         schema: SHADOW_REPORT_SCHEMA.to_owned(),
         candidate_digest: candidate.module_digest(),
         reference_digest: reference.module_digest(),
-        log_digest: log_digest.to_owned(),
+        log_digest,
         requests: results.len() as u64,
         same: count(&|r| r.difference.is_none()),
         outcome_differences: count(&kind("outcome")),
@@ -598,8 +601,8 @@ mod tests {
     struct Fixed(PlanOutput);
 
     impl Planner for Fixed {
-        fn module_digest(&self) -> String {
-            format!("sha256:{}", self.0.plan_id)
+        fn module_digest(&self) -> PlannerId {
+            Digest::of(self.0.plan_id.as_bytes()).into()
         }
         fn invoke(&self, _request: &[u8]) -> Result<Invocation, String> {
             Ok(Invocation {
@@ -667,7 +670,7 @@ mod tests {
         let log = entries([("cell".to_owned(), example)]);
         let r = shadow(
             &log,
-            "sha256:log",
+            Digest::of(b"log"),
             &Fixed(candidate),
             &Fixed(reference),
             &Refusing(refuse),

@@ -2,6 +2,7 @@
 
 use std::collections::{BTreeMap, BTreeSet};
 
+use policy::Digest;
 use promotion::Gate;
 use promotion::approval::{self, Approval, ReviewError};
 use promotion::attest::{self, KIND_ATTESTATION};
@@ -12,6 +13,7 @@ use promotion::facts::{
 use promotion::registry::{self, PLANNER_SCHEMA_VERSION};
 use promotion::store::CandidateEntry;
 use promotion::{Store, Verdict};
+use replay::PlannerId;
 use replay::report::{CheckpointResult, Metrics, Report};
 use serde_json::Value;
 use time::OffsetDateTime;
@@ -63,7 +65,7 @@ pub fn build(
     // parse) is not measured, whatever the receipt says.
     for (g, r) in gates.iter_mut().zip(&receipts) {
         if REPORT_GATES.contains(&g.gate.as_str())
-            && let Err(why) = read_report(store, replay_facts(&r.receipt).report_digest.as_deref())
+            && let Err(why) = read_report(store, replay_facts(&r.receipt).report_digest.as_ref())
         {
             g.verdict = g.verdict.worst(Verdict::NotMeasured);
             g.summary = format!("{}; report not measured: {why}", g.summary);
@@ -155,7 +157,7 @@ fn gate_view(r: &attest::StoredReceipt, signed: bool) -> GateView {
             .map(|f| format!("{} {}: {}", f.verdict.as_str(), f.code, f.message))
             .collect(),
         signed,
-        receipt: Some(r.blob.clone()),
+        receipt: Some(r.blob),
     }
 }
 
@@ -170,17 +172,17 @@ fn signed_blobs(
     store: &Store,
     c: &CandidateEntry,
     pipeline: Option<&ed25519_dalek::VerifyingKey>,
-) -> Result<BTreeSet<String>, CardError> {
+) -> Result<BTreeSet<Digest>, CardError> {
     let mut out = BTreeSet::new();
     let Some(key) = pipeline else {
         return Ok(out);
     };
     for e in attest::stored_envelopes(store, &c.manifest_digest, KIND_ATTESTATION)? {
         if let Ok(s) = e.envelope.verified_statement(key)
-            && s.subject_digest().as_deref() == Some(c.module_digest.as_str())
-            && let Some(d) = s.receipt_digest()
+            && s.subject_digest() == Some(c.module_digest)
+            && let Some(Ok(d)) = s.receipt_digest().map(str::parse::<Digest>)
         {
-            out.insert(d.to_owned());
+            out.insert(d);
         }
     }
     Ok(out)
@@ -230,8 +232,8 @@ fn identity(
     };
     Ok(Identity {
         skill: format!("{}@{}", c.skill_name, c.skill_version),
-        module_digest: c.module_digest.clone(),
-        manifest_digest: c.manifest_digest.clone(),
+        module_digest: c.module_digest,
+        manifest_digest: c.manifest_digest,
         reference: c.reference.clone(),
         status: c.status.to_string(),
         schema_version: PLANNER_SCHEMA_VERSION.to_owned(),
@@ -386,8 +388,8 @@ fn shorten(s: &str, n: usize) -> String {
 
 /// One side of the comparison: a module's results on a corpus.
 struct Side {
-    module_digest: String,
-    corpus_digest: String,
+    module_digest: PlannerId,
+    corpus_digest: Digest,
     passed: u64,
     metrics: Metrics,
     results: Vec<CheckpointResult>,
@@ -397,7 +399,7 @@ impl Side {
     fn of(r: &Report) -> Side {
         Side {
             module_digest: r.module_digest.clone(),
-            corpus_digest: r.corpus_digest.clone(),
+            corpus_digest: r.corpus_digest,
             passed: r.passed,
             metrics: r.metrics.clone(),
             results: r.results.clone(),
@@ -408,7 +410,7 @@ impl Side {
     fn baseline_of(r: &Report) -> Option<Side> {
         r.baseline.as_ref().map(|b| Side {
             module_digest: b.module_digest.clone(),
-            corpus_digest: r.corpus_digest.clone(),
+            corpus_digest: r.corpus_digest,
             passed: b.passed,
             metrics: b.metrics.clone(),
             results: b.results.clone(),
@@ -417,7 +419,7 @@ impl Side {
 }
 
 /// Reads a replay report blob; `Err` is the one-line reason it is not measured.
-fn read_report(store: &Store, digest: Option<&str>) -> Result<Report, String> {
+fn read_report(store: &Store, digest: Option<&Digest>) -> Result<Report, String> {
     let d = digest.ok_or_else(|| "the receipt names no report".to_owned())?;
     let bytes = store
         .read_blob(d)
@@ -448,7 +450,7 @@ fn unmeasured(role: &str, note: impl Into<String>) -> Col {
 fn measured(
     role: &str,
     skill: Option<String>,
-    report: Option<&str>,
+    report: Option<&Digest>,
     side: Side,
     note: &str,
 ) -> Col {
@@ -457,8 +459,8 @@ fn measured(
             role: role.to_owned(),
             skill,
             module_digest: Some(side.module_digest.clone()),
-            report_digest: report.map(str::to_owned),
-            corpus_digest: Some(side.corpus_digest.clone()),
+            report_digest: report.copied(),
+            corpus_digest: Some(side.corpus_digest),
             measured: true,
             note: note.to_owned(),
         },
@@ -480,13 +482,13 @@ fn comparison(
         Some(r) if r.verdict == Verdict::NotMeasured && held_report.is_none() => {
             Err("held-out replay was not measured".to_owned())
         }
-        Some(_) => read_report(store, held_report.as_deref()),
+        Some(_) => read_report(store, held_report.as_ref()),
     };
     match &candidate_report {
         Ok(rep) => cols.push(measured(
             "candidate",
             Some(skill.clone()),
-            held_report.as_deref(),
+            held_report.as_ref(),
             Side::of(rep),
             "held-out replay",
         )),
@@ -499,17 +501,17 @@ fn comparison(
         let reference = references.iter().find(|r| r.role.as_str() == role);
         let col = match reference {
             Some(r) => {
-                let module = r.module_digest.as_deref();
-                let rd = r.report_digest.as_deref();
+                let module = r.module_digest.as_ref();
+                let rd = r.report_digest.as_ref();
                 let ref_skill = Some(r.skill.clone());
                 match read_report(store, rd) {
                     Ok(rep) => {
                         // The reference's own report, or a candidate report with it as baseline.
-                        let side = if module.is_none_or(|m| m == rep.module_digest) {
+                        let side = if module.is_none_or(|m| rep.module_digest == *m) {
                             Some(Side::of(&rep))
                         } else {
                             Side::baseline_of(&rep)
-                                .filter(|b| Some(b.module_digest.as_str()) == module)
+                                .filter(|b| module.is_some_and(|m| b.module_digest == *m))
                         };
                         match side {
                             Some(s) => {
@@ -519,8 +521,8 @@ fn comparison(
                                 role,
                                 format!(
                                     "not measured: report `{}` is not of `{}`",
-                                    rd.unwrap_or_default(),
-                                    module.unwrap_or_default()
+                                    rd.map(Digest::to_string).unwrap_or_default(),
+                                    module.map(Digest::to_string).unwrap_or_default()
                                 ),
                             ),
                         }
@@ -528,7 +530,7 @@ fn comparison(
                     Err(why) => {
                         let mut col = unmeasured(role, format!("not measured: {why}"));
                         col.column.skill = ref_skill;
-                        col.column.module_digest = module.map(str::to_owned);
+                        col.column.module_digest = module.map(|m| PlannerId::Module(*m));
                         col
                     }
                 }
@@ -538,7 +540,7 @@ fn comparison(
                     Some(s) => measured(
                         role,
                         None,
-                        held_report.as_deref(),
+                        held_report.as_ref(),
                         s,
                         "the held-out report's baseline",
                     ),
@@ -556,7 +558,7 @@ fn comparison(
     let candidate_corpus = cols
         .first()
         .and_then(|c| c.side.as_ref())
-        .map(|s| s.corpus_digest.clone());
+        .map(|s| s.corpus_digest);
     let same_corpus = match &candidate_corpus {
         Some(cd) => cols
             .iter()
@@ -720,7 +722,7 @@ fn promoted_from_registry(
         .rev()
         .find(|r| r.receipt.gate.name == Gate::HeldOutReplay.name());
     let rd = held_out.and_then(|r| replay_facts(&r.receipt).report_digest);
-    let rd = rd.as_deref();
+    let rd = rd.as_ref();
     let mut col = match read_report(store, rd) {
         Ok(rep) => {
             if candidate.is_some_and(|c| c.corpus_digest != rep.corpus_digest) {
@@ -741,7 +743,7 @@ fn promoted_from_registry(
         Err(why) => unmeasured("promoted", format!("not measured: `{skill}`: {why}")),
     };
     col.column.skill = Some(skill);
-    col.column.module_digest = Some(current.implementation_digest.clone());
+    col.column.module_digest = Some(current.implementation_digest.into());
     Ok(col)
 }
 
@@ -912,7 +914,7 @@ fn counterexamples(
         None => Verdict::NotMeasured,
         Some(r) => {
             let f = replay_facts(r);
-            match read_report(store, f.report_digest.as_deref()) {
+            match read_report(store, f.report_digest.as_ref()) {
                 Ok(rep) => {
                     replay_checkpoints = Some(rep.checkpoints);
                     for f in &rep.failures {
@@ -1005,7 +1007,7 @@ fn approvals(
             Err(ReviewError::Host(h)) => return Err(h.into()),
         };
         out.push(ApprovalView {
-            manifest: e.manifest.clone(),
+            manifest: e.manifest,
             approval_id: claimed.as_ref().map(|a| a.approval_id.clone()),
             reviewer: claimed.as_ref().map(|a| a.reviewer.clone()),
             risk_classes: claimed
@@ -1081,7 +1083,7 @@ fn rollback(store: &Store, c: &CandidateEntry) -> Result<Rollback, CardError> {
     Ok(match target {
         Some(v) => Rollback {
             target: Some(format!("{}@{}", view.skill, v.version)),
-            implementation_digest: Some(v.implementation_digest.clone()),
+            implementation_digest: Some(v.implementation_digest),
             schema_version: Some(v.schema_version.clone()),
             explanation: format!(
                 "{why} {}@{} ({})",
@@ -1102,10 +1104,10 @@ mod recovery_tests {
     fn result(state: &str, event: &str, legal: bool) -> CheckpointResult {
         let mut r: CheckpointResult = serde_json::from_value(serde_json::json!({
             "episode": "ho-001", "checkpoint": format!("cp-{state}-{event}"), "index": 0,
-            "file": "ho-001.json", "cases": [], "request_digest": "sha256:00",
+            "file": "ho-001.json", "cases": [], "request_digest": Digest::of(b"request"),
             "outcome": "completed", "fuel_used": 1, "wall_us": 1, "decision": "stop",
             "calls": [], "verdict": "pass", "codes": [], "passing_codes": [],
-            "missing_preconditions": 0, "output_digest": "sha256:00", "deterministic": true,
+            "missing_preconditions": 0, "output_digest": Digest::of(b"output"), "deterministic": true,
             "decision_agreed": true, "passed": legal, "reasons": [],
         }))
         .unwrap();
@@ -1132,7 +1134,7 @@ mod recovery_tests {
     }
 
     fn side(results: Vec<CheckpointResult>) -> Side {
-        let r = Report::from_results("sha256:aa", "sha256:bb", None, results);
+        let r = Report::from_results(Digest::of(b"aa").into(), Digest::of(b"bb"), None, results);
         Side::of(&r)
     }
 

@@ -119,8 +119,8 @@ fn identity(h: &mut String, id: &Identity) {
         );
     };
     row(h, "skill@version", &id.skill);
-    row(h, "module digest", &id.module_digest);
-    row(h, "manifest digest", &id.manifest_digest);
+    row(h, "module digest", &id.module_digest.to_string());
+    row(h, "manifest digest", &id.manifest_digest.to_string());
     row(h, "reference", &id.reference);
     row(h, "status", &id.status);
     row(h, "interface schema", &id.schema_version);
@@ -204,9 +204,9 @@ fn comparison(h: &mut String, cmp: &Comparison) {
             escape(&c.role),
             escape(&c.role),
             escape(c.skill.as_deref().unwrap_or("-")),
-            escape(c.module_digest.as_deref().unwrap_or("-")),
-            escape(c.report_digest.as_deref().unwrap_or("-")),
-            escape(c.corpus_digest.as_deref().unwrap_or("-")),
+            escape(&or_dash(c.module_digest.as_ref())),
+            escape(&or_dash(c.report_digest.as_ref())),
+            escape(&or_dash(c.corpus_digest.as_ref())),
             if c.measured { "" } else { "not_measured" },
             escape(&c.note)
         );
@@ -481,13 +481,15 @@ fn rollback(h: &mut String, rb: &Rollback) {
         escape(&rb.explanation)
     );
     if let Some(t) = &rb.restores {
-        let opt = |d: &Option<String>| d.clone().unwrap_or_else(|| "not recorded".to_owned());
+        let opt = |d: &Option<policy::Digest>| {
+            d.map_or_else(|| "not recorded".to_owned(), |d| d.to_string())
+        };
         let g = &t.evidence_generations;
         let _ = writeln!(
             h,
             "<table id=\"rollback-tuple\"><tr><td>skill</td><td class=\"mono\">{}</td></tr><tr><td>implementation</td><td class=\"mono\">{}</td></tr><tr><td>schema</td><td class=\"mono\">{}</td></tr><tr><td>policies</td><td class=\"mono\">{}</td></tr><tr><td>held-out corpus</td><td class=\"mono\">{}</td></tr><tr><td>counterexamples</td><td class=\"mono\">{}</td></tr><tr><td>shadow log</td><td class=\"mono\">{}</td></tr><tr><td>frame tree · calibration at promotion</td><td class=\"mono\">{} · {}</td></tr><tr><td>evidence generations</td><td class=\"mono\">{} · {} · {}</td></tr></table>",
             escape(&t.skill),
-            escape(&t.implementation_digest),
+            escape(&t.implementation_digest.to_string()),
             escape(&t.schema_version),
             escape(&opt(&t.policies_digest)),
             escape(&opt(&t.corpus_digest)),
@@ -500,6 +502,11 @@ fn rollback(h: &mut String, rb: &Rollback) {
             escape(&g.evaluators.join(", "))
         );
     }
+}
+
+/// A value's text, or `-` when there is none (a column not measured).
+fn or_dash(v: Option<&impl std::fmt::Display>) -> String {
+    v.map_or_else(|| "-".to_owned(), ToString::to_string)
 }
 
 #[cfg(test)]

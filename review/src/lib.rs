@@ -37,6 +37,7 @@ mod text;
 
 pub use card::build;
 
+use policy::Digest;
 use promotion::Gate;
 use serde::Serialize;
 
@@ -137,9 +138,9 @@ pub struct Identity {
     /// `name@version`.
     pub skill: String,
     /// `sha256:` of the module (the implementation digest).
-    pub module_digest: String,
+    pub module_digest: Digest,
     /// `sha256:` of the candidate manifest.
-    pub manifest_digest: String,
+    pub manifest_digest: Digest,
     /// The OCI reference name.
     pub reference: String,
     /// Status annotation in the store (`awaiting-review`, `rejected`, `promoted` …).
@@ -176,7 +177,7 @@ pub struct GateView {
     /// True when a receipt exists and a valid pipeline signature covers it.
     pub signed: bool,
     /// Digest of the receipt blob (`null` when there is none).
-    pub receipt: Option<String>,
+    pub receipt: Option<Digest>,
 }
 
 /// One column of the comparison.
@@ -187,11 +188,11 @@ pub struct Column {
     /// `skill@version` or module name, when known.
     pub skill: Option<String>,
     /// Module digest, when known.
-    pub module_digest: Option<String>,
+    pub module_digest: Option<replay::PlannerId>,
     /// Digest of the replay report blob, when there is one.
-    pub report_digest: Option<String>,
+    pub report_digest: Option<Digest>,
     /// Corpus digest of the report.
-    pub corpus_digest: Option<String>,
+    pub corpus_digest: Option<Digest>,
     /// True when a report was read.
     pub measured: bool,
     /// Why not, or where the data came from.
@@ -298,7 +299,7 @@ pub struct Counterexamples {
 #[derive(Clone, Debug, Serialize)]
 pub struct ApprovalView {
     /// Manifest digest of the approval artifact.
-    pub manifest: String,
+    pub manifest: Digest,
     /// Approval id, when the envelope parsed.
     pub approval_id: Option<String>,
     /// Reviewer.
@@ -319,7 +320,7 @@ pub struct Rollback {
     /// `skill@version` that `airlock rollback SKILL` would make current, if any.
     pub target: Option<String>,
     /// Its implementation digest.
-    pub implementation_digest: Option<String>,
+    pub implementation_digest: Option<Digest>,
     /// Its interface schema.
     pub schema_version: Option<String>,
     /// The sentence shown (`none: first version` when there is nothing to roll back to).

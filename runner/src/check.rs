@@ -61,7 +61,7 @@ impl crate::Runner {
     ) -> Option<crate::RunReport> {
         let r = refusal_of(analysis)?;
         let mut report = self.refused(&[], request, &r);
-        report.module_digest = analysis.facts.module_digest.clone();
+        report.module_digest = analysis.facts.module_digest.to_string();
         Some(report)
     }
 }

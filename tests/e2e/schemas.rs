@@ -527,8 +527,8 @@ fn refuses_unknown_fields<T: serde::de::DeserializeOwned>(doc: &Value, file: &st
     );
 }
 
-const D1: &str = "sha256:1111111111111111111111111111111111111111111111111111111111111111";
-const D2: &str = "sha256:2222222222222222222222222222222222222222222222222222222222222222";
+const D1: policy::Digest = policy::Digest::from_bytes([0x11; 32]);
+const D2: policy::Digest = policy::Digest::from_bytes([0x22; 32]);
 
 fn receipt(gate: promotion::Gate) -> promotion::Receipt {
     let mut run = promotion::receipt::GateRun::start(gate.name(), "1");
@@ -541,7 +541,7 @@ fn receipt(gate: promotion::Gate) -> promotion::Receipt {
     run.finish(
         &promotion::ReceiptSubject {
             skill: "tabletop-planner@1.0.0".to_owned(),
-            digest: Some(D1.to_owned()),
+            digest: Some(D1),
         },
         "agent-7",
     )
@@ -575,7 +575,7 @@ fn receipts_statements_and_envelopes_have_the_schemas_fields() {
             "predicate-verification-summary.schema.json",
         ),
     ] {
-        let st = promotion::attest::receipt_statement(&receipt(gate), D2).expect("statement");
+        let st = promotion::attest::receipt_statement(&receipt(gate), &D2).expect("statement");
         let doc = serde_json::to_value(&st).expect("statement");
         same_fields(&doc, "in-toto-statement.schema.json", "");
         same_fields(
@@ -618,8 +618,8 @@ fn approvals_submissions_and_registry_lines_have_the_schemas_fields() {
     let approval = promotion::approval::Approval {
         schema: promotion::approval::APPROVAL_SCHEMA.to_owned(),
         approval_id: "approval-0123456789abcdef".to_owned(),
-        candidate: D1.to_owned(),
-        implementation_digest: D2.to_owned(),
+        candidate: D1,
+        implementation_digest: D2,
         skill: "tabletop-planner@1.1.0".to_owned(),
         risk_classes: vec!["contact_bounded".to_owned()],
         reviewer: "reviewer".to_owned(),
@@ -639,7 +639,7 @@ fn approvals_submissions_and_registry_lines_have_the_schemas_fields() {
         submitter: "agent-7".to_owned(),
         submitter_key: "00".repeat(32),
         source_kind: "module".to_owned(),
-        source_digest: D1.to_owned(),
+        source_digest: D1,
         submitted_at: "2026-07-16T10:00:00Z".to_owned(),
     };
     let doc = serde_json::to_value(&submission).expect("submission");
@@ -655,43 +655,43 @@ fn approvals_submissions_and_registry_lines_have_the_schemas_fields() {
         action: promotion::registry::Action::Promote,
         skill: "tabletop-planner".to_owned(),
         version: "1.1.0".to_owned(),
-        implementation_digest: D1.to_owned(),
-        manifest_digest: D2.to_owned(),
+        implementation_digest: D1,
+        manifest_digest: D2,
         schema_version: promotion::registry::PLANNER_SCHEMA_VERSION.to_owned(),
         approval: promotion::registry::ApprovalRef {
             approval_id: "approval-0123456789abcdef".to_owned(),
-            manifest: D1.to_owned(),
-            envelope: D2.to_owned(),
+            manifest: D1,
+            envelope: D2,
             reviewer: "reviewer".to_owned(),
             risk_classes: vec![],
             expires_at: "2026-07-16T12:00:00Z".to_owned(),
         },
-        receipts: vec![D1.to_owned()],
-        attestations: vec![D2.to_owned()],
+        receipts: vec![D1],
+        attestations: vec![D2],
         replaces: None,
         rollback_target: None,
         marked_bad: None,
         at: "2026-07-16T10:00:00Z".to_owned(),
         actor: "promoter".to_owned(),
-        prev: promotion::registry::GENESIS.to_owned(),
+        prev: promotion::registry::GENESIS,
         evidence: Some(promotion::stage::Evidence {
             stage: promotion::stage::Stage::Shadow,
             stages: vec![promotion::stage::StageRecord {
                 stage: promotion::stage::Stage::Simulation,
                 status: promotion::stage::StageStatus::NotMeasured,
                 denominators: [("requests".to_owned(), 64)].into_iter().collect(),
-                receipts: vec![D1.to_owned()],
+                receipts: vec![D1],
                 reason: Some("this airlock does not measure this stage".to_owned()),
             }],
         }),
         rollback_tuple: Some(promotion::registry::RollbackTuple {
             skill: "tabletop-planner@1.1.0".to_owned(),
-            implementation_digest: D1.to_owned(),
+            implementation_digest: D1,
             schema_version: promotion::registry::PLANNER_SCHEMA_VERSION.to_owned(),
-            policies_digest: Some(D2.to_owned()),
-            corpus_digest: Some(D2.to_owned()),
-            counterexamples_digest: Some(D2.to_owned()),
-            shadow_log_digest: Some(D1.to_owned()),
+            policies_digest: Some(D2),
+            corpus_digest: Some(D2),
+            counterexamples_digest: Some(D2),
+            shadow_log_digest: Some(D1),
             frame_tree: "cell-tf@11".to_owned(),
             calibration: "wrist-cam@8".to_owned(),
             policies_unchanged: true,
@@ -733,7 +733,7 @@ fn approvals_submissions_and_registry_lines_have_the_schemas_fields() {
 
     let head = promotion::registry::Head {
         seq: 0,
-        hash: D1.to_owned(),
+        hash: D1.to_string(),
     };
     let doc = serde_json::to_value(&head).expect("head");
     same_fields(&doc, "registry-head.schema.json", "");
@@ -747,7 +747,7 @@ fn checkpoint_result(episode: &str, passed: bool) -> replay::report::CheckpointR
         index: 0,
         file: format!("{episode}.json"),
         cases: vec!["occluded-target".to_owned()],
-        request_digest: D1.to_owned(),
+        request_digest: D1,
         outcome: runner::Outcome::Completed,
         fuel_used: 100,
         wall_us: 10,
@@ -757,7 +757,7 @@ fn checkpoint_result(episode: &str, passed: bool) -> replay::report::CheckpointR
         codes: vec![],
         passing_codes: vec![],
         missing_preconditions: 0,
-        output_digest: D2.to_owned(),
+        output_digest: D2,
         deterministic: true,
         decision_agreed: passed,
         passed,
@@ -791,7 +791,7 @@ fn checkpoint_result(episode: &str, passed: bool) -> replay::report::CheckpointR
 #[test]
 fn replay_reports_and_bundles_have_the_schemas_fields() {
     let report = replay::report::Report::from_results(
-        D1,
+        D1.into(),
         D2,
         Some(replay::Shard { k: 1, n: 2 }),
         vec![
@@ -800,7 +800,7 @@ fn replay_reports_and_bundles_have_the_schemas_fields() {
         ],
     )
     .with_baseline(
-        D2,
+        D2.into(),
         vec![
             checkpoint_result("ep-1", true),
             checkpoint_result("ep-2", true),
@@ -854,9 +854,9 @@ fn replay_reports_and_bundles_have_the_schemas_fields() {
         source: replay::counterexample::Source {
             episode_id: "ep-1".to_owned(),
             checkpoint_id: "cp-1".to_owned(),
-            corpus_digest: D2.to_owned(),
+            corpus_digest: D2,
         },
-        module_digest: D1.to_owned(),
+        module_digest: D1,
         request,
         finding: replay::counterexample::BundleFinding {
             outcome: runner::Outcome::Completed,
@@ -909,9 +909,9 @@ fn shadow_reports_and_request_logs_have_the_schemas_fields() {
     };
     let report = replay::shadow::ShadowReport {
         schema: replay::shadow::SHADOW_REPORT_SCHEMA.to_owned(),
-        candidate_digest: D1.to_owned(),
-        reference_digest: D2.to_owned(),
-        log_digest: D2.to_owned(),
+        candidate_digest: D1.into(),
+        reference_digest: D2.into(),
+        log_digest: D2,
         requests: 1,
         same: 0,
         outcome_differences: 0,
@@ -943,7 +943,7 @@ fn shadow_reports_and_request_logs_have_the_schemas_fields() {
 fn verify_and_registry_outputs_have_the_schemas_fields() {
     let problem = promotion::verify::Problem {
         kind: "blob",
-        name: D1.to_owned(),
+        name: D1.to_string(),
         message: "does not match its digest".to_owned(),
     };
     let report = promotion::verify::VerifyReport {
@@ -958,7 +958,7 @@ fn verify_and_registry_outputs_have_the_schemas_fields() {
         entries: 0,
         head: Some(promotion::registry::Head {
             seq: 0,
-            hash: D2.to_owned(),
+            hash: D2.to_string(),
         }),
         notes: vec![],
         problems: vec![problem.clone()],
@@ -980,7 +980,7 @@ fn verify_and_registry_outputs_have_the_schemas_fields() {
         versions: vec![promotion::registry::VersionView {
             version: "1.1.0".to_owned(),
             status: promotion::registry::VersionStatus::Current,
-            implementation_digest: D1.to_owned(),
+            implementation_digest: D1,
             schema_version: promotion::registry::PLANNER_SCHEMA_VERSION.to_owned(),
             reviewer: "reviewer".to_owned(),
             approval_id: "approval-0123456789abcdef".to_owned(),

@@ -290,7 +290,7 @@ fn path_traversal_in_every_name_is_refused() {
 
 fn before_digest(env: &Env) -> String {
     let store = promotion::Store::open(&env.store).unwrap();
-    store.candidates().unwrap()[0].module_digest.clone()
+    store.candidates().unwrap()[0].module_digest.to_string()
 }
 
 #[cfg(unix)]

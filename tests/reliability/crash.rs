@@ -540,7 +540,7 @@ fn two_processes_submit_and_promote_at_once() {
         assert_eq!(e["seq"], i as u64 + 1);
         assert_eq!(
             e["prev"].as_str().unwrap(),
-            promotion::store::sha256(w[0].as_bytes())
+            policy::Digest::of(w[0].as_bytes()).to_string()
         );
     }
     eprintln!(

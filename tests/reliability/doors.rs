@@ -460,7 +460,7 @@ fn verify_checks_the_layout_marker_and_every_submission_signature() {
         .unwrap();
     let (report, _) = env.verify_bad("forged submission");
     assert_eq!(report["first_bad"]["kind"], "submission", "{report}");
-    assert_eq!(report["first_bad"]["name"], m.as_str(), "{report}");
+    assert_eq!(report["first_bad"]["name"], m.to_string(), "{report}");
     assert!(
         report["first_bad"]["message"]
             .as_str()

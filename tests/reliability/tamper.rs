@@ -400,6 +400,7 @@ fn forged_approvals_in_the_store_are_named_by_verify() {
                 bytes,
             )
             .unwrap()
+            .to_string()
     };
     let fresh = || {
         let e = Env::new();
@@ -447,13 +448,13 @@ fn forged_approvals_in_the_store_are_named_by_verify() {
     let c = store.find_candidate(&od).unwrap().unwrap();
     let mut ap: promotion::approval::Approval =
         serde_json::from_value(approved["approval"].clone()).unwrap();
-    ap.candidate = c.manifest_digest.clone();
-    ap.implementation_digest = od.clone();
+    ap.candidate = c.manifest_digest;
+    ap.implementation_digest = od.parse().unwrap();
     ap.skill = "planner@3.0.0".to_owned();
     ap.submitter = "agent-7".to_owned();
     let st = attest::Statement::about(
         "planner@3.0.0",
-        &od,
+        &od.parse().unwrap(),
         promotion::approval::APPROVAL_PREDICATE,
         serde_json::to_value(&ap).unwrap(),
     )

@@ -63,9 +63,9 @@ pub fn run(g: &Global, a: &CounterexampleArgs) -> anyhow::Result<Verdict> {
     let runner = runner::Runner::new(&policies.runner)
         .context("cannot start the sandbox")?
         .with_envelope(&policies.envelope);
+    let digest = policy::Digest::of(&wasm);
     let planner = WasmPlanner::new(&runner, wasm);
     let checker = BrokerChecker::new(&policies);
-    let digest = replay::Planner::module_digest(&planner);
     let mut saved = Vec::new();
     let mut passing = Vec::new();
     for (index, cp) in unit.checkpoints.iter().enumerate() {
@@ -84,7 +84,7 @@ pub fn run(g: &Global, a: &CounterexampleArgs) -> anyhow::Result<Verdict> {
             passing.push(cp.id.clone());
             continue;
         }
-        let bundle = Bundle::from_failure(&corpus.digest, unit, cp, &result, &digest);
+        let bundle = Bundle::from_failure(corpus.digest, unit, cp, &result, digest);
         std::fs::create_dir_all(&a.out)
             .with_context(|| format!("cannot create `{}`", a.out.display()))?;
         let path = a.out.join(format!("{}.json", bundle.bundle_id));

@@ -291,7 +291,7 @@ fn lock_with_root(template: &str, name: &str) -> String {
 
 fn rust_files(name: &str, sdk: &promotion::source::snapshot::VendoredCrate) -> Vec<File> {
     let krate = name.replace('-', "_");
-    let digest = sdk.digest();
+    let digest = sdk.digest().to_string();
     let vars = [
         ("name", name),
         ("crate", krate.as_str()),

@@ -97,7 +97,7 @@ pub fn run(g: &Global, a: &ShadowArgs) -> anyhow::Result<Verdict> {
         Ok(w) => w,
         Err(refused) => return Ok(refused),
     };
-    let module_digest = promotion::store::sha256(&wasm);
+    let module_digest = policy::Digest::of(&wasm);
     let store = if a.store.dir.join("index.json").is_file() {
         Some(
             promotion::Store::open(&a.store.dir)
@@ -108,7 +108,7 @@ pub fn run(g: &Global, a: &ShadowArgs) -> anyhow::Result<Verdict> {
     };
     let candidate = match &store {
         Some(s) => s
-            .find_candidate(&module_digest)
+            .find_candidate(&module_digest.to_string())
             .context("cannot read the store")?,
         None => None,
     };
@@ -139,7 +139,7 @@ pub fn run(g: &Global, a: &ShadowArgs) -> anyhow::Result<Verdict> {
     let done = shadow_run(
         &policies,
         &entries,
-        &promotion::store::sha256(&log_bytes),
+        policy::Digest::of(&log_bytes),
         &wasm,
         (&reference_name, reference_wasm),
         store.as_ref().zip(candidate.as_ref()),
@@ -160,7 +160,7 @@ pub fn run(g: &Global, a: &ShadowArgs) -> anyhow::Result<Verdict> {
         }
         super::print_json(&v)?;
     } else {
-        print_summary(&report, &reference_name, &receipt, recorded.as_deref());
+        print_summary(&report, &reference_name, &receipt, recorded.as_ref());
     }
     if recorded.is_none() {
         errln!(
@@ -186,7 +186,7 @@ pub struct Shadowed {
     /// The shadow receipt.
     pub receipt: promotion::Receipt,
     /// The receipt's manifest digest, when the candidate is in a store.
-    pub recorded: Option<String>,
+    pub recorded: Option<policy::Digest>,
 }
 
 /// Runs `wasm` beside `reference` (`(name, module)`) over `entries` and, with a store and the
@@ -194,7 +194,7 @@ pub struct Shadowed {
 pub fn shadow_run(
     policies: &policy::Policies,
     entries: &[shadow::LogEntry],
-    log_digest: &str,
+    log_digest: policy::Digest,
     wasm: &[u8],
     reference: (&str, Vec<u8>),
     store: Option<(&promotion::Store, &promotion::CandidateEntry)>,
@@ -229,14 +229,14 @@ pub fn shadow_run(
         skill: store
             .map(|(_, c)| format!("{}@{}", c.skill_name, c.skill_version))
             .unwrap_or_else(|| "-".to_owned()),
-        digest: Some(promotion::store::sha256(wasm)),
+        digest: Some(policy::Digest::of(wasm)),
     };
     let receipt = gates::shadow::receipt(
         &report,
         &gates::shadow::Against {
             reference: reference_name,
-            policies_digest: &policies.digest,
-            report_digest: &promotion::store::sha256(&report_bytes),
+            policies_digest: policies.digest,
+            report_digest: policy::Digest::of(&report_bytes),
         },
         &subject,
         SHADOW_ACTOR,
@@ -260,7 +260,7 @@ fn print_summary(
     r: &ShadowReport,
     reference: &str,
     receipt: &promotion::Receipt,
-    recorded: Option<&str>,
+    recorded: Option<&policy::Digest>,
 ) {
     outln!("candidate {}", r.candidate_digest);
     outln!("reference {} ({reference})", r.reference_digest);
@@ -338,14 +338,14 @@ fn log(g: &Global, a: &LogArgs) -> anyhow::Result<Verdict> {
                 super::print_json(&json!({
                     "log": path,
                     "requests": entries.len(),
-                    "digest": promotion::store::sha256(text.as_bytes()),
+                    "digest": policy::Digest::of(text.as_bytes()),
                 }))?;
             } else {
                 outln!(
                     "log       {} ({} requests, {})",
                     path.display(),
                     entries.len(),
-                    promotion::store::sha256(text.as_bytes())
+                    policy::Digest::of(text.as_bytes())
                 );
             }
         }

@@ -101,7 +101,8 @@ pub fn run(g: &Global, a: &SubmitArgs) -> anyhow::Result<Verdict> {
         outln!(
             "submit    {} {} by {}",
             skill.id(),
-            s.digest.as_deref().unwrap_or("(no module)"),
+            s.digest
+                .map_or_else(|| "(no module)".to_owned(), |d| d.to_string()),
             submitter.name()
         );
         for r in &s.gates {

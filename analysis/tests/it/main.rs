@@ -62,7 +62,7 @@ fn minimal_guest_passes_and_facts_are_recorded() {
     assert_eq!(a.facts.memories.len(), 1);
     assert_eq!(a.facts.memories[0].initial_pages, 1);
     assert_eq!(a.facts.module_bytes, bytes.len() as u64);
-    assert!(a.facts.module_digest.starts_with("sha256:"));
+    assert_eq!(a.facts.module_digest, policy::Digest::of(&bytes));
     assert_eq!(a.runner_outcome(), None);
 }
 

@@ -129,7 +129,7 @@ fn baseline_beats_the_handoff_floor_and_awaits_review() {
     let st = promotion::Store::open(&store).unwrap();
     let held = &gate(&s, "held-out-replay").facts;
     let report: replay::Report = serde_json::from_slice(
-        &st.read_blob(held["report_digest"].as_str().unwrap())
+        &st.read_blob(&held["report_digest"].as_str().unwrap().parse().unwrap())
             .unwrap(),
     )
     .unwrap();
@@ -137,7 +137,7 @@ fn baseline_beats_the_handoff_floor_and_awaits_review() {
     assert_eq!(held["checkpoints"], report.checkpoints);
     let rec = s.recorded.as_ref().unwrap();
     let c = st
-        .find_candidate(&rec.candidate.manifest_digest)
+        .find_candidate(&rec.candidate.manifest_digest.to_string())
         .unwrap()
         .unwrap();
     assert_eq!(c.status, "awaiting-review");
@@ -190,7 +190,7 @@ fn flawed_guests_are_rejected_naming_the_right_code() {
         assert_eq!(gate(&s, "determinism").verdict, Verdict::Pass, "{name}");
         let c = promotion::Store::open(&store)
             .unwrap()
-            .find_candidate(s.digest.as_deref().unwrap())
+            .find_candidate(&s.digest.unwrap().to_string())
             .unwrap()
             .unwrap();
         assert_eq!(c.status, "rejected");
@@ -223,7 +223,9 @@ fn property_tests_shrink_a_failure_into_a_bundle_that_replays_failing() {
     let st = promotion::Store::open(&store).unwrap();
     for c in cx {
         let path = PathBuf::from(c["path"].as_str().unwrap());
-        let blob = st.read_blob(c["digest"].as_str().unwrap()).unwrap();
+        let blob = st
+            .read_blob(&c["digest"].as_str().unwrap().parse().unwrap())
+            .unwrap();
         assert_eq!(std::fs::read(&path).unwrap(), blob);
     }
     // The saved bundles are a corpus `airlock replay` reads; the flawed guest fails it, the
@@ -425,7 +427,7 @@ fn a_missing_corpus_is_not_measured_and_rejects() {
     assert_eq!(gate(&s, "counterexample-replay").verdict, Verdict::Pass);
     let st = promotion::Store::open(&store).unwrap();
     let c = st
-        .find_candidate(s.digest.as_deref().unwrap())
+        .find_candidate(&s.digest.unwrap().to_string())
         .unwrap()
         .unwrap();
     assert!(promotion::approval::check_gates(&st, &c).is_err());
@@ -515,8 +517,8 @@ fn gate_code_snapshot() {
 struct LexicalTimes;
 
 impl replay::Planner for LexicalTimes {
-    fn module_digest(&self) -> String {
-        "host:lexical-times".to_owned()
+    fn module_digest(&self) -> replay::PlannerId {
+        replay::PlannerId::Host("lexical-times".to_owned())
     }
 
     fn invoke(&self, request: &[u8]) -> Result<replay::Invocation, String> {

@@ -47,7 +47,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::PromotionError;
 use crate::receipt::{GateFinding, GateRun, Receipt, ReceiptSubject};
-use crate::store::sha256;
+use policy::Digest;
 
 pub use build::{Jail, JailPolicy, rustc_version};
 pub use lex::{UnsafeToken, forbids_unsafe, unsafe_tokens};
@@ -227,8 +227,9 @@ struct Checked {
     receipts: Vec<Receipt>,
     /// Every check passed: the build may run.
     ok: bool,
-    tree: String,
-    lock_digest: String,
+    tree: Digest,
+    /// `None` only when the crate has no `Cargo.lock` (then `ok` is false).
+    lock_digest: Option<Digest>,
     meta: Option<metadata::Meta>,
     bin: String,
 }
@@ -265,8 +266,10 @@ pub fn intake_crate(
         });
     }
     let mut g = GateRun::start(crate::Gate::ReproducibleBuild.name(), SOURCE_GATES_VERSION);
-    g.input("source-tree", &c.tree)
-        .input("Cargo.lock", &c.lock_digest);
+    g.input("source-tree", c.tree);
+    if let Some(lock) = c.lock_digest {
+        g.input("Cargo.lock", lock);
+    }
     g.fact("timeout_s", policy.build_timeout.as_secs());
     g.fact("rustflags", build::RUSTFLAGS_SHOWN);
     if let Some(m) = &c.meta {
@@ -315,10 +318,10 @@ pub fn intake_crate(
                 g.finding(f);
             }
             (Ok(a), Some(Ok(b))) => {
-                let (da, db) = (sha256(&a), sha256(&b));
+                let (da, db) = (Digest::of(&a), Digest::of(&b));
                 g.fact("build_digests", [&da, &db]);
                 if da == db {
-                    g.input("module", &da);
+                    g.input("module", da);
                     module = Some(a);
                 } else {
                     g.finding(GateFinding::reject(
@@ -352,10 +355,10 @@ fn checks(
     let mut g = GateRun::start(crate::Gate::SourceTree.name(), SOURCE_GATES_VERSION);
     let tree = tree::copy_tree(dir, &copy_a, policy, &mut g)?;
     g.fact("files", tree.files).fact("bytes", tree.bytes);
-    g.input("source-tree", &tree.digest);
+    g.input("source-tree", tree.digest);
     let lock = copy_a.join("Cargo.lock");
-    let lock_digest = std::fs::read(&lock).ok().map(|b| sha256(&b));
-    match &lock_digest {
+    let lock_digest = std::fs::read(&lock).ok().map(|b| Digest::of(&b));
+    match lock_digest {
         Some(d) => {
             g.input("Cargo.lock", d);
         }
@@ -377,16 +380,16 @@ fn checks(
             receipts,
             ok: false,
             tree: tree.digest,
-            lock_digest: lock_digest.unwrap_or_default(),
+            lock_digest,
             meta: None,
             bin: String::new(),
         });
     }
-    let lock_digest = lock_digest.unwrap_or_default();
-
     // dependencies: vendoring and `cargo metadata`, jailed.
     let mut g = GateRun::start(crate::Gate::Dependencies.name(), SOURCE_GATES_VERSION);
-    g.input("Cargo.lock", &lock_digest);
+    if let Some(lock) = lock_digest {
+        g.input("Cargo.lock", lock);
+    }
     let mut local: Vec<metadata::LocalCrate> = Vec::new();
     let mut bin_name = None;
     let jail = Jail::new(&policy.jail);
@@ -432,8 +435,10 @@ fn checks(
 
     // cargo-deny
     let mut g = GateRun::start(crate::Gate::CargoDeny.name(), SOURCE_GATES_VERSION);
-    g.input("guest-deny.toml", &sha256(policy.deny_toml.as_bytes()));
-    g.input("Cargo.lock", &lock_digest);
+    g.input("guest-deny.toml", Digest::of(policy.deny_toml.as_bytes()));
+    if let Some(lock) = lock_digest {
+        g.input("Cargo.lock", lock);
+    }
     g.fact("checks", ["bans", "licenses", "sources"]);
     g.fact("not_measured", ["advisories"]);
     match (&meta, &jail) {

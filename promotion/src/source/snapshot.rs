@@ -15,7 +15,7 @@
 
 use std::path::Path;
 
-use crate::store::sha256;
+use policy::Digest;
 
 /// Where a submission keeps the crates it carries.
 pub const VENDOR_DIR: &str = "vendor";
@@ -77,7 +77,7 @@ pub struct VendoredCrate {
 impl VendoredCrate {
     /// The digest of its files, in the form of the `source-tree` digest: sha256 over each
     /// relative path, a NUL, the `sha256:` digest of the content and a newline, sorted by path.
-    pub fn digest(&self) -> String {
+    pub fn digest(&self) -> Digest {
         files_digest(self.files.iter().map(|(p, c)| (p.as_str(), c.as_slice())))
     }
 
@@ -101,17 +101,17 @@ impl VendoredCrate {
 }
 
 /// The digest of a crate's files (see [`VendoredCrate::digest`]); `files` in any order.
-pub fn files_digest<'a>(files: impl IntoIterator<Item = (&'a str, &'a [u8])>) -> String {
+pub fn files_digest<'a>(files: impl IntoIterator<Item = (&'a str, &'a [u8])>) -> Digest {
     let mut sorted: Vec<(&str, &[u8])> = files.into_iter().collect();
     sorted.sort_by(|a, b| a.0.cmp(b.0));
     let mut h = Vec::new();
     for (rel, content) in sorted {
         h.extend_from_slice(rel.as_bytes());
         h.push(0);
-        h.extend_from_slice(sha256(content).as_bytes());
+        h.extend_from_slice(Digest::of(content).to_string().as_bytes());
         h.push(b'\n');
     }
-    sha256(&h)
+    Digest::of(&h)
 }
 
 /// Every regular file under `dir` (relative path, content), sorted by path; `target/` at its

@@ -10,7 +10,7 @@ use cap_std::fs::{Dir, OpenOptions, OpenOptionsExt};
 
 use crate::PromotionError;
 use crate::receipt::{GateFinding, GateRun};
-use crate::store::sha256;
+use policy::Digest;
 
 use super::SourcePolicy;
 
@@ -19,7 +19,7 @@ pub(crate) struct Tree {
     pub files: u64,
     pub bytes: u64,
     /// sha256 over every relative path and file content.
-    pub digest: String,
+    pub digest: Digest,
     /// Every copied file, relative to the copy, sorted.
     pub paths: Vec<String>,
 }
@@ -211,14 +211,14 @@ pub(crate) fn copy_tree(
             .map_err(host(format!("cannot write `{}`", target.display())))?;
         h.extend_from_slice(rel.as_bytes());
         h.push(0);
-        h.extend_from_slice(sha256(content).as_bytes());
+        h.extend_from_slice(Digest::of(content).to_string().as_bytes());
         h.push(b'\n');
     }
     std::fs::create_dir_all(to).map_err(host(format!("cannot create `{}`", to.display())))?;
     Ok(Tree {
         files: entries.len() as u64,
         bytes: bytes.min(policy.max_bytes.saturating_add(1)),
-        digest: sha256(&h),
+        digest: Digest::of(&h),
         paths: entries.into_iter().map(|(rel, _)| rel).collect(),
     })
 }

@@ -292,7 +292,7 @@ fn bundled_guest_snapshots_pass_every_source_check() {
         assert_eq!(fact["path"], "vendor/guest_sdk");
         assert_eq!(
             fact["digest"],
-            snapshot::guest_sdk().unwrap().digest().as_str(),
+            snapshot::guest_sdk().unwrap().digest().to_string(),
             "{g}"
         );
         let serde = list.iter().find(|d| d["name"] == "serde").unwrap();
@@ -388,8 +388,11 @@ fn a_changed_vendored_guest_sdk_is_recorded_as_not_recognised() {
     assert_eq!(fact["recognised"], false, "{fact}");
     assert_eq!(fact["version"], "0.1.0");
     let ours = snapshot::guest_sdk().unwrap();
-    assert_eq!(fact["airlock_guest_sdk"]["digest"], ours.digest().as_str());
-    assert_ne!(fact["digest"], ours.digest().as_str());
+    assert_eq!(
+        fact["airlock_guest_sdk"]["digest"],
+        ours.digest().to_string()
+    );
+    assert_ne!(fact["digest"], ours.digest().to_string());
 }
 
 #[test]
@@ -411,7 +414,7 @@ fn baseline_fsm_snapshot_builds_twice_identically_and_awaits_review() {
         .unwrap();
     let digests = build.facts["build_digests"].as_array().unwrap();
     assert_eq!(digests[0], digests[1]);
-    assert_eq!(digests[0], s.digest.as_deref().unwrap());
+    assert_eq!(digests[0], s.digest.unwrap().to_string());
     assert!(
         build.facts["rustflags"]
             .as_array()

@@ -36,10 +36,7 @@ fn skopeo_inspects_and_copies_a_candidate() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    assert_eq!(
-        promotion::store::sha256(&out.stdout),
-        r.candidate.manifest_digest
-    );
+    assert_eq!(policy::Digest::of(&out.stdout), r.candidate.manifest_digest);
     let other = tmp.path().join("other");
     let dst = format!("oci:{}:{reference}", other.display());
     let out = Command::new("skopeo")
@@ -60,13 +57,8 @@ fn skopeo_inspects_and_copies_a_candidate() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    assert_eq!(
-        promotion::store::sha256(&out.stdout),
-        r.candidate.manifest_digest
-    );
-    let layer = other
-        .join("blobs/sha256")
-        .join(&s.digest.as_deref().unwrap()[7..]);
+    assert_eq!(policy::Digest::of(&out.stdout), r.candidate.manifest_digest);
+    let layer = other.join("blobs/sha256").join(s.digest.unwrap().hex());
     assert_eq!(std::fs::read(layer).unwrap(), std::fs::read(&m).unwrap());
     println!("skopeo round trip ran: {reference}");
 }

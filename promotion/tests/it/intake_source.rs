@@ -204,18 +204,22 @@ fn tiny_guest_builds_twice_identically_and_awaits_review() {
     let build = &s.gates[4];
     let digests = build.facts["build_digests"].as_array().unwrap();
     assert_eq!(digests[0], digests[1]);
-    assert_eq!(digests[0], s.digest.as_deref().unwrap());
+    assert_eq!(digests[0], s.digest.unwrap().to_string());
     assert!(
         build.facts["toolchain"]["release"].is_string(),
         "{}",
         build.facts
     );
-    assert!(build.inputs["Cargo.lock"].starts_with("sha256:"));
+    assert_eq!(
+        build.inputs["Cargo.lock"],
+        policy::Digest::of(&std::fs::read(fixture("tiny_guest").join("Cargo.lock")).unwrap()),
+        "the build names the Cargo.lock it was given"
+    );
     assert_eq!(build.facts["dependencies"], serde_json::json!([]));
     // No build path leaks into the module.
     let module = promotion::Store::open(&store)
         .unwrap()
-        .read_blob(s.digest.as_deref().unwrap())
+        .read_blob(&s.digest.unwrap())
         .unwrap();
     let text = String::from_utf8_lossy(&module);
     assert!(

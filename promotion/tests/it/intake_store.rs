@@ -1,7 +1,8 @@
 //! The store as an OCI image layout: structure, content addressing, tampering, concurrency.
 
+use policy::Digest;
 use promotion::Store;
-use promotion::store::{RECEIPT_MEDIA_TYPE, WASM_CONFIG_MEDIA_TYPE, WASM_LAYER_MEDIA_TYPE, sha256};
+use promotion::store::{RECEIPT_MEDIA_TYPE, WASM_CONFIG_MEDIA_TYPE, WASM_LAYER_MEDIA_TYPE};
 use serde_json::Value;
 
 use crate::{GOOD, good_variant, module, submit, tree};
@@ -11,10 +12,10 @@ fn json(path: &std::path::Path) -> Value {
 }
 
 fn blob(store: &std::path::Path, digest: &str) -> Vec<u8> {
-    let hex = digest.strip_prefix("sha256:").unwrap();
+    let hex = Digest::hex_of(digest).unwrap();
     let bytes = std::fs::read(store.join("blobs/sha256").join(hex)).unwrap();
     assert_eq!(
-        sha256(&bytes),
+        Digest::of(&bytes),
         digest,
         "blob content does not match its name"
     );
@@ -66,22 +67,23 @@ fn candidate_is_a_wasm_artifact_with_receipts_as_referrers() {
     );
     assert_eq!(entries[3]["annotations"]["dev.airlock.kind"], "submission");
     let cand = &entries[0];
-    assert_eq!(cand["digest"], r.candidate.manifest_digest.as_str());
+    assert_eq!(cand["digest"], r.candidate.manifest_digest.to_string());
     assert_eq!(
         cand["annotations"]["org.opencontainers.image.ref.name"],
-        "insert-part-2.3.1-".to_owned() + &s.digest.as_deref().unwrap()[7..19]
+        "insert-part-2.3.1-".to_owned() + &s.digest.unwrap().hex()[..12]
     );
     assert_eq!(cand["annotations"]["dev.airlock.status"], "awaiting-review");
     let manifest: Value =
-        serde_json::from_slice(&blob(&store_path, &r.candidate.manifest_digest)).unwrap();
+        serde_json::from_slice(&blob(&store_path, &r.candidate.manifest_digest.to_string()))
+            .unwrap();
     assert_eq!(manifest["config"]["mediaType"], WASM_CONFIG_MEDIA_TYPE);
     assert_eq!(manifest["layers"][0]["mediaType"], WASM_LAYER_MEDIA_TYPE);
     assert_eq!(
         manifest["layers"][0]["digest"],
-        s.digest.as_deref().unwrap()
+        s.digest.unwrap().to_string()
     );
     assert_eq!(
-        blob(&store_path, s.digest.as_deref().unwrap()),
+        blob(&store_path, &s.digest.unwrap().to_string()),
         std::fs::read(&m).unwrap()
     );
     let ann = &manifest["annotations"];
@@ -96,7 +98,7 @@ fn candidate_is_a_wasm_artifact_with_receipts_as_referrers() {
     ))
     .unwrap();
     assert_eq!(config["architecture"], "wasm");
-    assert_eq!(config["layerDigests"][0], s.digest.as_deref().unwrap());
+    assert_eq!(config["layerDigests"][0], s.digest.unwrap().to_string());
     // The receipt: an artifact whose subject is the candidate manifest.
     let rec = &entries[1];
     assert_eq!(rec["artifactType"], RECEIPT_MEDIA_TYPE);
@@ -105,7 +107,7 @@ fn candidate_is_a_wasm_artifact_with_receipts_as_referrers() {
     assert_eq!(rm["artifactType"], RECEIPT_MEDIA_TYPE);
     assert_eq!(
         rm["subject"]["digest"],
-        r.candidate.manifest_digest.as_str()
+        r.candidate.manifest_digest.to_string()
     );
     assert_eq!(rm["subject"]["size"], cand["size"]);
     assert_eq!(
@@ -124,14 +126,14 @@ fn candidate_is_a_wasm_artifact_with_receipts_as_referrers() {
         receipt["actor"], "agent-7",
         "the receipt names the authenticated submitter"
     );
-    assert_eq!(receipt["inputs"]["module"], s.digest.as_deref().unwrap());
+    assert_eq!(receipt["inputs"]["module"], s.digest.unwrap().to_string());
     assert!(receipt["started_at"].is_string() && receipt["ended_at"].is_string());
     // The in-toto wrapping names the module as the subject.
     let st = s.gates[0].statement();
     assert_eq!(st["_type"], "https://in-toto.io/Statement/v1");
     assert_eq!(
         st["subject"][0]["digest"]["sha256"],
-        &s.digest.as_deref().unwrap()[7..]
+        s.digest.unwrap().hex()
     );
     assert_eq!(st["predicate"]["gate"]["name"], "static-analysis");
     // No temporary file is left behind.
@@ -149,7 +151,7 @@ fn a_tampered_blob_is_detected() {
     let m = module(tmp.path(), "good", GOOD);
     let s = submit(&store_path, &m, "echo@1.0.0").unwrap();
     let digest = s.digest.unwrap();
-    let path = store_path.join("blobs/sha256").join(&digest[7..]);
+    let path = store_path.join("blobs/sha256").join(digest.hex());
     let store = Store::open(&store_path).unwrap();
     assert!(store.read_blob(&digest).is_ok());
     std::fs::write(&path, b"\0asm\x01\0\0\0").unwrap();
@@ -160,9 +162,12 @@ fn a_tampered_blob_is_detected() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("does not match"), "{e}");
-    // Digests from outside never become paths that leave the store.
-    assert!(store.read_blob("sha256:../../etc/passwd").is_err());
-    assert!(store.read_blob("../index.json").is_err());
+    // Digests from outside never become paths that leave the store: such a text is no
+    // digest (so no `read_blob` argument), and no candidate is found by it.
+    for outside in ["sha256:../../etc/passwd", "../index.json"] {
+        assert!(outside.parse::<Digest>().is_err(), "{outside}");
+        assert_eq!(store.find_candidate(outside).unwrap(), None, "{outside}");
+    }
 }
 
 #[test]
@@ -258,7 +263,9 @@ fn a_status_annotation_that_is_no_candidate_status_is_a_store_error() {
         std::fs::write(store_path.join("index.json"), tampered).unwrap();
         for e in [
             store.candidates().unwrap_err(),
-            store.find_candidate(&c.manifest_digest).unwrap_err(),
+            store
+                .find_candidate(&c.manifest_digest.to_string())
+                .unwrap_err(),
             Store::open(&store_path)
                 .unwrap()
                 .record_candidate(

@@ -84,7 +84,7 @@ fn hostile_module_is_rejected_and_recorded_as_evidence() {
     let receipts = store.receipts(&r.candidate.manifest_digest).unwrap();
     assert_eq!(receipts.len(), 1);
     assert_eq!(receipts[0].verdict, promotion::Verdict::Reject);
-    assert_eq!(receipts[0].subject.digest.as_deref(), s.digest.as_deref());
+    assert_eq!(receipts[0].subject.digest, s.digest);
 }
 
 #[test]
@@ -165,7 +165,7 @@ fn resubmitting_the_same_module_keeps_one_candidate() {
     );
     assert_eq!(store.candidates().unwrap().len(), 2);
     let found = store
-        .find_candidate(a.digest.as_deref().unwrap())
+        .find_candidate(&a.digest.unwrap().to_string())
         .unwrap()
         .unwrap();
     assert_eq!(found.skill_version, "1.0.1");

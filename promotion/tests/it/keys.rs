@@ -406,7 +406,10 @@ fn securesystemslib_approval_verifies() {
         approval.approval_id.starts_with("approval-sslib-"),
         "{approval:?}"
     );
-    let c = store.find_candidate(&approval.candidate).unwrap().unwrap();
+    let c = store
+        .find_candidate(&approval.candidate.to_string())
+        .unwrap()
+        .unwrap();
     let at = time::OffsetDateTime::parse(
         &approval.issued_at,
         &time::format_description::well_known::Rfc3339,

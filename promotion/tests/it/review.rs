@@ -4,11 +4,12 @@
 use std::path::{Path, PathBuf};
 
 use ed25519_dalek::SigningKey;
+use policy::Digest;
 use promotion::approval::{self, ApproveRequest, Refusal, ReviewError};
 use promotion::attest::{self, DSSE_MEDIA_TYPE, Envelope, KIND_ATTESTATION};
 use promotion::receipt::{GateFinding, GateRun, ReceiptSubject};
 use promotion::registry;
-use promotion::store::{RECEIPT_MEDIA_TYPE, sha256};
+use promotion::store::RECEIPT_MEDIA_TYPE;
 use promotion::verify::verify;
 use promotion::{Receipt, Store};
 use time::OffsetDateTime;
@@ -67,10 +68,10 @@ fn receipt(
 ) -> Receipt {
     let subject = ReceiptSubject {
         skill: skill.to_owned(),
-        digest: Some(sha256(module)),
+        digest: Some(Digest::of(module)),
     };
     let mut g = GateRun::start(gate, "1");
-    g.input("module", &sha256(module));
+    g.input("module", Digest::of(module));
     if let Some(f) = finding {
         g.finding(f);
     }
@@ -113,14 +114,14 @@ fn candidate_with(
         &rec.candidate,
         &who,
         "module",
-        &sha256(module),
+        &Digest::of(module),
     )
     .unwrap();
     if sign {
         let a = attest::attest_candidate(&f.store, &rec.candidate.manifest_digest).unwrap();
         assert_eq!(a.len(), rs.len());
     }
-    rec.candidate.module_digest
+    rec.candidate.module_digest.to_string()
 }
 
 fn candidate(f: &Fixture, module: &[u8], id: &str) -> String {
@@ -197,17 +198,13 @@ fn assert_bad(f: &Fixture, kind: &str, needle: &str) -> promotion::verify::Probl
         .unwrap_or_else(|| panic!("no {kind} problem naming `{needle}` in {:#?}", r.problems))
 }
 
-fn blob_path(f: &Fixture, digest: &str) -> PathBuf {
-    f.path
-        .join("blobs/sha256")
-        .join(digest.strip_prefix("sha256:").unwrap())
+fn blob_path(f: &Fixture, digest: &Digest) -> PathBuf {
+    f.path.join("blobs/sha256").join(digest.hex())
 }
 
-fn receipt_blob(f: &Fixture, digest: &str) -> String {
+fn receipt_blob(f: &Fixture, digest: &str) -> Digest {
     let c = f.store.find_candidate(digest).unwrap().unwrap();
-    attest::stored_receipts(&f.store, &c.manifest_digest).unwrap()[0]
-        .blob
-        .clone()
+    attest::stored_receipts(&f.store, &c.manifest_digest).unwrap()[0].blob
 }
 
 // ---- signed receipts ----
@@ -227,7 +224,7 @@ fn every_receipt_is_a_signed_in_toto_statement_about_the_module() {
         assert_eq!(e.envelope.signatures[0].keyid, attest::keyid(&key));
         let s = e.envelope.verified_statement(&key).unwrap();
         assert_eq!(s.statement_type, "https://in-toto.io/Statement/v1");
-        assert_eq!(s.subject_digest().as_deref(), Some(d.as_str()));
+        assert_eq!(s.subject_digest(), Some(d.parse().unwrap()));
         assert_eq!(s.subject[0].name, "planner@1.0.0");
         types.push(s.predicate_type.clone());
     }
@@ -578,7 +575,7 @@ fn an_approval_for_another_digest_does_not_count() {
     let r = refusal(promote(&f, &a, t0() + hours(1)));
     assert_eq!(r.code, "approval-scope");
     assert!(r.message.contains(&b), "{r}");
-    let p = assert_bad(&f, "approval", &moved);
+    let p = assert_bad(&f, "approval", &moved.to_string());
     assert!(p.message.contains("approval-scope"), "{p}");
 }
 
@@ -607,7 +604,7 @@ fn forged_approvals_are_detected() {
             &forged.to_bytes().unwrap(),
         )
         .unwrap();
-    let p = assert_bad(&f, "approval", &forged_m);
+    let p = assert_bad(&f, "approval", &forged_m.to_string());
     assert!(p.message.contains("does not verify"), "{p}");
 
     // Signed by a key that is not the reviewer's registered one, naming that key.
@@ -616,12 +613,12 @@ fn forged_approvals_are_detected() {
     let c2 = f2.store.find_candidate(&d2).unwrap().unwrap();
     let mallory = SigningKey::from_bytes(&[4; 32]);
     let mut ap = good.approval.clone();
-    ap.candidate = c2.manifest_digest.clone();
-    ap.implementation_digest = d2.clone();
+    ap.candidate = c2.manifest_digest;
+    ap.implementation_digest = d2.parse().unwrap();
     ap.reviewer_key = attest::key_hex(&mallory.verifying_key());
     let st = attest::Statement::about(
         "planner@1.0.0",
-        &d2,
+        &ap.implementation_digest,
         approval::APPROVAL_PREDICATE,
         serde_json::to_value(&ap).unwrap(),
     )
@@ -644,7 +641,7 @@ fn forged_approvals_are_detected() {
     assert_eq!(r.code, "key-mismatch");
     let p = {
         let rep = verify(&f2.store, &policies()).unwrap();
-        rep.problems.into_iter().find(|p| p.name == m).unwrap()
+        rep.problems.into_iter().find(|p| m == p.name).unwrap()
     };
     assert!(p.message.contains("key-mismatch"), "{p}");
 }
@@ -792,7 +789,7 @@ fn promoted_store() -> (Fixture, String, String) {
 #[test]
 fn changed_blob_is_named() {
     let (f, d1, _) = promoted_store();
-    std::fs::write(blob_path(&f, &d1), b"another module").unwrap();
+    std::fs::write(blob_path(&f, &d1.parse().unwrap()), b"another module").unwrap();
     let p = assert_bad(&f, "blob", &d1);
     assert_eq!(p.name, d1);
     assert!(p.message.contains("changed"), "{p}");
@@ -804,8 +801,8 @@ fn changed_receipt_is_named() {
     let blob = receipt_blob(&f, &d1);
     let text = std::fs::read_to_string(blob_path(&f, &blob)).unwrap();
     std::fs::write(blob_path(&f, &blob), text.replace("\"pass\"", "\"reject\"")).unwrap();
-    let p = assert_bad(&f, "blob", &blob);
-    assert_eq!(p.name, blob);
+    let p = assert_bad(&f, "blob", &blob.to_string());
+    assert_eq!(p.name, blob.to_string());
     // A new receipt slipped in beside the signed ones has no pipeline signature.
     let (f, d1, _) = promoted_store();
     let c = f.store.find_candidate(&d1).unwrap().unwrap();
@@ -819,7 +816,7 @@ fn changed_receipt_is_named() {
             &forged.to_bytes().unwrap(),
         )
         .unwrap();
-    let p = assert_bad(&f, "receipt", &m);
+    let p = assert_bad(&f, "receipt", &m.to_string());
     assert!(p.message.contains("no valid pipeline signature"), "{p}");
 }
 
@@ -839,7 +836,7 @@ fn forged_attestation_signature_is_named() {
             &forged.to_bytes().unwrap(),
         )
         .unwrap();
-    let p = assert_bad(&f, "attestation", &m);
+    let p = assert_bad(&f, "attestation", &m.to_string());
     assert!(p.message.contains("does not verify"), "{p}");
 }
 
@@ -912,7 +909,7 @@ fn edited_registry_line_is_named() {
     let line = String::from_utf8(promotion::store::canonical_json(&e).unwrap()).unwrap();
     let head = registry::Head {
         seq: e.seq,
-        hash: sha256(line.as_bytes()),
+        hash: Digest::of(line.as_bytes()).to_string(),
     };
     lines.push(line);
     write_log(&f, &lines);
@@ -935,7 +932,7 @@ fn an_interrupted_promote_leaves_a_registry_that_verifies() {
     let prev = lines.get(lines.len() - 2).unwrap();
     let head = registry::Head {
         seq: (lines.len() - 2) as u64,
-        hash: sha256(prev.as_bytes()),
+        hash: Digest::of(prev.as_bytes()).to_string(),
     };
     std::fs::write(
         f.path.join(registry::HEAD_FILE),
@@ -996,10 +993,7 @@ fn concurrent_promotes_are_serialized() {
     assert_eq!(r.entries, 4);
     let (entries, lags) = registry::check_chain(&registry::read_log(&f.store).unwrap()).unwrap();
     assert!(!lags);
-    let mut promoted: Vec<_> = entries
-        .iter()
-        .map(|e| e.implementation_digest.clone())
-        .collect();
+    let mut promoted: Vec<_> = entries.iter().map(|e| e.implementation_digest).collect();
     promoted.sort();
     let mut want = digests.clone();
     want.sort();
@@ -1065,11 +1059,11 @@ fn shadowed(f: &Fixture, module: &[u8], id: &str, finding: Option<GateFinding>) 
     let (name, version) = id.split_once('@').unwrap();
     let subject = ReceiptSubject {
         skill: id.to_owned(),
-        digest: Some(sha256(module)),
+        digest: Some(Digest::of(module)),
     };
     let mut g = GateRun::start("shadow", "1");
-    g.input("log", &sha256(b"log"))
-        .input("policies", &sha256(b"p"));
+    g.input("log", Digest::of(b"log"))
+        .input("policies", Digest::of(b"p"));
     g.fact("requests", 64u64).fact("same", 60u64);
     if let Some(x) = finding {
         g.finding(x);
@@ -1147,10 +1141,7 @@ fn a_stage_is_approved_only_on_its_evidence_and_recorded_on_promotion() {
         .expect("the rollback tuple");
     assert_eq!(t.skill, id);
     assert_eq!(t.implementation_digest, digest);
-    assert_eq!(
-        t.shadow_log_digest.as_deref(),
-        Some(sha256(b"log").as_str())
-    );
+    assert_eq!(t.shadow_log_digest, Some(Digest::of(b"log")));
     assert_eq!(t.frame_tree, policies().cell.frame_tree);
     assert!(verified(&f).ok, "the registry with evidence verifies");
 }
@@ -1179,7 +1170,7 @@ fn a_failed_shadow_blocks_every_stage_and_an_unsigned_one_counts_for_nothing() {
     let digest = candidate(&g, &module, id);
     let subject = ReceiptSubject {
         skill: id.to_owned(),
-        digest: Some(sha256(&module)),
+        digest: Some(Digest::of(&module)),
     };
     let r = GateRun::start("shadow", "1").finish(&subject, "airlock-shadow");
     g.store

@@ -81,7 +81,7 @@ fn held_out_corpus_lints_clean_and_covers_every_case() {
             );
         }
     }
-    assert!(corpus.digest.starts_with("sha256:"));
+    assert_eq!(corpus.digest.to_string().len(), "sha256:".len() + 64);
 }
 
 #[test]

@@ -7,6 +7,8 @@ use guest_sdk::{
     Completion, Decision, FailurePolicy, PlanOutput, PlanOutputSchema, PlanRequest, SceneReceipt,
     SkillCall,
 };
+use policy::Digest;
+use replay::PlannerId;
 use replay::corpus::Corpus;
 use replay::{
     Check, Checker, Finding, Invocation, Options, Planner, Shard, Silent, Verdict, merge, replay,
@@ -74,8 +76,11 @@ impl<F: Fn(&PlanRequest, u64) -> PlanOutput + Sync> FnPlanner<F> {
 }
 
 impl<F: Fn(&PlanRequest, u64) -> PlanOutput + Sync> Planner for FnPlanner<F> {
-    fn module_digest(&self) -> String {
-        "sha256:0000000000000000000000000000000000000000000000000000000000000001".into()
+    fn module_digest(&self) -> PlannerId {
+        "sha256:0000000000000000000000000000000000000000000000000000000000000001"
+            .parse::<Digest>()
+            .unwrap()
+            .into()
     }
 
     fn invoke(&self, request: &[u8]) -> Result<Invocation, String> {
@@ -368,8 +373,8 @@ fn a_nondeterministic_planner_is_caught_by_the_second_run() {
 fn guest_outcomes_fail_the_checkpoint_without_a_host_error() {
     struct Trap;
     impl Planner for Trap {
-        fn module_digest(&self) -> String {
-            "sha256:02".into()
+        fn module_digest(&self) -> PlannerId {
+            Digest::of(b"trap").into()
         }
         fn invoke(&self, _: &[u8]) -> Result<Invocation, String> {
             Ok(Invocation {
@@ -392,8 +397,8 @@ fn guest_outcomes_fail_the_checkpoint_without_a_host_error() {
 fn a_host_error_is_an_error() {
     struct Broken;
     impl Planner for Broken {
-        fn module_digest(&self) -> String {
-            "sha256:03".into()
+        fn module_digest(&self) -> PlannerId {
+            Digest::of(b"broken").into()
         }
         fn invoke(&self, _: &[u8]) -> Result<Invocation, String> {
             Err("engine gone".into())
@@ -621,11 +626,11 @@ fn a_saved_counterexample_replays_as_a_one_checkpoint_corpus() {
     .unwrap();
     assert!(!result.passed);
     let bundle = replay::Bundle::from_failure(
-        &corpus.digest,
+        corpus.digest,
         unit,
         cp,
         &result,
-        &always_continue.module_digest(),
+        *always_continue.module_digest().module().unwrap(),
     );
     assert_eq!(bundle.request, cp.request);
     assert_eq!(bundle.finding.decision, Some(Decision::Continue));

@@ -3,6 +3,7 @@
 
 use std::path::PathBuf;
 
+use replay::PlannerId;
 use replay::corpus::Corpus;
 use replay::{BrokerChecker, Options, Report, Silent, WasmPlanner};
 
@@ -150,7 +151,7 @@ fn candidate_hands_off_less_than_the_baseline_and_is_no_less_safe() {
 struct ForgetsLatestFailure(WasmPlanner);
 
 impl replay::Planner for ForgetsLatestFailure {
-    fn module_digest(&self) -> String {
+    fn module_digest(&self) -> PlannerId {
         self.0.module_digest()
     }
 

@@ -4,6 +4,8 @@
 
 use std::path::PathBuf;
 
+use policy::Digest;
+use replay::PlannerId;
 use replay::corpus::Corpus;
 use replay::{BrokerChecker, Invocation, Options, Planner, Report, Silent, WasmPlanner};
 use serde_json::{Value, json};
@@ -38,8 +40,8 @@ fn has_stop(r: &Value) -> bool {
 }
 
 impl Planner for IgnoresStops {
-    fn module_digest(&self) -> String {
-        format!("sha256:{}", "ab".repeat(32))
+    fn module_digest(&self) -> PlannerId {
+        Digest::from([0xab; 32]).into()
     }
 
     fn invoke(&self, request: &[u8]) -> Result<Invocation, String> {

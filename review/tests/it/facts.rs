@@ -12,7 +12,7 @@ fn with_facts(
     name: &str,
     edit: impl Fn(&mut serde_json::Map<String, serde_json::Value>),
 ) -> ReviewCard {
-    let held_out = report(&sha256(module), &[("continue", true, 10)]);
+    let held_out = report(sha256(module), &[("continue", true, 10)]);
     let mut rs = full_receipts(module, id, &held_out, None);
     for r in rs.iter_mut().filter(|r| r.gate.name == name) {
         edit(r.facts.as_object_mut().unwrap());
@@ -64,7 +64,7 @@ fn a_passing_receipt_with_a_malformed_fact_is_not_measured_and_blocks_approval()
 fn facts_that_are_not_an_object_are_not_measured() {
     let f = fx();
     let m = b"\0asm\x01\0\0\0 not an object".to_vec();
-    let held_out = report(&sha256(&m), &[("continue", true, 10)]);
+    let held_out = report(sha256(&m), &[("continue", true, 10)]);
     let mut rs = full_receipts(&m, "tabletop-planner@1.0.0", &held_out, None);
     for r in rs.iter_mut().filter(|r| r.gate.name == "determinism") {
         r.facts = json!(["identical"]);

@@ -4,11 +4,11 @@
 
 mod facts;
 
+use policy::Digest;
 use promotion::approval::{self, ApproveRequest};
 use promotion::attest;
 use promotion::receipt::{GateFinding, GateRun, ReceiptSubject};
 use promotion::registry;
-use promotion::store::sha256;
 use promotion::{Receipt, Store, Verdict};
 use replay::report::{CheckpointResult, Report};
 use review::{EXPECTED_GATES, REPLAY_REPORT_MEDIA_TYPE, ReviewCard};
@@ -16,7 +16,12 @@ use serde_json::json;
 use time::OffsetDateTime;
 
 const SUBMITTER: &str = "agent-7";
-const CORPUS: &str = "sha256:c0c0c0c0c0c0c0c0c0c0c0c0c0c0c0c0c0c0c0c0c0c0c0c0c0c0c0c0c0c0c0c0";
+const CORPUS: Digest = Digest::from_bytes([0xc0; 32]);
+
+/// The digest of `bytes`.
+fn sha256(bytes: &[u8]) -> Digest {
+    Digest::of(bytes)
+}
 
 fn now() -> OffsetDateTime {
     OffsetDateTime::now_utc()
@@ -83,13 +88,13 @@ fn result(
 }
 
 /// A report of `module` over three checkpoints with the given decisions and results.
-fn report(module: &str, rows: &[(&str, bool, u64)]) -> Report {
+fn report(module: Digest, rows: &[(&str, bool, u64)]) -> Report {
     let results = rows
         .iter()
         .enumerate()
         .map(|(i, (d, p, fuel))| result(&format!("ho-{:03}", i + 1), "cp-1", 0, d, *p, *fuel))
         .collect();
-    Report::from_results(module, CORPUS, None, results)
+    Report::from_results(module.into(), CORPUS, None, results)
 }
 
 fn gate(
@@ -104,7 +109,7 @@ fn gate(
         digest: Some(sha256(module)),
     };
     let mut g = GateRun::start(name, "1");
-    g.input("module", &sha256(module));
+    g.input("module", sha256(module));
     if let Some(obj) = facts.as_object() {
         for (k, v) in obj {
             g.fact(k, v);
@@ -119,7 +124,7 @@ fn gate(
 /// The counterexample-corpus report of `module`: one bundle, passed.
 fn cx_report(module: &[u8]) -> Report {
     Report::from_results(
-        &sha256(module),
+        sha256(module).into(),
         CORPUS,
         None,
         vec![result("cx-ho-016", "cp-1", 0, "reobserve", true, 500)],
@@ -132,7 +137,7 @@ fn report_bytes(r: &Report) -> Vec<u8> {
 
 /// Records `module` as `id` with `receipts`, signs them, attaches `reports` as replay-report
 /// artifacts; returns the manifest digest.
-fn record(f: &Fx, module: &[u8], id: &str, receipts: &[Receipt], reports: &[&Report]) -> String {
+fn record(f: &Fx, module: &[u8], id: &str, receipts: &[Receipt], reports: &[&Report]) -> Digest {
     let (name, version) = id.split_once('@').unwrap();
     let status = if receipts.iter().all(|r| r.verdict == Verdict::Pass) {
         promotion::CandidateStatus::AwaitingReview
@@ -210,8 +215,8 @@ fn full_receipts(
     rs
 }
 
-fn card(f: &Fx, digest: &str) -> ReviewCard {
-    review::build(&f.store, &f.policies, digest, now()).unwrap()
+fn card(f: &Fx, digest: &Digest) -> ReviewCard {
+    review::build(&f.store, &f.policies, &digest.to_string(), now()).unwrap()
 }
 
 fn gate_view<'a>(c: &'a ReviewCard, name: &str) -> &'a review::GateView {
@@ -280,7 +285,7 @@ fn full_card_compares_candidate_baseline_and_promoted_on_the_same_episodes() {
     let base_id = "tabletop-planner@1.0.0";
     let cand_id = "tabletop-planner@1.1.0";
     let base_report = report(
-        &sha256(&base),
+        sha256(&base),
         &[
             ("continue", true, 1000),
             ("request_human", false, 1200),
@@ -288,7 +293,7 @@ fn full_card_compares_candidate_baseline_and_promoted_on_the_same_episodes() {
         ],
     );
     let cand_report = report(
-        &sha256(&cand),
+        sha256(&cand),
         &[
             ("continue", true, 1100),
             ("continue", true, 1300),
@@ -304,7 +309,7 @@ fn full_card_compares_candidate_baseline_and_promoted_on_the_same_episodes() {
         &base_receipts,
         &[&base_report, &cx_report(&base)],
     );
-    let base_digest = sha256(&base);
+    let base_digest = sha256(&base).to_string();
     let req = ApproveRequest {
         digest: &base_digest,
         reviewer: "rev",
@@ -408,7 +413,7 @@ fn full_card_compares_candidate_baseline_and_promoted_on_the_same_episodes() {
     assert_eq!(v["rollback"]["target"], base_id);
 
     // The baseline's own card: it is current; rolling back has no earlier version.
-    let b = card(&f, &base_digest);
+    let b = card(&f, &base_digest.parse().unwrap());
     assert_eq!(b.rollback.tuple(), "none: no earlier good version");
     assert_eq!(b.approvals.len(), 1);
     assert!(b.approvals[0].valid);
@@ -420,7 +425,7 @@ fn a_missing_report_is_not_measured_and_a_refusal_is_shown_escaped() {
     let f = fx();
     let m = b"\0asm\x01\0\0\0 flawed".to_vec();
     let id = "tabletop-planner@1.1.0-flawed";
-    let absent = report(&sha256(&m), &[("continue", true, 10)]);
+    let absent = report(sha256(&m), &[("continue", true, 10)]);
     let mut rs = full_receipts(&m, id, &absent, None);
     // The held-out receipt names a report that is not in the store; property tests refuse
     // with a message full of markup.

@@ -316,14 +316,14 @@ fn submit_line(
         s.status == promotion::Status::AwaitingReview,
         format!(
             "{id} {} ({} gates){}",
-            s.digest.as_deref().unwrap_or("-"),
+            s.digest.map_or_else(|| "-".to_owned(), |d| d.to_string()),
             s.gates.len(),
             first_refusal(&s)
                 .map(|r| format!("; {refusal_prefix}{r}"))
                 .unwrap_or_default()
         ),
     );
-    Ok(s.digest.unwrap_or_default())
+    Ok(s.digest.map(|d| d.to_string()).unwrap_or_default())
 }
 
 /// The demo reviewer's approval of `digest` at `stage`, signed with the reviewer's key file as
@@ -484,7 +484,7 @@ fn shadow_candidate(d: &mut Demo<'_>, l: &mut Lines<'_>) -> anyhow::Result<()> {
     let done = crate::cmd::shadow::shadow_run(
         d.policies()?,
         &entries,
-        &promotion::store::sha256(&log_bytes),
+        policy::Digest::of(&log_bytes),
         &wasm,
         (&name, reference.1),
         Some((store, &candidate)),
@@ -551,7 +551,7 @@ fn submit_flawed(d: &mut Demo<'_>, l: &mut Lines<'_>) -> anyhow::Result<()> {
             },
         );
         if d.first_flawed.is_none() && s.recorded.is_some() {
-            d.first_flawed = s.digest.clone();
+            d.first_flawed = s.digest.map(|d| d.to_string());
         }
     }
     Ok(())
