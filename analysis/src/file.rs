@@ -12,7 +12,7 @@ use std::path::Path;
 use policy::RunnerPolicy;
 use sha2::{Digest, Sha256};
 
-use crate::{Analysis, Code, Facts, Finding, Limits};
+use crate::report::{Analysis, Code, Facts, Finding, Limits};
 
 /// A module file, read by [`read_module`].
 #[derive(Debug)]
