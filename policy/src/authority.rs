@@ -1,7 +1,8 @@
 use serde::Deserialize;
 use toml::Spanned;
 
-use crate::{PolicyError, line_of, read_toml};
+use crate::error::PolicyError;
+use crate::toml_util::{line_of, read_toml};
 
 /// The authority table: every actor and what it may and may not do.
 #[derive(Clone, Debug, PartialEq)]

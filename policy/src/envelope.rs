@@ -1,7 +1,8 @@
 use serde::Deserialize;
 use toml::Spanned;
 
-use crate::{PolicyError, line_of, read_toml};
+use crate::error::PolicyError;
+use crate::toml_util::{line_of, read_toml};
 
 /// The code of a request refused because it lies outside the cell's envelope.
 pub const OUTSIDE_ENVELOPE: &str = "request-outside-envelope";

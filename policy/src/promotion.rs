@@ -1,7 +1,8 @@
 use serde::Deserialize;
 use toml::Spanned;
 
-use crate::{PolicyError, line_of, read_toml};
+use crate::error::PolicyError;
+use crate::toml_util::{line_of, read_toml};
 
 /// Settings of the promotion gates `airlock submit` runs after intake (`promotion.toml`).
 #[derive(Clone, Debug, PartialEq)]

@@ -19,7 +19,8 @@ use guest_sdk::{Decision, SafetyEventKind};
 use serde::Deserialize;
 use toml::Spanned;
 
-use crate::{PolicyError, line_of, read_toml};
+use crate::error::PolicyError;
+use crate::toml_util::{line_of, read_toml};
 
 /// Failure families after which the design text forbids automatic retry (§6.1, §8): each must
 /// be declared with `automatic_retry = false`.

@@ -3,8 +3,11 @@ use std::collections::BTreeMap;
 use serde::Deserialize;
 use toml::Spanned;
 
-use crate::vocabulary::{self, GoalRole, RawPrecondition, RawRecovery};
-use crate::{Binding, GoalSpec, PolicyError, PreconditionDef, Recovery, line_of, read_toml};
+use crate::error::PolicyError;
+use crate::toml_util::{line_of, read_toml};
+use crate::vocabulary::{
+    self, Binding, GoalRole, GoalSpec, PreconditionDef, RawPrecondition, RawRecovery, Recovery,
+};
 
 /// The skill registry: the only skills a planner may call.
 #[derive(Clone, Debug, PartialEq)]

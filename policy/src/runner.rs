@@ -1,7 +1,8 @@
 use serde::Deserialize;
 use toml::Spanned;
 
-use crate::{PolicyError, line_of, read_toml};
+use crate::error::PolicyError;
+use crate::toml_util::{line_of, read_toml};
 
 /// Imports that no policy may allow: they would give a guest authority it must never have.
 pub const NEVER_ALLOWED: [&str; 7] = [

@@ -12,7 +12,8 @@ use std::collections::BTreeMap;
 use serde::Deserialize;
 use toml::Spanned;
 
-use crate::{PolicyError, line_of};
+use crate::error::PolicyError;
+use crate::toml_util::line_of;
 
 /// What a precondition means: clauses over the request's evidence.
 ///
