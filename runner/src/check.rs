@@ -44,26 +44,10 @@ pub(crate) fn inspect(wasm: &[u8], policy: &policy::RunnerPolicy) -> Result<Modu
 }
 
 /// The refusal an analysis implies, if any ([`analysis::Analysis::runner_refusal`]).
-fn refusal_of(a: &analysis::Analysis) -> Option<Refusal> {
+pub(crate) fn refusal_of(a: &analysis::Analysis) -> Option<Refusal> {
     let (outcome, first) = a.runner_refusal()?;
     let same: Vec<&Finding> = a.findings.iter().filter(|f| f.code == first.code).collect();
     Some(Refusal::new(outcome_of(outcome), detail(first.code, &same)))
-}
-
-impl crate::Runner {
-    /// The report for a module the runner never held in memory: a file over the module-size
-    /// limit, read with [`analysis::read_module`] (its analysis carries the real digest and
-    /// length). `None` when the analysis implies no refusal.
-    pub fn refused_file(
-        &self,
-        analysis: &analysis::Analysis,
-        request: &[u8],
-    ) -> Option<crate::RunReport> {
-        let r = refusal_of(analysis)?;
-        let mut report = self.refused(&[], request, &r);
-        report.module_digest = analysis.facts.module_digest.clone();
-        Some(report)
-    }
 }
 
 fn outcome_of(o: RunnerOutcome) -> Outcome {

@@ -181,7 +181,7 @@ impl RunReport {
             "limits": self.limits,
             "request_digest": self.request_digest,
             "stdout_bytes": self.stdout.len(),
-            "stdout_digest": crate::digest(&self.stdout),
+            "stdout_digest": crate::digest::digest(&self.stdout),
             "exit_code": self.exit_code,
             "snapshot_digest": self.snapshot_digest,
         })
