@@ -18,7 +18,10 @@ use guest_sdk::{PlanRequest, Pose, SkillCall};
 use policy::{ArgType, Binding, GoalRole, Policies, SkillSpec};
 
 use crate::geometry::{self as geo, FrameTable, WorldBox};
-use crate::{Code, Finding, NO_CONTACT, Verdict};
+use crate::{Code, Finding, Verdict};
+
+/// The prohibition predicate whose objects the broker keeps clear of.
+pub const NO_CONTACT: &str = "no_contact";
 
 pub(crate) struct Ctx<'a> {
     pub(crate) p: &'a Policies,
