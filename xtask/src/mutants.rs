@@ -26,7 +26,9 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 
-use crate::{Result, cargo, default_target_dir, describe, output, run, workspace_root};
+use crate::workspace::{
+    Result, TARGET, cargo, default_target_dir, describe, output, run, workspace_root,
+};
 
 /// The cargo-mutants version installed when none is found.
 pub const CARGO_MUTANTS_VERSION: &str = "27.1.0";
@@ -232,7 +234,7 @@ fn build_candidate(snapshot: &Path, target: &Path) -> Result<Option<Vec<u8>>> {
             "--locked",
             "--quiet",
             "--target",
-            crate::TARGET,
+            TARGET,
             "-p",
             PACKAGE,
             "--target-dir",
@@ -246,7 +248,7 @@ fn build_candidate(snapshot: &Path, target: &Path) -> Result<Option<Vec<u8>>> {
         return Ok(None);
     }
     let path = target
-        .join(crate::TARGET)
+        .join(TARGET)
         .join("release")
         .join(format!("{PACKAGE}.wasm"));
     std::fs::read(&path)

@@ -14,7 +14,7 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use crate::{Result, TARGET, cargo, output, run};
+use crate::workspace::{Result, TARGET, cargo, describe, output, run};
 
 /// The cargo-deny release installed when none is found (the one `.ci/run` installs).
 pub const CARGO_DENY_VERSION: &str = "0.20.2";
@@ -287,7 +287,7 @@ pub fn ensure_wasm_target(root: &Path) -> Result<()> {
             eprintln!(
                 "xtask: the toolchain at `{}` has no `{TARGET}` standard library: running `{}`",
                 sysroot.display(),
-                crate::describe(&cmd)
+                describe(&cmd)
             );
             run(&mut cmd)
         }
