@@ -4,7 +4,7 @@
 
 use clap::{CommandFactory, Parser};
 
-use crate::Cli;
+use crate::cli::Cli;
 use crate::doc_commands::{self, Program};
 
 fn built() -> clap::Command {
@@ -144,13 +144,13 @@ fn completions_and_man_pages_cover_every_verb() {
         clap_complete::Shell::Zsh,
         clap_complete::Shell::Fish,
     ] {
-        let script = crate::cmd::completions::script(shell).unwrap();
+        let script = crate::cmd::completions::script(Cli::command(), shell).unwrap();
         for v in &verbs {
             assert!(script.contains(v.as_str()), "{shell}: no `{v}`");
         }
         assert!(script.contains("policies"), "{shell}");
     }
-    let page = crate::cmd::man::page().unwrap();
+    let page = crate::cmd::man::page(Cli::command()).unwrap();
     assert!(
         page.starts_with(".ie \\n(.g .ds Aq") || page.contains(".TH airlock 1"),
         "{page}"
@@ -159,7 +159,7 @@ fn completions_and_man_pages_cover_every_verb() {
         assert!(page.contains(v.as_str()), "man page lacks `{v}`");
     }
     let dir = tempfile::tempdir().unwrap();
-    let written = crate::cmd::man::write_pages(dir.path()).unwrap();
+    let written = crate::cmd::man::write_pages(Cli::command(), dir.path()).unwrap();
     assert_eq!(written[0], dir.path().join("airlock.1"));
     for v in &verbs {
         let p = dir.path().join(format!("airlock-{v}.1"));

@@ -8,9 +8,9 @@
 //! ```
 
 use anyhow::Context;
-use clap::{Args, CommandFactory};
+use clap::Args;
 
-use crate::{Global, Verdict};
+use crate::verb::{Global, Verdict};
 
 /// Arguments of `airlock completions`.
 #[derive(Debug, Args)]
@@ -20,24 +20,23 @@ pub struct CompletionsArgs {
     pub shell: clap_complete::Shell,
 }
 
-/// The completion script for `shell`.
-pub fn script(shell: clap_complete::Shell) -> anyhow::Result<String> {
-    let mut cmd = crate::Cli::command();
+/// The completion script of `cli` (the binary's clap definition) for `shell`.
+pub fn script(mut cli: clap::Command, shell: clap_complete::Shell) -> anyhow::Result<String> {
     let mut buf = Vec::new();
-    clap_complete::generate(shell, &mut cmd, "airlock", &mut buf);
+    clap_complete::generate(shell, &mut cli, "airlock", &mut buf);
     String::from_utf8(buf).context("the completion script is not UTF-8")
 }
 
-/// Prints the script (`--json`: `{shell, script}`).
-pub fn run(g: &Global, a: &CompletionsArgs) -> anyhow::Result<Verdict> {
-    let text = script(a.shell)?;
+/// Prints the script of `cli` (`--json`: `{shell, script}`).
+pub fn run(g: &Global, a: &CompletionsArgs, cli: clap::Command) -> anyhow::Result<Verdict> {
+    let text = script(cli, a.shell)?;
     if g.json {
         super::print_json(&serde_json::json!({
             "shell": a.shell.to_string(),
             "script": text,
         }))?;
     } else {
-        crate::stdout_raw(&text);
+        crate::out::stdout_raw(&text);
     }
     Ok(Verdict::Pass)
 }

@@ -9,7 +9,7 @@ use serde_json::json;
 
 use replay::{BrokerChecker, Bundle, Corpus, WasmPlanner};
 
-use crate::{Global, Verdict};
+use crate::verb::{Global, Verdict};
 
 /// Arguments of `airlock counterexample`.
 #[derive(Debug, Args)]

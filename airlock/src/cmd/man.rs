@@ -6,9 +6,9 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
-use clap::{Args, CommandFactory};
+use clap::Args;
 
-use crate::{Global, Verdict};
+use crate::verb::{Global, Verdict};
 
 /// Arguments of `airlock man`.
 #[derive(Debug, Args)]
@@ -19,19 +19,19 @@ pub struct ManArgs {
     pub out: Option<PathBuf>,
 }
 
-/// `airlock.1` in roff.
-pub fn page() -> anyhow::Result<String> {
+/// `airlock.1` in roff, of `cli` (the binary's clap definition).
+pub fn page(cli: clap::Command) -> anyhow::Result<String> {
     let mut buf = Vec::new();
-    clap_mangen::Man::new(crate::Cli::command())
+    clap_mangen::Man::new(cli)
         .render(&mut buf)
         .context("cannot render the manual page")?;
     String::from_utf8(buf).context("the manual page is not UTF-8")
 }
 
-/// Writes every page to `dir`; returns the files written, top page first.
-pub fn write_pages(dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
+/// Writes every page of `cli` to `dir`; returns the files written, top page first.
+pub fn write_pages(cli: clap::Command, dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create `{}`", dir.display()))?;
-    let mut cmd = crate::Cli::command().disable_help_subcommand(true);
+    let mut cmd = cli.disable_help_subcommand(true);
     cmd.build();
     let mut written = Vec::new();
     write_tree(&cmd, dir, &mut written)?;
@@ -53,19 +53,19 @@ fn write_tree(cmd: &clap::Command, dir: &Path, written: &mut Vec<PathBuf>) -> an
     Ok(())
 }
 
-/// Prints `airlock.1`, or writes every page (`--json`: `{page}` or `{written}`).
-pub fn run(g: &Global, a: &ManArgs) -> anyhow::Result<Verdict> {
+/// Prints `airlock.1`, or writes every page (`--json`: `{page}` or `{written}`), of `cli`.
+pub fn run(g: &Global, a: &ManArgs, cli: clap::Command) -> anyhow::Result<Verdict> {
     match &a.out {
         None => {
-            let text = page()?;
+            let text = page(cli)?;
             if g.json {
                 super::print_json(&serde_json::json!({ "page": text }))?;
             } else {
-                crate::stdout_raw(&text);
+                crate::out::stdout_raw(&text);
             }
         }
         Some(dir) => {
-            let written = write_pages(dir)?;
+            let written = write_pages(cli, dir)?;
             if g.json {
                 super::print_json(&serde_json::json!({ "written": written }))?;
             } else {

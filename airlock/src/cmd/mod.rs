@@ -1,5 +1,5 @@
 //! One module per verb. Each takes the global flags and its own arguments and returns a
-//! [`crate::Verdict`] or a host error (exit 2).
+//! [`crate::verb::Verdict`] or a host error (exit 2).
 
 pub mod approve;
 pub mod check;
@@ -25,7 +25,7 @@ use std::path::Path;
 
 use anyhow::Context;
 
-use crate::Global;
+use crate::verb::Global;
 
 /// Reads the `what` file at `path`, refusing it without reading it when it is larger than
 /// `limit` bytes (the policy field `limit_name`): an oversized input costs no memory.
@@ -77,7 +77,7 @@ pub fn module_bytes_or_refuse(
     g: &Global,
     path: &Path,
     policies: &policy::Policies,
-) -> anyhow::Result<Result<Vec<u8>, crate::Verdict>> {
+) -> anyhow::Result<Result<Vec<u8>, crate::verb::Verdict>> {
     match read_module(path, policies)? {
         analysis::ModuleFile::Bytes(b) => Ok(Ok(b)),
         analysis::ModuleFile::TooLarge(a) => {
@@ -99,7 +99,7 @@ pub fn module_bytes_or_refuse(
                 analysis::Code::ModuleTooLarge.as_str(),
                 path.display()
             );
-            Ok(Err(crate::Verdict::Fail))
+            Ok(Err(crate::verb::Verdict::Fail))
         }
     }
 }
@@ -157,6 +157,6 @@ pub fn print_json(value: &serde_json::Value) -> anyhow::Result<()> {
         }
     }
     out.push('\n');
-    crate::stdout_raw(&out);
+    crate::out::stdout_raw(&out);
     Ok(())
 }

@@ -19,7 +19,7 @@ use anyhow::{Context, bail};
 use clap::{Args, ValueEnum};
 use serde_json::json;
 
-use crate::{Global, Verdict};
+use crate::verb::{Global, Verdict};
 
 /// Arguments of `airlock new`.
 #[derive(Debug, Args)]

@@ -3,7 +3,7 @@
 use clap::Args;
 use serde_json::json;
 
-use crate::{Global, Verdict};
+use crate::verb::{Global, Verdict};
 
 /// Arguments of `airlock policies`.
 #[derive(Debug, Args)]

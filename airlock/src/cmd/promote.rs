@@ -4,7 +4,7 @@
 use clap::Args;
 use serde_json::json;
 
-use crate::{Global, Verdict};
+use crate::verb::{Global, Verdict};
 
 /// Arguments of `airlock promote`.
 #[derive(Debug, Args)]

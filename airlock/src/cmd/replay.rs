@@ -13,7 +13,7 @@ use clap::{Args, Subcommand};
 use replay::progress::TerminalProgress;
 use replay::{BrokerChecker, Corpus, Options, Report, Shard, WasmPlanner};
 
-use crate::{Global, Verdict};
+use crate::verb::{Global, Verdict};
 
 /// Arguments of `airlock replay`.
 #[derive(Debug, Args)]

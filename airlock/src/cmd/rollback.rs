@@ -3,7 +3,7 @@
 
 use clap::Args;
 
-use crate::{Global, Verdict};
+use crate::verb::{Global, Verdict};
 
 /// Arguments of `airlock rollback`.
 #[derive(Debug, Args)]

@@ -18,7 +18,7 @@ use replay::progress::TerminalProgress;
 use replay::shadow::{self, ShadowReport};
 use replay::{BrokerChecker, WasmPlanner};
 
-use crate::{Global, Verdict};
+use crate::verb::{Global, Verdict};
 
 /// The largest request log read (bytes).
 pub const LOG_LIMIT: u64 = 256 * 1024 * 1024;
@@ -349,7 +349,7 @@ fn log(g: &Global, a: &LogArgs) -> anyhow::Result<Verdict> {
                 );
             }
         }
-        None => crate::stdout_raw(&text),
+        None => crate::out::stdout_raw(&text),
     }
     Ok(Verdict::Pass)
 }

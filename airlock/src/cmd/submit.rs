@@ -9,7 +9,7 @@ use anyhow::Context;
 use clap::Args;
 use serde_json::json;
 
-use crate::{Global, Verdict};
+use crate::verb::{Global, Verdict};
 
 /// Arguments of `airlock submit`.
 #[derive(Debug, Args)]

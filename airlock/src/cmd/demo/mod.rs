@@ -15,7 +15,7 @@ use std::path::PathBuf;
 
 use clap::Args;
 
-use crate::{Global, Verdict};
+use crate::verb::{Global, Verdict};
 use table::{Demo, Step};
 
 /// Arguments of `airlock demo`.

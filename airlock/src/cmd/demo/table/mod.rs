@@ -21,7 +21,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, bail};
 use serde::Serialize;
 
-use crate::Global;
+use crate::verb::Global;
 
 pub use steps::STEPS;
 
