@@ -1,7 +1,7 @@
-//! No module cycle between the modules of any crate of the workspace (ARCHITECTURE.md's
-//! invariant): each crate's `src` is read with the module-graph reader of
-//! `promotion/tests/it/module_graph.rs` (which `promotion` and `replay` also run on themselves,
-//! root included), and a cycle fails with its path.
+//! No module cycle between the modules of any crate of the workspace, the crate root included
+//! (ARCHITECTURE.md's invariant): each crate's `src` is read with the module-graph reader of
+//! `promotion/tests/it/module_graph.rs` (which `promotion` and `replay` also run on themselves),
+//! and a cycle fails with its path.
 
 use std::path::{Path, PathBuf};
 
@@ -35,29 +35,20 @@ fn crates() -> Vec<PathBuf> {
     out
 }
 
-/// The graph between a crate's modules: the crate root (`lib.rs`/`main.rs`, which declares
-/// the modules and re-exports their items) is left out, so what this checks is that no two
-/// sibling modules need each other, directly or around a loop. `promotion` and `replay` are
-/// also checked with the root included (their own `tests/it/modules.rs`).
-fn between_modules(mut graph: module_graph::Graph) -> module_graph::Graph {
-    graph.remove(module_graph::ROOT);
-    for uses in graph.values_mut() {
-        uses.remove(module_graph::ROOT);
-    }
-    graph
-}
-
 #[test]
 fn no_crate_of_the_workspace_has_a_module_cycle() {
     let crates = crates();
     for must in [
         "airlock",
+        "analysis",
         "broker",
         "gates",
+        "policy",
         "promotion",
         "replay",
         "review",
         "runner",
+        "xtask",
         "guests/candidate_planner",
     ] {
         assert!(
@@ -68,7 +59,9 @@ fn no_crate_of_the_workspace_has_a_module_cycle() {
     let cycles: Vec<String> = crates
         .iter()
         .filter_map(|dir| {
-            let graph = between_modules(module_graph::module_graph(&dir.join("src")));
+            // The root (`crate`: what lib.rs/main.rs defines) is a node like any module: a module
+            // that uses it while it uses that module is a cycle.
+            let graph = module_graph::module_graph(&dir.join("src"));
             module_graph::find_cycle(&graph).map(|cycle| {
                 format!(
                     "`{}`: {}",
