@@ -870,8 +870,8 @@ struct NativePlanner {
 }
 
 impl replay::Planner for NativePlanner {
-    fn module_digest(&self) -> String {
-        "native".into()
+    fn module_digest(&self) -> replay::PlannerId {
+        replay::PlannerId::Host("native".into())
     }
 
     fn invoke(&self, request: &[u8]) -> Result<replay::Invocation, String> {
@@ -982,7 +982,7 @@ struct Sampling<'a> {
 }
 
 impl replay::Planner for Sampling<'_> {
-    fn module_digest(&self) -> String {
+    fn module_digest(&self) -> replay::PlannerId {
         self.inner.module_digest()
     }
 

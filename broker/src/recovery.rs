@@ -265,7 +265,7 @@ fn guard_failure(p: &Policies, req: &PlanRequest, out: &PlanOutput, g: Guard) ->
                 let d = call_digest(c);
                 req.history
                     .iter()
-                    .find(|r| !r.is_success() && r.call_digest.as_deref() == Some(d.as_str()))
+                    .find(|r| !r.is_success() && r.call_digest.as_deref().is_some_and(|x| d == x))
                     .map(|r| {
                         format!(
                             "guard `not_repeating`: call `{}` is, by content, the call of failed execution `{}`: the same state produced the same plan again (a deterministic loop hands off)",

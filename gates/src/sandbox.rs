@@ -21,7 +21,7 @@ pub struct Usage {
 #[derive(Debug)]
 pub struct SandboxPlanner {
     planner: WasmPlanner,
-    usage: Mutex<BTreeMap<String, Usage>>,
+    usage: Mutex<BTreeMap<policy::Digest, Usage>>,
 }
 
 impl SandboxPlanner {
@@ -38,7 +38,7 @@ impl SandboxPlanner {
     pub fn run(&self, request: &[u8]) -> Result<runner::RunReport, String> {
         let report = self.planner.run(request)?;
         if let Ok(mut u) = self.usage.lock() {
-            let e = u.entry(report.request_digest.clone()).or_default();
+            let e = u.entry(report.request_digest).or_default();
             e.fuel = e.fuel.max(report.fuel_used);
             e.peak_memory_bytes = e.peak_memory_bytes.max(report.peak_memory_bytes);
             e.completed = report.is_completed();
@@ -47,7 +47,7 @@ impl SandboxPlanner {
     }
 
     /// Usage per request digest, of every run so far.
-    pub fn usage(&self) -> BTreeMap<String, Usage> {
+    pub fn usage(&self) -> BTreeMap<policy::Digest, Usage> {
         self.usage.lock().map(|u| u.clone()).unwrap_or_default()
     }
 

@@ -26,11 +26,11 @@ impl Hasher for ShaHasher {
 }
 
 /// The cache key for `module_digest` under `engine` and `settings`.
-pub(crate) fn key(engine: &Engine, settings: &str, module_digest: &str) -> String {
+pub(crate) fn key(engine: &Engine, settings: &str, module_digest: &policy::Digest) -> String {
     use std::hash::Hash;
     let mut h = ShaHasher(Sha256::new());
     h.write(b"airlock-compiled-module/v1\n");
-    h.write(module_digest.as_bytes());
+    h.write(module_digest.to_string().as_bytes());
     h.write(b"\n");
     h.write(settings.as_bytes());
     h.write(b"\nrunner ");

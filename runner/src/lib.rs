@@ -68,7 +68,6 @@
 )]
 mod cache;
 mod check;
-mod digest;
 mod engine;
 mod error;
 mod outcome;
@@ -76,7 +75,6 @@ mod sandbox;
 mod snapshot;
 mod wasi;
 
-pub use digest::digest;
 pub use error::{Refusal, RunnerError};
 pub use outcome::{Outcome, RunReport};
 pub use sandbox::{CodeSource, HostOptions, Prepared, RunOptions, Runner, request_shape};

@@ -149,15 +149,15 @@ pub struct RunReport {
     /// One line explaining a non-`completed` outcome (the JSON path for `invalid-output`).
     pub detail: String,
     /// `sha256:<hex>` of the module bytes.
-    pub module_digest: String,
-    /// `sha256:<hex>` of the request bytes (empty when the module was refused before a run).
-    pub request_digest: String,
+    pub module_digest: policy::Digest,
+    /// `sha256:<hex>` of the request bytes.
+    pub request_digest: policy::Digest,
     /// The limits this invocation ran under.
     pub limits: policy::RunLimits,
     /// The guest's `proc_exit` status, when it called `proc_exit`.
     pub exit_code: Option<i32>,
     /// Content digest of the read-only snapshot directory, when one was granted.
-    pub snapshot_digest: Option<String>,
+    pub snapshot_digest: Option<policy::Digest>,
 }
 
 impl RunReport {
@@ -181,7 +181,7 @@ impl RunReport {
             "limits": self.limits,
             "request_digest": self.request_digest,
             "stdout_bytes": self.stdout.len(),
-            "stdout_digest": crate::digest::digest(&self.stdout),
+            "stdout_digest": policy::Digest::of(&self.stdout),
             "exit_code": self.exit_code,
             "snapshot_digest": self.snapshot_digest,
         })

@@ -6,10 +6,10 @@ use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
-use sha2::{Digest, Sha256};
+use policy::Digest;
+use sha2::{Digest as _, Sha256};
 use wasmtime::{Engine, InstancePre, Linker, Module, ResourceLimiter, Store, Trap};
 
-use crate::digest::digest;
 use crate::error::{Refusal, RunnerError};
 use crate::outcome::{Outcome, RunReport};
 use crate::snapshot::Snapshot;
@@ -38,7 +38,7 @@ struct Inner {
     linker: Linker<State>,
     policy: policy::RunnerPolicy,
     settings: String,
-    prepared: Mutex<HashMap<String, Prepared>>,
+    prepared: Mutex<HashMap<Digest, Prepared>>,
     /// Requests that passed the strict parse: sha256 of the bytes → the request's `now` in
     /// Unix nanoseconds and its sizes. Only valid requests are remembered; the same bytes
     /// always give the same document, so a hit skips the parse and nothing else (the envelope
@@ -78,7 +78,7 @@ pub struct Prepared {
 }
 
 struct PreparedInner {
-    digest: String,
+    digest: Digest,
     pre: InstancePre<State>,
     facts: check::ModuleFacts,
 }
@@ -94,8 +94,8 @@ impl std::fmt::Debug for Prepared {
 
 impl Prepared {
     /// `sha256:<hex>` of the module bytes.
-    pub fn digest(&self) -> &str {
-        &self.inner.digest
+    pub fn digest(&self) -> Digest {
+        self.inner.digest
     }
 
     /// Where the machine code came from (compiled now, disk cache, memory).
@@ -339,7 +339,7 @@ impl Runner {
     /// allowlist, `_start` and `memory` exported), then compile (or load from the cache) and
     /// resolve imports once.
     pub fn prepare(&self, wasm: &[u8]) -> Result<Prepared, Refusal> {
-        let digest = digest(wasm);
+        let digest = Digest::of(wasm);
         if let Some(p) = self.memory_cached(&digest) {
             return Ok(p);
         }
@@ -392,18 +392,14 @@ impl Runner {
             )
         })?;
         let prepared = Prepared {
-            inner: Arc::new(PreparedInner {
-                digest: digest.clone(),
-                pre,
-                facts,
-            }),
+            inner: Arc::new(PreparedInner { digest, pre, facts }),
             source,
         };
         self.remember(digest, &prepared);
         Ok(prepared)
     }
 
-    fn memory_cached(&self, digest: &str) -> Option<Prepared> {
+    fn memory_cached(&self, digest: &Digest) -> Option<Prepared> {
         let map = self
             .inner
             .prepared
@@ -415,7 +411,7 @@ impl Runner {
         })
     }
 
-    fn remember(&self, digest: String, prepared: &Prepared) {
+    fn remember(&self, digest: Digest, prepared: &Prepared) {
         let mut map = self
             .inner
             .prepared
@@ -486,8 +482,8 @@ impl Runner {
             stdout: Vec::new(),
             stderr: String::new(),
             detail: refusal.detail().to_owned(),
-            module_digest: digest(wasm),
-            request_digest: digest(request),
+            module_digest: Digest::of(wasm),
+            request_digest: Digest::of(request),
             limits: self.inner.policy.limits,
             exit_code: None,
             snapshot_digest: None,
@@ -500,7 +496,7 @@ impl Runner {
     pub fn refused_file(&self, analysis: &analysis::Analysis, request: &[u8]) -> Option<RunReport> {
         let r = check::refusal_of(analysis)?;
         let mut report = self.refused(&[], request, &r);
-        report.module_digest = analysis.facts.module_digest.to_string();
+        report.module_digest = analysis.facts.module_digest;
         Some(report)
     }
 
@@ -514,7 +510,7 @@ impl Runner {
         let started = Instant::now();
         let limits = self.inner.policy.limits;
         if !Engine::same(module.inner.pre.module().engine(), &self.inner.engine) {
-            return Err(RunnerError::ForeignModule(module.digest().to_owned()));
+            return Err(RunnerError::ForeignModule(module.digest().to_string()));
         }
         let size = u64::try_from(request.len()).unwrap_or(u64::MAX);
         if size > limits.request_bytes {
@@ -525,13 +521,14 @@ impl Runner {
         }
         let request_sha: [u8; 32] = Sha256::digest(request).into();
         let now = self.request_now(request, &request_sha)?;
-        let request_digest = policy::Digest::from(request_sha).to_string();
+        let request_digest = Digest::from(request_sha);
         let seed = {
+            // The documented seed: over the digests as text (`sha256:<hex>`).
             let mut h = Sha256::new();
             h.update(b"airlock-random/v1\n");
-            h.update(module.digest().as_bytes());
+            h.update(module.digest().to_string().as_bytes());
             h.update(b"\n");
-            h.update(request_digest.as_bytes());
+            h.update(request_digest.to_string().as_bytes());
             let out: [u8; 32] = h.finalize().into();
             out
         };
@@ -628,11 +625,11 @@ impl Runner {
             stdout: out_bytes,
             stderr: stderr_text,
             detail,
-            module_digest: module.digest().to_owned(),
+            module_digest: module.digest(),
             request_digest,
             limits,
             exit_code,
-            snapshot_digest: options.snapshot.map(|s| s.digest().to_owned()),
+            snapshot_digest: options.snapshot.map(Snapshot::digest),
         })
     }
 }

@@ -17,7 +17,7 @@ use crate::RunnerError;
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct Snapshot {
     path: PathBuf,
-    digest: String,
+    digest: policy::Digest,
 }
 
 impl Snapshot {
@@ -33,13 +33,13 @@ impl Snapshot {
         walk(&dir, "", &mut h).map_err(err)?;
         Ok(Snapshot {
             path: path.to_owned(),
-            digest: policy::Digest::finish(h).to_string(),
+            digest: policy::Digest::finish(h),
         })
     }
 
     /// `sha256:<hex>` of the content.
-    pub fn digest(&self) -> &str {
-        &self.digest
+    pub fn digest(&self) -> policy::Digest {
+        self.digest
     }
 
     /// The host directory.

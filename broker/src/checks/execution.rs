@@ -62,7 +62,7 @@ impl<'a> Ctx<'a> {
                     r.execution_id
                 ),
             )),
-            Some(d) if d == digest => {
+            Some(d) if digest == d => {
                 let mut f = Finding::new(
                     id,
                     Code::AlreadyExecuted,

@@ -168,7 +168,7 @@ fn the_same_call_after_it_failed_is_a_deterministic_loop() {
     assert_eq!(call.skill.name, "insert_part");
     // The earlier insert failed with this very content (same skill, arguments and scene):
     // the same state produced the same plan again.
-    failed_insert(&mut req, Some(broker::call_digest(&call)));
+    failed_insert(&mut req, Some(broker::call_digest(&call).to_string()));
     let (j, _) = judge(&req, &out);
     illegal(&j, "EVALUATING", "act", "PLANNED");
     assert!(j.why.as_deref().unwrap().contains("not_repeating"), "{j:?}");

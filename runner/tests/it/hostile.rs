@@ -324,7 +324,7 @@ fn writing_a_file_fails_and_the_snapshot_directory_is_unchanged() {
         0,
         "write to the snapshot dir fd must fail"
     );
-    assert_eq!(report.snapshot_digest.as_deref(), Some(snap.digest()));
+    assert_eq!(report.snapshot_digest, Some(snap.digest()));
     let after = runner::Snapshot::open(dir.path()).expect("snapshot");
     assert_eq!(after.digest(), snap.digest(), "snapshot directory changed");
     let mut names: Vec<_> = std::fs::read_dir(dir.path())
@@ -348,5 +348,8 @@ fn the_snapshot_digest_covers_content() {
     std::fs::write(dir.path().join("a"), b"2").expect("write");
     let two = runner::Snapshot::open(dir.path()).expect("snapshot");
     assert_ne!(one.digest(), two.digest());
-    assert!(one.digest().starts_with("sha256:"));
+    // The same content is the same digest (the walk is in name order, nothing else counts).
+    std::fs::write(dir.path().join("a"), b"1").expect("write");
+    let again = runner::Snapshot::open(dir.path()).expect("snapshot");
+    assert_eq!(again.digest(), one.digest());
 }

@@ -58,8 +58,14 @@ fn the_report_has_every_contract_field() {
         json["limits"]["memory_bytes"],
         support::policy().limits.memory_bytes
     );
-    assert_eq!(json["module_digest"], runner::digest(&hostile("healthy")));
-    assert_eq!(json["request_digest"], runner::digest(&support::request()));
+    assert_eq!(
+        json["module_digest"],
+        policy::Digest::of(&hostile("healthy")).to_string()
+    );
+    assert_eq!(
+        json["request_digest"],
+        policy::Digest::of(&support::request()).to_string()
+    );
     assert_eq!(json["peak_memory_bytes"], 65_536);
 }
 
