@@ -88,7 +88,7 @@ pub struct SkillSpec {
     /// Exact version.
     pub version: String,
     /// The digest the registry binds (`sha256:` + 64 hex).
-    pub implementation_digest: String,
+    pub implementation_digest: crate::Digest,
     /// Skill-call schema version.
     pub schema_version: String,
     /// Side-effect class.
@@ -263,15 +263,14 @@ pub(crate) fn parse(file: &str, text: &str) -> Result<Registry, PolicyError> {
                 format!("`{id}` registered twice"),
             ));
         }
-        let digest = s.implementation_digest.get_ref();
-        if crate::Digest::hex_of(digest).is_none() {
+        let Ok(digest) = s.implementation_digest.get_ref().parse::<crate::Digest>() else {
             return Err(PolicyError::field(
                 file,
                 line_of(text, s.implementation_digest.span().start),
                 &field("implementation_digest"),
                 "must be `sha256:` and 64 lowercase hex digits",
             ));
-        }
+        };
         for (key, p) in s
             .preconditions
             .iter()
@@ -389,7 +388,7 @@ pub(crate) fn parse(file: &str, text: &str) -> Result<Registry, PolicyError> {
         skills.push(SkillSpec {
             name: s.name.clone(),
             version: s.version.clone(),
-            implementation_digest: digest.clone(),
+            implementation_digest: digest,
             schema_version: s.schema_version.clone(),
             side_effect: s.side_effect,
             risk_class: s.risk_class.clone(),
@@ -469,7 +468,7 @@ mod tests {
             .skill("grasp_part", "3.0.1")
             .unwrap()
             .implementation_digest
-            .clone();
+            .to_string();
         let at = |d: &str| with("registry.toml", |t| t.replace(&digest, d));
         assert!(at(&digest).is_ok());
         let hex = digest.trim_start_matches("sha256:");
